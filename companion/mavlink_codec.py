@@ -1,0 +1,177 @@
+"""The one MAVLink 2 codec of precland, shared by the companion and ``sitl``.
+
+Built on pymavlink's generated ``MAVLink`` class (ardupilotmega dialect, which
+includes common).  No ``mavutil`` global state and no blocking receive loop:
+bytes in, messages out.  It survives garbage: robust parsing turns bad bytes
+into counted errors, and the parser buffer is cleared at the end of every
+datagram so a truncated frame cannot swallow the next datagram's start.
+
+``MAVLINK20=1`` must be in the environment before pymavlink is imported for
+the first time anywhere in the process; importing this module first sets it.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"
+
+import time  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import Callable  # noqa: E402
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+MAVLinkMessage = mavlink.MAVLink_message
+MAVError = mavlink.MAVError
+
+# MAVLink epoch for signing timestamps: 2015-01-01, in 10 us units.
+_SIGNING_EPOCH_S = 1420070400
+
+
+@dataclass
+class CodecStats:
+    """Counters shown in status lines; every rejected byte lands in one of them."""
+
+    messages: int = 0
+    bad_data: int = 0
+    bad_signature: int = 0
+    unsigned_rejected: int = 0
+    datagrams: int = 0
+    bytes_in: int = 0
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+    def count_bad(self, reason: str) -> None:
+        self.bad_data += 1
+        key = reason.split(" ")[0] if reason else "unknown"
+        if "signature" in reason.lower():
+            self.bad_signature += 1
+            key = "signature"
+        self.by_reason[key] = self.by_reason.get(key, 0) + 1
+
+
+class MavCodec:
+    """Encoder / decoder for one MAVLink identity (system id, component id).
+
+    ``signing_key`` (32 bytes) turns on MAVLink 2 signing: outgoing frames are
+    signed, and incoming unsigned or wrongly signed frames are rejected
+    unless ``accept_unsigned`` says otherwise for that message id.
+    """
+
+    def __init__(
+        self,
+        system_id: int,
+        component_id: int,
+        *,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
+        accept_unsigned: Callable[[int], bool] | None = None,
+    ) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.stats = CodecStats()
+        self.system_id = system_id
+        self.component_id = component_id
+        if signing_key is not None:
+            self.enable_signing(signing_key, link_id=link_id, accept_unsigned=accept_unsigned)
+
+    # ------------------------------------------------------------------ signing
+    def enable_signing(
+        self,
+        key: bytes,
+        *,
+        link_id: int = 0,
+        accept_unsigned: Callable[[int], bool] | None = None,
+    ) -> None:
+        if len(key) != 32:
+            raise ValueError(f"MAVLink signing key must be 32 bytes, got {len(key)}")
+        s = self.mav.signing
+        s.secret_key = bytes(key)
+        s.link_id = link_id
+        s.sign_outgoing = True
+        s.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 100_000)
+
+        def _allow(_mav: object, msg_id: int) -> bool:
+            ok = bool(accept_unsigned and accept_unsigned(msg_id))
+            if not ok:
+                self.stats.unsigned_rejected += 1
+            return ok
+
+        s.allow_unsigned_callback = _allow
+
+    @property
+    def signing(self) -> bool:
+        return self.mav.signing.secret_key is not None
+
+    # ----------------------------------------------------------------- encode
+    def encode(self, msg: MAVLinkMessage) -> bytes:
+        """Pack ``msg`` with this codec's identity and sequence number."""
+        return bytes(msg.pack(self.mav))
+
+    def encode_as(self, msg: MAVLinkMessage, system_id: int, component_id: int) -> bytes:
+        """Pack with another identity (the sitl target vehicle speaks as its own system)."""
+        src_s, src_c = self.mav.srcSystem, self.mav.srcComponent
+        self.mav.srcSystem, self.mav.srcComponent = system_id, component_id
+        try:
+            return bytes(msg.pack(self.mav))
+        finally:
+            self.mav.srcSystem, self.mav.srcComponent = src_s, src_c
+
+    # ----------------------------------------------------------------- decode
+    def decode_datagram(self, data: bytes) -> list[MAVLinkMessage]:
+        """All good messages in one datagram; garbage is counted, never raised.
+
+        The parser buffer is cleared afterwards: a UDP datagram carries whole
+        frames, so leftover bytes are a truncated frame, not a prefix of the
+        next datagram.
+        """
+        self.stats.datagrams += 1
+        self.stats.bytes_in += len(data)
+        out = self._feed(data)
+        self.reset_parser()
+        return out
+
+    def decode_stream(self, data: bytes) -> list[MAVLinkMessage]:
+        """For byte streams (TCP, serial): keep partial frames between calls."""
+        self.stats.bytes_in += len(data)
+        return self._feed(data)
+
+    def _feed(self, data: bytes) -> list[MAVLinkMessage]:
+        out: list[MAVLinkMessage] = []
+        try:
+            msgs = self.mav.parse_buffer(data)
+        except MAVError as err:  # pymavlink raises for some header faults even when robust
+            self.stats.count_bad(str(getattr(err, "message", err)))
+            self.reset_parser()
+            return out
+        except Exception as err:  # noqa: BLE001 - a parser bug must not kill a flight
+            self.stats.count_bad(f"parser {type(err).__name__}")
+            self.reset_parser()
+            return out
+        for m in msgs or ():
+            if m.get_type() == "BAD_DATA":
+                self.stats.count_bad(str(getattr(m, "reason", "")))
+                continue
+            self.stats.messages += 1
+            out.append(m)
+        return out
+
+    def reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.mav.have_prefix_error = False
+
+
+def is_for(msg: MAVLinkMessage, system_id: int, component_id: int) -> bool:
+    """True if a message with target fields addresses (system, component) or broadcasts."""
+    ts = getattr(msg, "target_system", 0)
+    tc = getattr(msg, "target_component", 0)
+    return ts in (0, system_id) and tc in (0, component_id)
+
+
+def target_of(msg: MAVLinkMessage) -> tuple[int, int] | None:
+    """(target_system, target_component) if the message has them, else None (broadcast)."""
+    if not hasattr(msg, "target_system"):
+        return None
+    return int(msg.target_system), int(getattr(msg, "target_component", 0))
