@@ -25,9 +25,8 @@ def test_level_attitude_facing_north():
 
 
 def test_roll_right_is_positive_in_both():
-    # NED roll +10 deg (right wing down) must be FLU roll +10 deg about x forward?  In FLU a
-    # positive roll about x (forward) lifts the right wing... check with a vector: the body
-    # right (FRD +y) must point down-ish after a right-wing-down roll.
+    # A positive NED roll is right wing down; after conversion the body's right side
+    # (FLU -y) must point below the horizon in ENU.
     q = Rotation.from_euler("ZYX", [0.0, 0.0, math.radians(10)])  # NED yaw, pitch, roll
     R = frames.R_ned_frd_to_R_enu_flu(q)
     right_flu = np.array([0.0, -1.0, 0.0])
