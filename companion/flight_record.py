@@ -1,0 +1,453 @@
+"""Flight records: every MAVLink message in and out (.tlog) plus the landing core's inputs and outputs (.jsonl).
+
+One record is a directory ``<record_dir>/landing-<UTC stamp>/`` with
+
+``flight.tlog``
+    pymavlink / MAVProxy telemetry-log format: for every MAVLink frame, an
+    8-byte big-endian UNIX timestamp in microseconds followed by the raw frame
+    exactly as it went over the wire (signature included).  Readable by
+    ``pymavlink.mavutil.mavlink_connection(path)``, MAVExplorer and
+    ``mavlogdump.py``.  The tlog has no direction field: outgoing frames are
+    the ones whose source is the companion (component 191).
+
+``events.jsonl``
+    one JSON object per line, in the order the calls happened, each with
+    ``"kind"`` and ``"t"`` (companion monotonic seconds when it was recorded).
+    This is the schema :mod:`companion.replay` reads; ``SCHEMA_VERSION`` is
+    bumped on any incompatible change.
+
+    ``header``     first line: ``v`` (schema version), ``unix_s`` and
+                   ``mono_to_unix_s`` (add to ``t`` to get UNIX time, the tlog
+                   clock), ``autopilot`` ("px4" | "ardupilot"),
+                   ``lander_config`` (``config.loader.to_dict`` of the
+                   LanderConfig), ``meta`` (free: daemon config, versions).
+    ``sample``     a landing-core input: ``type`` one of AttitudeSample,
+                   ImuSample, VehicleNavSample, TargetGpsSample, BaroSample,
+                   RangeSample; ``data`` its fields (see encoding below).
+    ``detection``  a camera result handed to ``on_frame_detections``:
+                   ``type`` PadObservation | FrameMiss, ``data``.
+    ``command``    ``cmd`` "start" | "abort", ``arg_t`` (the time passed to
+                   the core), ``reason`` (abort), ``result`` ([ok, reason] for start).
+    ``setpoint``   one ``Lander.step(arg_t)`` call and its answer ``data`` (a Setpoint).
+    ``state``      ``phase`` and ``status`` (``Lander.status()``: live
+                   estimator / controller figures), every few steps.
+    ``event``      free-form daemon event: ``name`` plus any fields (mode
+                   change, link loss, GCS command, phase transition).
+    ``footer``     last line on a clean close: counters.
+
+    Encoding of ``data``: floats as JSON numbers (Python's repr round-trips
+    exactly), ``numpy`` arrays as lists, rotations as ``{"quat": [x, y, z, w]}``
+    (scalar last, frame convention of the field: ``R_e_q`` rotates Q into E),
+    ``Phase`` as its name, ``None`` as null.
+
+Durability: both files are flushed to the OS at least every
+``flush_interval_s`` (default 0.5 s), by the next write after the interval and
+by a small background flusher thread, so a crash (even SIGKILL) loses at most
+that much.  ``fsync=True`` additionally survives power loss, at a cost on SD
+cards.
+
+Use from the daemon: one record per landing core instance (the filters'
+state depends on everything the core was fed, so a replay needs the record to
+start when the core is created).  Wrap the core with :class:`RecordingLander`
+and it records every input, command and setpoint itself; hand every decoded
+incoming message to :meth:`FlightRecorder.mavlink_in` and every frame sent to
+:meth:`FlightRecorder.mavlink_out`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import os
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from companion.mavlink_codec import MavCodec, MAVLinkMessage
+from estimation import measurements as meas
+
+SCHEMA_VERSION = 1
+TLOG_NAME = "flight.tlog"
+EVENTS_NAME = "events.jsonl"
+
+# Landing-core input types and the Lander method each one is fed to.
+SAMPLE_METHODS: dict[str, str] = {
+    "AttitudeSample": "on_attitude",
+    "ImuSample": "on_imu",
+    "VehicleNavSample": "on_nav",
+    "TargetGpsSample": "on_target_gps",
+    "BaroSample": "on_baro",
+    "RangeSample": "on_range",
+}
+DETECTION_TYPES = ("PadObservation", "FrameMiss")
+_TYPES: dict[str, type] = {
+    name: getattr(meas, name) for name in (*SAMPLE_METHODS, *DETECTION_TYPES, "Setpoint")
+}
+
+
+# ------------------------------------------------------------------ encoding
+def _enc(v: Any) -> Any:
+    if isinstance(v, Rotation):
+        return {"quat": [float(x) for x in v.as_quat()]}
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, enum.Enum):
+        return v.value
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, dict):
+        return {str(k): _enc(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_enc(x) for x in v]
+    return v
+
+
+def encode(obj: Any) -> dict[str, Any]:
+    """A measurement / Setpoint dataclass -> JSON-able dict (see module doc)."""
+    return {f.name: _enc(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+def decode(type_name: str, data: dict[str, Any]) -> Any:
+    """Inverse of :func:`encode` for the types in ``SAMPLE_METHODS``, detections and Setpoint."""
+    cls = _TYPES.get(type_name)
+    if cls is None:
+        raise ValueError(f"unknown record type {type_name!r}")
+    kwargs: dict[str, Any] = {}
+    names = {f.name for f in dataclasses.fields(cls)}
+    for k, v in data.items():
+        if k not in names:
+            continue  # a newer writer's extra field: ignore, do not fail a replay
+        if isinstance(v, dict) and set(v) == {"quat"}:
+            v = Rotation.from_quat(v["quat"])
+        elif k == "phase":
+            v = meas.Phase(v)
+        elif isinstance(v, list):
+            v = np.asarray(v, dtype=float)
+        kwargs[k] = v
+    return cls(**kwargs)
+
+
+def _json_default(v: Any) -> Any:
+    out = _enc(v)
+    if out is v:
+        return repr(v)  # never fail a write over an odd value in free-form fields
+    return out
+
+
+# ------------------------------------------------------------------ recorder
+class FlightRecorder:
+    """Writes one flight record (``flight.tlog`` + ``events.jsonl``) into ``directory``."""
+
+    def __init__(
+        self,
+        directory: str | Path,
+        *,
+        t_s: float,
+        autopilot: str = "px4",
+        lander_config: Any = None,
+        meta: dict[str, Any] | None = None,
+        mono_to_unix_s: float | None = None,
+        flush_interval_s: float = 0.5,
+        fsync: bool = False,
+        auto_flush: bool = True,
+        state_every: int = 5,
+    ) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        # tlog stamps are UNIX time; the daemon's clock is monotonic: one fixed offset per record
+        self.mono_to_unix_s = time.time() - t_s if mono_to_unix_s is None else mono_to_unix_s
+        self.flush_interval_s = float(flush_interval_s)
+        self.fsync = fsync
+        self.state_every = max(1, int(state_every))
+        self.counts = {"in": 0, "out": 0, "events": 0, "write_errors": 0}
+        self._lock = threading.Lock()
+        self._tlog = open(self.directory / TLOG_NAME, "wb")
+        self._events = open(self.directory / EVENTS_NAME, "w", encoding="utf-8")
+        self._last_flush_s = t_s
+        self._steps = 0
+        self._closed = False
+        from config.loader import to_dict
+
+        cfg = to_dict(lander_config) if dataclasses.is_dataclass(lander_config) else lander_config
+        self._write_event(
+            {
+                "kind": "header",
+                "t": t_s,
+                "v": SCHEMA_VERSION,
+                "unix_s": t_s + self.mono_to_unix_s,
+                "mono_to_unix_s": self.mono_to_unix_s,
+                "autopilot": autopilot,
+                "lander_config": cfg,
+                "meta": meta or {},
+            }
+        )
+        self.flush()
+        self._stop = threading.Event()
+        self._flusher: threading.Thread | None = None
+        if auto_flush:
+            self._flusher = threading.Thread(target=self._flush_loop, name="flight-record-flush", daemon=True)
+            self._flusher.start()
+
+    @classmethod
+    def create(cls, record_dir: str | Path, *, t_s: float, **kw: Any) -> "FlightRecorder":
+        """A new record under ``record_dir`` named ``landing-<UTC stamp>`` (never reuses one)."""
+        base = Path(record_dir)
+        base.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        for i in range(1000):
+            d = base / (f"landing-{stamp}" + (f"-{i}" if i else ""))
+            try:
+                d.mkdir()
+                return cls(d, t_s=t_s, **kw)
+            except FileExistsError:
+                continue
+        raise RuntimeError(f"{base}: cannot create a new record directory")
+
+    # ------------------------------------------------------------- mavlink
+    def mavlink_in(self, t_s: float, msg: MAVLinkMessage | bytes) -> None:
+        """A frame received (a decoded message: its original bytes are kept, signature included)."""
+        self._tlog_write(t_s, msg)
+        self.counts["in"] += 1
+
+    def mavlink_out(self, t_s: float, frame: MAVLinkMessage | bytes) -> None:
+        """A frame sent: the encoded bytes of exactly one MAVLink frame (or the message)."""
+        self._tlog_write(t_s, frame)
+        self.counts["out"] += 1
+
+    def _tlog_write(self, t_s: float, msg: MAVLinkMessage | bytes) -> None:
+        raw = msg if isinstance(msg, (bytes, bytearray)) else msg.get_msgbuf()
+        if not raw:
+            return
+        usec = int(round((t_s + self.mono_to_unix_s) * 1e6))
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                self._tlog.write(struct.pack(">Q", max(0, usec)) + bytes(raw))
+            except (OSError, ValueError):
+                self.counts["write_errors"] += 1
+        self._maybe_flush(t_s)
+
+    # ------------------------------------------------------------- events
+    def sample(self, t_s: float, s: Any) -> None:
+        self.event_raw({"kind": "sample", "t": t_s, "type": type(s).__name__, "data": encode(s)})
+
+    def detection(self, t_s: float, obs: Any) -> None:
+        self.event_raw({"kind": "detection", "t": t_s, "type": type(obs).__name__, "data": encode(obs)})
+
+    def command(self, t_s: float, cmd: str, arg_t: float, *, reason: str = "", result: Any = None) -> None:
+        rec: dict[str, Any] = {"kind": "command", "t": t_s, "cmd": cmd, "arg_t": arg_t, "reason": reason}
+        if result is not None:
+            rec["result"] = list(result)
+        self.event_raw(rec)
+
+    def setpoint(self, t_s: float, arg_t: float, sp: Any) -> None:
+        self.event_raw({"kind": "setpoint", "t": t_s, "arg_t": arg_t, "data": encode(sp)})
+
+    def state(self, t_s: float, phase: Any, status: dict[str, Any]) -> None:
+        self.event_raw({"kind": "state", "t": t_s, "phase": _enc(phase), "status": status})
+
+    def event(self, t_s: float, name: str, **fields: Any) -> None:
+        """A free-form daemon event (mode change, GCS command, link lost ...)."""
+        self.event_raw({"kind": "event", "t": t_s, "name": name, **fields})
+
+    def event_raw(self, rec: dict[str, Any]) -> None:
+        self._write_event(rec)
+        self._maybe_flush(float(rec.get("t", 0.0)))
+
+    def _write_event(self, rec: dict[str, Any]) -> None:
+        line = json.dumps(rec, default=_json_default, separators=(",", ":")) + "\n"
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                self._events.write(line)
+            except (OSError, ValueError):
+                self.counts["write_errors"] += 1
+                return
+        self.counts["events"] += 1
+
+    # ------------------------------------------------------------- durability
+    def _maybe_flush(self, t_s: float) -> None:
+        if t_s - self._last_flush_s >= self.flush_interval_s:
+            self._last_flush_s = t_s
+            self.flush()
+
+    def tick(self, t_s: float) -> None:
+        """Call from a periodic task: flushes if the interval has passed (cheap otherwise)."""
+        self._maybe_flush(t_s)
+
+    def flush(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                self._tlog.flush()
+                self._events.flush()
+                if self.fsync:
+                    os.fsync(self._tlog.fileno())
+                    os.fsync(self._events.fileno())
+            except (OSError, ValueError):
+                self.counts["write_errors"] += 1
+
+    def _flush_loop(self) -> None:
+        # Safety net: the event loop may hang or stop writing; the data written so far
+        # still reaches the OS within one interval.
+        while not self._stop.wait(self.flush_interval_s / 2):
+            self.flush()
+
+    def close(self, t_s: float | None = None, keep: bool = True) -> None:
+        """Footer, flush, close.  ``keep=False`` deletes the record (a session without a landing)."""
+        if self._closed:
+            return
+        self._write_event({"kind": "footer", "t": t_s if t_s is not None else self._last_flush_s, **self.counts})
+        self.flush()
+        self._stop.set()
+        if self._flusher is not None:
+            self._flusher.join(timeout=2.0)
+        with self._lock:
+            self._closed = True
+            self._tlog.close()
+            self._events.close()
+        if not keep:
+            for name in (TLOG_NAME, EVENTS_NAME):
+                try:
+                    (self.directory / name).unlink()
+                except OSError:
+                    pass
+            try:
+                self.directory.rmdir()
+            except OSError:
+                pass
+
+    def __enter__(self) -> "FlightRecorder":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class RecordingLander:
+    """The landing core with every input, command and setpoint written to a record.
+
+    Drop-in for ``guidance.lander.Lander`` (same methods; anything else is
+    forwarded).  Queries (``attitude_at``, ``predict_p_rel_q0``, ``can_start``,
+    ``status``) are not recorded: they must not change the core's state.
+    ``clock`` gives the record time ``t`` of each line (the daemon's monotonic
+    clock).
+    """
+
+    def __init__(self, lander: Any, recorder: FlightRecorder, clock: Callable[[], float] = time.monotonic) -> None:
+        self._lander = lander
+        self._rec = recorder
+        self._clock = clock
+        self._steps = 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._lander, name)
+
+    @property
+    def inner(self) -> Any:
+        return self._lander
+
+    def _sample(self, method: str, s: Any) -> None:
+        self._rec.sample(self._clock(), s)
+        getattr(self._lander, method)(s)
+
+    def on_attitude(self, s: Any) -> None:
+        self._sample("on_attitude", s)
+
+    def on_imu(self, s: Any) -> None:
+        self._sample("on_imu", s)
+
+    def on_nav(self, s: Any) -> None:
+        self._sample("on_nav", s)
+
+    def on_target_gps(self, s: Any) -> None:
+        self._sample("on_target_gps", s)
+
+    def on_baro(self, s: Any) -> None:
+        self._sample("on_baro", s)
+
+    def on_range(self, s: Any) -> None:
+        self._sample("on_range", s)
+
+    def on_frame_detections(self, obs: Any) -> None:
+        self._rec.detection(self._clock(), obs)
+        self._lander.on_frame_detections(obs)
+
+    def start(self, t_s: float) -> tuple[bool, str]:
+        res = self._lander.start(t_s)
+        self._rec.command(self._clock(), "start", t_s, result=res)
+        return res
+
+    def abort(self, t_s: float, reason: str) -> None:
+        self._rec.command(self._clock(), "abort", t_s, reason=reason)
+        self._lander.abort(t_s, reason)
+
+    def step(self, t_s: float) -> Any:
+        sp = self._lander.step(t_s)
+        now = self._clock()
+        self._rec.setpoint(now, t_s, sp)
+        self._steps += 1
+        if self._steps % self._rec.state_every == 1 or self._rec.state_every == 1:
+            try:
+                status = self._lander.status()
+            except Exception as err:  # noqa: BLE001 - a status bug must not stop the control loop
+                status = {"status_error": repr(err)}
+            self._rec.state(now, getattr(self._lander, "phase", None), status)
+        return sp
+
+
+# ------------------------------------------------------------------ reading
+def read_events(path: str | Path) -> Iterator[dict[str, Any]]:
+    """Records of an ``events.jsonl`` (or a record directory); a torn last line (crash) is skipped."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / EVENTS_NAME
+    with open(p, encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if not line.endswith("\n"):
+                return  # the process died mid-line
+            try:
+                yield json.loads(line)
+            except json.JSONDecodeError:
+                continue
+
+
+def read_tlog(path: str | Path) -> list[tuple[float, MAVLinkMessage]]:
+    """(UNIX time s, message) for every intact frame of a tlog (or a record directory).
+
+    Own reader on the shared codec, no signature check (the record is ours):
+    it stops cleanly at a frame torn by a crash.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / TLOG_NAME
+    data = p.read_bytes()
+    codec = MavCodec(0, 0)
+    out: list[tuple[float, MAVLinkMessage]] = []
+    i = 0
+    while i + 8 < len(data):
+        (usec,) = struct.unpack_from(">Q", data, i)
+        j = i + 8
+        magic = data[j]
+        if magic == 0xFD and j + 3 <= len(data):
+            n = 10 + data[j + 1] + 2 + (13 if data[j + 2] & 0x01 else 0)
+        elif magic == 0xFE and j + 2 <= len(data):
+            n = 6 + data[j + 1] + 2
+        else:
+            break  # not a tlog frame boundary: corrupt beyond here
+        frame = data[j : j + n]
+        if len(frame) < n:
+            break
+        for m in codec.decode_datagram(frame):
+            out.append((usec / 1e6, m))
+        i = j + n
+    return out
