@@ -1,0 +1,423 @@
+"""The relative position estimator of thesis 3.4, eq. (3.15), in the body-planar frame Q0.
+
+States (frame Q0, origin at the vehicle's centre of gravity, axes E rotated by yaw):
+
+- ``P_r`` (3): pad centre relative to the vehicle, z included (negative above the pad);
+- ``V_r`` (3): the *inertial* relative velocity R_E^Q0 (dP_M - dP_E), resolved in Q0
+  (this is what 3.4 initialises it to, and what the tracking feed-forward wants);
+- optionally ``b`` (3): a slowly varying relative-acceleration bias (see below).
+
+Propagation (one step of length dt, inputs held):
+
+1. translate in the Q0 frame at the start of the step with the relative
+   acceleration a_r = -a_vehicle_q0 + b (2.18 with the target at constant
+   velocity, 2.17): P += V dt + a_r dt^2/2, V += a_r dt;
+2. rotate the whole state into the new Q0: x <- R_z(-dpsi) x with
+   dpsi = yaw_rate * dt integrated from the z gyro (the thesis's R_{dpsi}).
+
+Why no "-2 (psi_dot x dP_r)" term: (3.15) writes a Coriolis term.  That term
+belongs to a velocity state that is the *apparent* rate of change of P_r seen
+in the rotating frame (then the full transport also has centrifugal and Euler
+terms).  Our velocity state is the inertial relative velocity resolved in Q0,
+for which the exact kinematics are dP_r/dt = V_r - w x P_r and
+dV_r/dt = a_r - w x V_r (w = [0, 0, psi_dot]); those transport terms are
+exactly what step 2 (rotating both vectors by -dpsi) integrates.  Adding the
+thesis's -2 w x V on top of the rotation would count the frame rotation
+twice, so we implement the rotation only and document the departure.
+
+Vehicle acceleration input: ``vehicle_accel_q0_from_imu`` (accelerometer
+specific force rotated by the estimated attitude, minus gravity — includes
+drag and wind automatically, the preferred input) or
+``vehicle_accel_q0_from_thrust`` (the model (2.15)/(2.18): estimated roll,
+pitch and thrust, parasitic drag (2.13) with an optional wind estimate).
+
+Improvement over the thesis (velocity lag ~460 ms): the known vehicle
+acceleration is a model input, so the relative velocity follows the
+vehicle's manoeuvres without waiting for vision to reveal them; what is left
+to the process noise is the target's own acceleration.  The optional bias
+state ``b`` absorbs what the input misses — a turning target's centripetal
+acceleration (the arc), thrust-model / drag errors, the wind the thesis never
+estimated — so a sustained relative acceleration produces no steady
+velocity lag.
+
+Late vision measurements are fused at their capture time by replay
+(``estimation.delayed``).  NIS gating rejects outliers; after
+``reinit_after_rejections`` consecutive rejections the filter re-initialises
+on the measurement (a diverged estimate must not lock vision out forever).
+
+API summary
+-----------
+- ``RelativeEstimatorConfig`` (frozen; YAML via ``config.loader``).
+- ``RelativeEstimator(cfg)``:
+  ``propagate(t_s, a_vehicle_q0_mps2, yaw_rate_radps)``;
+  ``on_observation(obs: PadObservation, v_rel_init_q0_mps=None) -> FusionOutcome``;
+  ``state -> RelativeState | None`` (current); ``predict(t_s) -> RelativeState | None``;
+  ``is_lost(t_s) -> bool``; ``initialised``; ``reset()``; counters
+  ``n_accepted``, ``n_rejected``, ``n_too_old``; ``last_nis``.
+- Pure step functions: ``relative_step(x, P, dt, a_vehicle_q0, yaw_rate, cfg)``,
+  ``relative_update(x, P, z, R, gate) -> kalman.UpdateResult``,
+  ``relative_initial_state(p_q0, cov_q0, v_q0, cfg) -> (x, P)``.
+- Helpers: ``yaw_of(R_e_q)``, ``R_q0_e(yaw)``, ``yaw_rate_from_body_rates(R_e_q, rates_q)``,
+  ``vehicle_accel_q0_from_imu(R_e_q, accel_q)``,
+  ``vehicle_accel_q0_from_thrust(R_e_q, thrust_n, mass_kg, drag_mu_q, v_e_mps, wind_e_mps)``,
+  ``relative_velocity_init_q0(yaw, v_target_e, v_vehicle_e)`` (3.4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from config.loader import param
+from estimation import kalman
+from estimation.delayed import DelayedFusion
+from estimation.measurements import PadObservation
+
+G_MPS2 = 9.80665
+
+
+# --------------------------------------------------------------------------- config
+
+
+@dataclass(frozen=True)
+class RelativeEstimatorConfig:
+    """Tuning of the relative estimator (3.15). Defaults suit the thesis simulation."""
+
+    q_accel_xy: float = param(
+        0.5, min=1e-6, max=1e3, unit="m^2/s^3",
+        doc="white relative-acceleration spectral density, horizontal (target manoeuvres, input noise)",
+    )
+    q_accel_z: float = param(0.2, min=1e-6, max=1e3, unit="m^2/s^3", doc="same, vertical (deck heave)")
+    estimate_accel_bias: bool = True
+    q_bias: float = param(
+        0.05, min=1e-9, max=1e2, unit="m^2/s^5",
+        doc="random-walk density of the relative-acceleration bias (wind, target turn)",
+    )
+    init_vel_sigma_mps: float = param(1.0, min=1e-3, max=100.0, unit="m/s", doc="velocity prior sigma at init")
+    init_bias_sigma_mps2: float = param(0.5, min=1e-4, max=50.0, unit="m/s^2")
+    history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late measurements")
+    nis_gate: float = param(
+        16.27, min=1.0, max=1e6, doc="chi-square gate on the 3-dof NIS (16.27 = 99.9 %)"
+    )
+    reinit_after_rejections: int = param(
+        5, min=1, max=1000, doc="consecutive gated measurements that force a re-initialisation"
+    )
+    lost_timeout_s: float = param(
+        1.0, min=0.05, max=60.0, unit="s", doc="target lost after this long without an accepted measurement"
+    )
+    min_meas_sigma_m: float = param(
+        0.005, min=0.0, max=1.0, unit="m", doc="floor on measurement sigma (guards a too-confident detector)"
+    )
+
+    @property
+    def n_states(self) -> int:
+        return 9 if self.estimate_accel_bias else 6
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _Rz(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_of(R_e_q: Rotation) -> float:
+    """Heading psi of an ENU/FLU attitude (Z-Y-X Euler), radians."""
+    return float(R_e_q.as_euler("ZYX")[0])
+
+
+def R_q0_e(yaw_rad: float) -> np.ndarray:
+    """Matrix rotating vectors from E into Q0 (thesis R_E^{Q0})."""
+    return _Rz(-yaw_rad)
+
+
+def yaw_rate_from_body_rates(R_e_q: Rotation, rates_q_radps: np.ndarray) -> float:
+    """psi_dot = (q sin(phi) + r cos(phi)) / cos(theta) for R = Rz(psi) Ry(theta) Rx(phi)."""
+    _, theta, phi = R_e_q.as_euler("ZYX")
+    q, r = float(rates_q_radps[1]), float(rates_q_radps[2])
+    c = np.cos(theta)
+    if abs(c) < 1e-3:  # at +-90 deg pitch yaw is undefined; a quadrotor never flies there
+        c = np.copysign(1e-3, c)
+    return float((q * np.sin(phi) + r * np.cos(phi)) / c)
+
+
+def vehicle_accel_q0_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> np.ndarray:
+    """Vehicle acceleration in Q0 from the accelerometer (2.19): R_E^Q0 (R_Q^E f - g z_E).
+
+    Specific force already contains thrust and every aerodynamic force, so
+    drag and wind need no model here.
+    """
+    a_e = R_e_q.apply(np.asarray(accel_q_mps2, dtype=float)) - np.array([0.0, 0.0, G_MPS2])
+    return R_q0_e(yaw_of(R_e_q)) @ a_e
+
+
+def drag_force_e(
+    R_e_q: Rotation, drag_mu_q: np.ndarray, v_e_mps: np.ndarray, wind_e_mps: np.ndarray | None = None
+) -> np.ndarray:
+    """Parasitic drag (2.13): sgn(v_w - v) * mu_E * (v_w - v)^2, mu_E = |R_Q^E mu_Q|."""
+    v_air = (np.zeros(3) if wind_e_mps is None else np.asarray(wind_e_mps, float)) - np.asarray(v_e_mps, float)
+    mu_e = np.abs(R_e_q.apply(np.asarray(drag_mu_q, dtype=float)))
+    return np.sign(v_air) * mu_e * v_air * v_air
+
+
+def vehicle_accel_q0_from_thrust(
+    R_e_q: Rotation,
+    thrust_n: float,
+    mass_kg: float,
+    drag_mu_q: np.ndarray,
+    v_e_mps: np.ndarray,
+    wind_e_mps: np.ndarray | None = None,
+) -> np.ndarray:
+    """Vehicle acceleration in Q0 from the model (2.15): (R [0,0,u_z] + F_d)/m - g."""
+    if not mass_kg > 0.0:
+        raise ValueError(f"vehicle_accel_q0_from_thrust: mass_kg must be > 0, got {mass_kg}")
+    f_e = R_e_q.apply(np.array([0.0, 0.0, float(thrust_n)])) + drag_force_e(R_e_q, drag_mu_q, v_e_mps, wind_e_mps)
+    a_e = f_e / mass_kg - np.array([0.0, 0.0, G_MPS2])
+    return R_q0_e(yaw_of(R_e_q)) @ a_e
+
+
+def relative_velocity_init_q0(yaw_rad: float, v_target_e_mps: np.ndarray, v_vehicle_e_mps: np.ndarray) -> np.ndarray:
+    """3.4: velocity states initialised to R_E^Q0 (dP_s - dP_E) from the inertial estimates."""
+    return R_q0_e(yaw_rad) @ (np.asarray(v_target_e_mps, float) - np.asarray(v_vehicle_e_mps, float))
+
+
+# --------------------------------------------------------------------------- pure filter
+
+
+def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
+    q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
+    Qcv = kalman.cv_process_noise(dt, q, 3)
+    if not cfg.estimate_accel_bias:
+        return Qcv
+    n = 9
+    Q = np.zeros((n, n))
+    Q[:6, :6] = Qcv
+    # White jerk on the bias (triple integrator), closed form of Van Loan.
+    qb = cfg.q_bias
+    blk = qb * np.array(
+        [
+            [dt**5 / 20.0, dt**4 / 8.0, dt**3 / 6.0],
+            [dt**4 / 8.0, dt**3 / 3.0, dt**2 / 2.0],
+            [dt**3 / 6.0, dt**2 / 2.0, dt],
+        ]
+    )
+    for i in range(3):
+        idx = [i, 3 + i, 6 + i]
+        Q[np.ix_(idx, idx)] += blk
+    return Q
+
+
+def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(F, B) for the translation part; B maps the relative-acceleration input."""
+    F6 = kalman.cv_transition(dt, 3)
+    B6 = kalman.cv_input(dt, 3)
+    if not cfg.estimate_accel_bias:
+        return F6, B6
+    F = np.eye(9)
+    F[:6, :6] = F6
+    F[:6, 6:9] = B6
+    B = np.zeros((9, 3))
+    B[:6] = B6
+    return F, B
+
+
+def relative_step(
+    x: np.ndarray,
+    P: np.ndarray,
+    dt: float,
+    a_vehicle_q0_mps2: np.ndarray,
+    yaw_rate_radps: float,
+    cfg: RelativeEstimatorConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One prediction step of (3.15): translate with a_r = -a_vehicle (+ b), then rotate by -dpsi."""
+    F, B = _transition(dt, cfg)
+    x, P = kalman.predict(x, P, F, _process_noise(dt, cfg), B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
+    dpsi = float(yaw_rate_radps) * dt
+    if dpsi != 0.0:
+        Rm = _Rz(-dpsi)
+        n = x.shape[0]
+        T = np.zeros((n, n))
+        for k in range(n // 3):
+            T[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = Rm
+        x = T @ x
+        P = kalman.symmetrise(T @ P @ T.T)
+    return x, P
+
+
+def relative_update(
+    x: np.ndarray, P: np.ndarray, z_q0_m: np.ndarray, R_q0_m2: np.ndarray, gate: float | None
+) -> kalman.UpdateResult:
+    """Vision update: P_r measured directly (H = [I 0 (0)])."""
+    H = np.zeros((3, x.shape[0]))
+    H[:, :3] = np.eye(3)
+    return kalman.update(x, P, z_q0_m, H, R_q0_m2, gate)
+
+
+def relative_initial_state(
+    p_q0_m: np.ndarray, cov_q0_m2: np.ndarray, v_q0_mps: np.ndarray | None, cfg: RelativeEstimatorConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Initialisation of 3.4: position = the measurement, velocity = inertial estimate (or 0)."""
+    n = cfg.n_states
+    x = np.zeros(n)
+    P = np.zeros((n, n))
+    x[:3] = p_q0_m
+    P[:3, :3] = cov_q0_m2
+    if v_q0_mps is not None:
+        x[3:6] = v_q0_mps
+    P[3:6, 3:6] = np.eye(3) * cfg.init_vel_sigma_mps**2
+    if cfg.estimate_accel_bias:
+        P[6:9, 6:9] = np.eye(3) * cfg.init_bias_sigma_mps2**2
+    return x, P
+
+
+# --------------------------------------------------------------------------- class
+
+
+@dataclass(frozen=True, eq=False)
+class RelativeState:
+    t_s: float
+    p_rel_q0_m: np.ndarray
+    v_rel_q0_mps: np.ndarray
+    accel_bias_q0_mps2: np.ndarray
+    cov: np.ndarray  # full state covariance
+
+    @property
+    def pos_sigma_m(self) -> np.ndarray:
+        return np.sqrt(np.clip(np.diag(self.cov)[:3], 0.0, None))
+
+
+@dataclass(frozen=True)
+class FusionOutcome:
+    status: str  # accepted | initialised | reinitialised | rejected | too_old | invalid
+    nis: float = float("nan")
+    replayed_steps: int = 0
+
+    @property
+    def accepted(self) -> bool:
+        return self.status in ("accepted", "initialised", "reinitialised")
+
+
+def _clean_measurement(obs: PadObservation, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    z = np.asarray(obs.p_rel_q0_m, dtype=float).reshape(-1)
+    R = np.asarray(obs.cov_q0_m2, dtype=float)
+    if z.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
+        return None
+    R = kalman.symmetrise(R)
+    try:
+        w = np.linalg.eigvalsh(R)
+    except np.linalg.LinAlgError:
+        return None
+    if w.min() < -1e-12:
+        return None
+    R = R + np.eye(3) * cfg.min_meas_sigma_m**2
+    return z, R
+
+
+class RelativeEstimator:
+    """Stateful relative estimator (3.15) with delayed fusion; see module docstring."""
+
+    def __init__(self, cfg: RelativeEstimatorConfig | None = None) -> None:
+        self.cfg = cfg or RelativeEstimatorConfig()
+        self._df = DelayedFusion(self._step, self.cfg.history_s)
+        self.reset()
+
+    def _step(self, x: np.ndarray, P: np.ndarray, dt: float, u: tuple[np.ndarray, float]) -> tuple[np.ndarray, np.ndarray]:
+        a, r = u if u is not None else (np.zeros(3), 0.0)
+        return relative_step(x, P, dt, a, r, self.cfg)
+
+    def reset(self) -> None:
+        self._df.reset()
+        self.t_last_accept_s: float | None = None
+        self.n_accepted = 0
+        self.n_rejected = 0
+        self.n_too_old = 0
+        self.n_invalid = 0
+        self.n_reinit = 0
+        self._consecutive_rejections = 0
+        self.last_nis = float("nan")
+
+    @property
+    def initialised(self) -> bool:
+        return self._df.x is not None
+
+    @property
+    def t_s(self) -> float | None:
+        return self._df.t
+
+    def propagate(self, t_s: float, a_vehicle_q0_mps2: np.ndarray, yaw_rate_radps: float) -> None:
+        """Advance to ``t_s``; the inputs are held over the interval since the last call."""
+        a = np.asarray(a_vehicle_q0_mps2, dtype=float).reshape(3)
+        r = float(yaw_rate_radps)
+        if not (np.all(np.isfinite(a)) and np.isfinite(r)):
+            # A corrupt IMU sample must not poison the state: hold the last input.
+            last = self._df.last_u
+            a, r = last if last is not None else (np.zeros(3), 0.0)
+        self._df.propagate(t_s, (a, r))
+
+    def on_observation(self, obs: PadObservation, v_rel_init_q0_mps: np.ndarray | None = None) -> FusionOutcome:
+        """Fuse one pad measurement at its capture time (replaying if late)."""
+        clean = _clean_measurement(obs, self.cfg)
+        if clean is None:
+            self.n_invalid += 1
+            return FusionOutcome("invalid")
+        z, R = clean
+        v0 = None if v_rel_init_q0_mps is None else np.asarray(v_rel_init_q0_mps, dtype=float).reshape(3)
+        cfg = self.cfg
+        reinit = self._consecutive_rejections + 1 >= cfg.reinit_after_rejections
+
+        def upd(x, P):
+            if x is None:
+                x0, P0 = relative_initial_state(z, R, v0, cfg)
+                return x0, P0, True, ("initialised", float("nan"))
+            res = relative_update(x, P, z, R, cfg.nis_gate)
+            if res.accepted:
+                return res.x, res.P, True, ("accepted", res.nis)
+            if reinit:
+                # Keep the velocity estimate (best we have) but restart position and bias.
+                x0, P0 = relative_initial_state(z, R, x[3:6] if v0 is None else v0, cfg)
+                return x0, P0, True, ("reinitialised", res.nis)
+            return x, P, False, ("rejected", res.nis)
+
+        fs = self._df.fuse_at(obs.t_capture_s, upd)
+        if fs.status == "too_old":
+            self.n_too_old += 1
+            return FusionOutcome("too_old")
+        status, value = fs.info
+        self.last_nis = value
+        if fs.accepted:
+            self._consecutive_rejections = 0
+            self.n_accepted += 1
+            if status == "reinitialised":
+                self.n_reinit += 1
+            self.t_last_accept_s = max(self.t_last_accept_s or -np.inf, float(obs.t_capture_s))
+        else:
+            self._consecutive_rejections += 1
+            self.n_rejected += 1
+        return FusionOutcome(status, value, fs.replayed_steps)
+
+    def _state(self, t: float | None, x: np.ndarray | None, P: np.ndarray | None) -> RelativeState | None:
+        if x is None or t is None:
+            return None
+        b = x[6:9].copy() if self.cfg.estimate_accel_bias else np.zeros(3)
+        return RelativeState(t, x[:3].copy(), x[3:6].copy(), b, P.copy())
+
+    @property
+    def state(self) -> RelativeState | None:
+        """Estimate at the filter's current time."""
+        return self._state(self._df.t, self._df.x, self._df.P)
+
+    def predict(self, t_s: float) -> RelativeState | None:
+        """Estimate extrapolated to ``t_s`` with the last inputs (windowing, blind descent); no side effects."""
+        x, P = self._df.peek(t_s)
+        t = max(float(t_s), self._df.t) if self._df.t is not None else None
+        return self._state(t, x, P)
+
+    def is_lost(self, t_s: float | None = None) -> bool:
+        """True when never initialised or no measurement accepted for ``lost_timeout_s``."""
+        if not self.initialised or self.t_last_accept_s is None:
+            return True
+        t = self._df.t if t_s is None else float(t_s)
+        return (t - self.t_last_accept_s) > self.cfg.lost_timeout_s

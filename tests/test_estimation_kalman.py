@@ -1,0 +1,85 @@
+"""Kalman building blocks against closed-form answers."""
+
+import numpy as np
+import pytest
+
+from estimation import kalman
+from estimation.relative import RelativeEstimatorConfig, _process_noise
+
+
+def test_scalar_update_matches_closed_form():
+    x = np.array([1.0])
+    P = np.array([[4.0]])
+    res = kalman.update(x, P, np.array([3.0]), np.array([[1.0]]), np.array([[1.0]]))
+    # K = 4 / 5; x = 1 + 0.8 * 2; P = (1 - 0.8) * 4
+    assert res.accepted
+    assert res.x[0] == pytest.approx(2.6)
+    assert res.P[0, 0] == pytest.approx(0.8)
+    assert res.nis == pytest.approx(4.0 / 5.0)
+
+
+def test_joseph_equals_short_form_for_optimal_gain():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(4, 4))
+    P = A @ A.T + np.eye(4)
+    H = rng.normal(size=(2, 4))
+    R = np.diag([0.3, 0.5])
+    x = rng.normal(size=4)
+    z = rng.normal(size=2)
+    res = kalman.update(x, P, z, H, R)
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    assert np.allclose(res.x, x + K @ (z - H @ x))
+    assert np.allclose(res.P, (np.eye(4) - K @ H) @ P)
+    assert np.allclose(res.P, res.P.T)
+
+
+def test_gate_rejects_outlier_and_leaves_state():
+    x = np.zeros(2)
+    P = np.eye(2) * 0.01
+    H = np.array([[1.0, 0.0]])
+    res = kalman.update(x, P, np.array([5.0]), H, np.array([[0.01]]), gate=kalman.chi2_threshold(1, 0.999))
+    assert not res.accepted
+    assert res.nis > 100
+    assert res.x is x and res.P is P
+
+
+def test_non_finite_measurement_refused():
+    res = kalman.update(np.zeros(1), np.eye(1), np.array([np.nan]), np.eye(1), np.eye(1))
+    assert not res.accepted and np.all(res.x == 0)
+
+
+def test_predict_with_input():
+    F = kalman.cv_transition(0.5, 1)
+    B = kalman.cv_input(0.5, 1)
+    x, P = kalman.predict(np.array([1.0, 2.0]), np.zeros((2, 2)), F, np.zeros((2, 2)), B, np.array([4.0]))
+    # p = 1 + 2*0.5 + 0.5*4*0.25, v = 2 + 4*0.5
+    assert np.allclose(x, [2.5, 4.0])
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05, 0.3])
+def test_cv_process_noise_equals_van_loan(dt):
+    q = np.array([0.7, 1.3])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 2)), np.zeros((2, 2))]])
+    G = np.vstack([np.zeros((2, 2)), np.eye(2)])
+    F, Q = kalman.van_loan(A, G, np.diag(q), dt)
+    assert np.allclose(F, kalman.cv_transition(dt, 2))
+    assert np.allclose(Q, kalman.cv_process_noise(dt, q, 2), rtol=1e-9, atol=1e-14)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.2])
+def test_relative_bias_process_noise_equals_van_loan(dt):
+    cfg = RelativeEstimatorConfig(q_accel_xy=0.4, q_accel_z=0.1, q_bias=0.03, estimate_accel_bias=True)
+    I3, Z3 = np.eye(3), np.zeros((3, 3))
+    A = np.block([[Z3, I3, Z3], [Z3, Z3, I3], [Z3, Z3, Z3]])
+    Qc = np.diag([0, 0, 0, 0.4, 0.4, 0.1, 0.03, 0.03, 0.03])
+    F, Q = kalman.van_loan(A, np.eye(9), Qc, dt)
+    assert np.allclose(Q, _process_noise(dt, cfg), rtol=1e-9, atol=1e-15)
+
+
+def test_chi2_helpers():
+    assert kalman.chi2_threshold(3, 0.999) == pytest.approx(16.266, abs=1e-3)
+    lo, hi = kalman.chi2_band(3, 100, 0.95)
+    assert lo < 3.0 < hi and hi - lo < 1.0
+    with pytest.raises(ValueError):
+        kalman.chi2_threshold(0, 0.5)
