@@ -1,0 +1,374 @@
+"""A minimal ground station for precland: ``land``, ``abort``, ``status`` (``scripts/gcs``).
+
+It speaks MAVLink 2 through the shared codec over UDP, like any GCS:
+
+- ``udpin://0.0.0.0:14550`` (default) listens where the autopilot's GCS link
+  sends (PX4 SITL, ``python -m sitl``, a telemetry radio bridge) and replies
+  to whoever spoke last;
+- ``udpout://HOST:PORT`` sends to a fixed address (our own heartbeat at 1 Hz
+  announces us, so the far side learns where to answer).
+  mavutil-style ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` / ``udp:...`` work too.
+
+Commands go to the companion (target system = the autopilot's system id,
+default 1; target component 191) as COMMAND_LONG, following the MAVLink
+command protocol: resent with ``confirmation`` incremented when no
+COMMAND_ACK arrives within ``--ack-timeout``; IN_PROGRESS stops the resends.
+
+- ``land``:  MAV_CMD_NAV_LAND with param2 = 2 ("precision landing required");
+- ``abort``: MAV_CMD_USER_2;
+- ``status``: prints heartbeats, STATUSTEXT and NAMED_VALUE_FLOAT for a while.
+
+Exit codes: 0 accepted (ACCEPTED or IN_PROGRESS) / companion seen;
+1 refused (DENIED, FAILED, UNSUPPORTED, ...; the reason the companion sent as
+STATUSTEXT is printed); 3 timeout (no vehicle, no answer); 2 bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, TextIO
+
+from companion.mavlink_codec import MavCodec, MAVLinkMessage, mavlink
+
+EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
+COMPANION_COMPID = 191
+
+def result_name(result: int) -> str:
+    e = mavlink.enums["MAV_RESULT"].get(int(result))
+    return e.name.replace("MAV_RESULT_", "") if e is not None else f"RESULT_{result}"
+
+
+def _mav_state_name(state: int) -> str:
+    e = mavlink.enums["MAV_STATE"].get(int(state))
+    return e.name.replace("MAV_STATE_", "") if e is not None else str(state)
+
+
+def _mav_type_name(t: int) -> str:
+    e = mavlink.enums["MAV_TYPE"].get(int(t))
+    return e.name.replace("MAV_TYPE_", "") if e is not None else str(t)
+
+
+# ------------------------------------------------------------------ link
+@dataclass(frozen=True)
+class UdpUrl:
+    mode: str  # "in" or "out"
+    host: str
+    port: int
+
+
+def parse_udp_url(url: str) -> UdpUrl:
+    """``udpin://H:P``, ``udpout://H:P``, ``udp://H:P`` (= udpin) and mavutil's ``udpin:H:P`` forms."""
+    u = url.strip()
+    scheme, sep, rest = u.partition("://")
+    if not sep:
+        scheme, sep, rest = u.partition(":")
+    if not sep:
+        raise ValueError(f"expected a URL like udpin://0.0.0.0:14550 or udpout://127.0.0.1:14550, got {url!r}")
+    scheme = scheme.lower()
+    if scheme in ("udpin", "udp"):
+        mode = "in"
+    elif scheme == "udpout":
+        mode = "out"
+    else:
+        raise ValueError(f"unsupported link scheme {scheme!r} in {url!r} (scripts/gcs speaks udpin / udpout)")
+    host, sep, port_s = rest.rpartition(":")
+    if not sep or not port_s.isdigit() or not 0 < int(port_s) < 65536:
+        raise ValueError(f"missing or bad :port in {url!r}")
+    host = host.strip("[]") or ("0.0.0.0" if mode == "in" else "")
+    if not host:
+        raise ValueError(f"udpout needs a host in {url!r}")
+    return UdpUrl(mode, host, int(port_s))
+
+
+class UdpLink:
+    """A blocking UDP MAVLink link with a receive timeout; no threads."""
+
+    def __init__(self, url: str, codec: MavCodec) -> None:
+        self.url = parse_udp_url(url)
+        self.codec = codec
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.peer: tuple[str, int] | None = None
+        if self.url.mode == "in":
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.sock.bind((self.url.host, self.url.port))
+        else:
+            self.sock.bind(("0.0.0.0", 0))
+            self.peer = (socket.gethostbyname(self.url.host), self.url.port)
+
+    def send(self, msg: MAVLinkMessage) -> bool:
+        if self.peer is None:
+            return False  # udpin: nobody has spoken yet, nowhere to answer
+        try:
+            self.sock.sendto(self.codec.encode(msg), self.peer)
+        except OSError:
+            return False
+        return True
+
+    def recv(self, timeout_s: float) -> list[MAVLinkMessage]:
+        self.sock.settimeout(max(1e-3, timeout_s))
+        try:
+            data, addr = self.sock.recvfrom(65535)
+        except (socket.timeout, BlockingIOError):
+            return []
+        except OSError:  # e.g. ICMP port unreachable on udpout before the far side is up
+            return []
+        if self.url.mode == "in":
+            self.peer = addr
+        return self.codec.decode_datagram(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+# ------------------------------------------------------------------ client
+@dataclass
+class CommandOutcome:
+    code: int
+    result: int | None = None
+    progress: int | None = None
+    texts: list[str] = field(default_factory=list)
+
+
+class GcsClient:
+    """Talks to one vehicle (autopilot ``target_system``) and its companion (``target_component``)."""
+
+    def __init__(
+        self,
+        link: UdpLink,
+        *,
+        target_system: int = 1,
+        target_component: int = COMPANION_COMPID,
+        out: TextIO = sys.stdout,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.link = link
+        self.target_system = target_system
+        self.target_component = target_component
+        self.out = out
+        self.clock = clock
+        self._last_hb_s = -math.inf
+        self.seen: dict[tuple[int, int], MAVLinkMessage] = {}
+        self.named_values: dict[str, float] = {}
+
+    def _print(self, text: str) -> None:
+        print(text, file=self.out, flush=True)
+
+    def _heartbeat(self) -> None:
+        now = self.clock()
+        if now - self._last_hb_s >= 1.0:
+            hb = mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+            )
+            if self.link.send(hb):
+                self._last_hb_s = now
+
+    def pump(self, timeout_s: float) -> list[MAVLinkMessage]:
+        """Receive for up to ``timeout_s`` (one datagram), keep our heartbeat going, note what is seen."""
+        self._heartbeat()
+        msgs = self.link.recv(timeout_s)
+        for m in msgs:
+            key = (m.get_srcSystem(), m.get_srcComponent())
+            t = m.get_type()
+            if t == "HEARTBEAT":
+                if key not in self.seen:
+                    self._print(
+                        f"heartbeat sys {key[0]} comp {key[1]}: {_mav_type_name(m.type)} "
+                        f"{_mav_state_name(m.system_status)} base_mode 0x{m.base_mode:02x} custom_mode {m.custom_mode}"
+                    )
+                self.seen[key] = m
+            elif t == "NAMED_VALUE_FLOAT":
+                name = m.name if isinstance(m.name, str) else m.name.decode(errors="replace")
+                self.named_values[name.rstrip("\0")] = float(m.value)
+        return msgs
+
+    def _statustext(self, m: MAVLinkMessage) -> str:
+        text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+        sev = mavlink.enums["MAV_SEVERITY"].get(int(m.severity))
+        sev_name = sev.name.replace("MAV_SEVERITY_", "") if sev is not None else str(m.severity)
+        return f"[{m.get_srcSystem()}:{m.get_srcComponent()} {sev_name}] {text.rstrip(chr(0))}"
+
+    def wait_vehicle(self, timeout_s: float) -> bool:
+        """Until a heartbeat from the target system (any component) or the companion is seen."""
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            self.pump(min(0.2, max(0.0, end - self.clock())))
+            if any(s == self.target_system for s, _ in self.seen):
+                return True
+        return False
+
+    def command(
+        self,
+        command: int,
+        params: tuple[float, ...],
+        *,
+        ack_timeout_s: float = 1.0,
+        retries: int = 3,
+        linger_s: float = 0.3,
+    ) -> CommandOutcome:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK from the companion (command protocol)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        outcome = CommandOutcome(EXIT_TIMEOUT)
+        in_progress = False
+        for confirmation in range(retries + 1):
+            if not in_progress:
+                self.link.send(
+                    mavlink.MAVLink_command_long_message(
+                        self.target_system, self.target_component, command, min(confirmation, 255), *p
+                    )
+                )
+            end = self.clock() + ack_timeout_s
+            while self.clock() < end:
+                for m in self.pump(min(0.1, max(0.0, end - self.clock()))):
+                    t = m.get_type()
+                    if t == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
+                        line = self._statustext(m)
+                        outcome.texts.append(line)
+                        self._print(line)
+                    elif t == "COMMAND_ACK" and m.command == command and self._from_target(m):
+                        outcome.result = int(m.result)
+                        outcome.progress = int(getattr(m, "progress", 0))
+                        name = result_name(m.result)
+                        extra = f" progress {outcome.progress}%" if m.result == mavlink.MAV_RESULT_IN_PROGRESS else ""
+                        self._print(f"COMMAND_ACK {_cmd_name(command)}: {name}{extra}")
+                        if m.result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+                            outcome.code = EXIT_OK
+                        else:
+                            outcome.code = EXIT_REFUSED
+                        self._linger(outcome, linger_s)
+                        return outcome
+        self._print(
+            f"no COMMAND_ACK for {_cmd_name(command)} from {self.target_system}:{self.target_component} "
+            f"after {retries + 1} tries"
+        )
+        return outcome
+
+    def _linger(self, outcome: CommandOutcome, linger_s: float) -> None:
+        # The reason of a DENIED may come as STATUSTEXT just after the ACK: catch it.
+        end = self.clock() + linger_s
+        while self.clock() < end:
+            for m in self.pump(min(0.05, max(0.0, end - self.clock()))):
+                if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
+                    line = self._statustext(m)
+                    outcome.texts.append(line)
+                    self._print(line)
+
+    def _from_target(self, m: MAVLinkMessage) -> bool:
+        return m.get_srcSystem() == self.target_system and m.get_srcComponent() == self.target_component
+
+    def status(self, duration_s: float) -> int:
+        """Print what the vehicle and companion say for ``duration_s`` (0 = until Ctrl-C)."""
+        end = math.inf if duration_s <= 0 else self.clock() + duration_s
+        last_nv_print = self.clock()
+        try:
+            while self.clock() < end:
+                for m in self.pump(min(0.2, max(0.0, end - self.clock()))):
+                    if m.get_type() == "STATUSTEXT":
+                        self._print(self._statustext(m))
+                now = self.clock()
+                if self.named_values and now - last_nv_print >= 1.0:
+                    last_nv_print = now
+                    vals = " ".join(f"{k}={v:.3g}" for k, v in sorted(self.named_values.items()))
+                    self._print(f"values: {vals}")
+        except KeyboardInterrupt:
+            pass
+        if (self.target_system, self.target_component) in self.seen:
+            return EXIT_OK
+        self._print(f"no heartbeat from companion {self.target_system}:{self.target_component}")
+        return EXIT_TIMEOUT
+
+
+def _cmd_name(command: int) -> str:
+    e = mavlink.enums["MAV_CMD"].get(int(command))
+    return e.name if e is not None else str(command)
+
+
+# ------------------------------------------------------------------ CLI
+def _add_common(ap: argparse.ArgumentParser, suppress: bool) -> None:
+    # The link options work before or after the action (``gcs --url U land`` == ``gcs land --url U``).
+    def d(v):  # noqa: ANN001, ANN202
+        return argparse.SUPPRESS if suppress else v
+
+    ap.add_argument("--url", default=d("udpin://0.0.0.0:14550"),
+                    help="vehicle link: udpin://HOST:PORT (listen, default udpin://0.0.0.0:14550) or udpout://HOST:PORT")
+    ap.add_argument("--target-system", type=int, default=d(1), help="autopilot system id (default 1)")
+    ap.add_argument("--target-component", type=int, default=d(COMPANION_COMPID),
+                    help=f"companion component id (default {COMPANION_COMPID})")
+    ap.add_argument("--sysid", type=int, default=d(255), help="our system id (default 255)")
+    ap.add_argument("--compid", type=int, default=d(mavlink.MAV_COMP_ID_MISSIONPLANNER),
+                    help="our component id (default 190)")
+    ap.add_argument("--signing-key", metavar="FILE", default=d(None),
+                    help="MAVLink 2 signing key file (mode 0600): sign what we send")
+    ap.add_argument("--timeout", type=float, default=d(10.0), help="seconds to wait for the vehicle (default 10)")
+    ap.add_argument("--ack-timeout", type=float, default=d(1.0), help="seconds per try for COMMAND_ACK (default 1)")
+    ap.add_argument("--retries", type=int, default=d(3), help="resends without an ACK (default 3)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="scripts/gcs",
+        description=(
+            "Command a precland companion over MAVLink 2: start a precision landing, abort it, "
+            "or watch its status. Exit 0 = accepted, 1 = refused (reason printed), 3 = no answer."
+        ),
+        epilog=(
+            "examples:\n"
+            "  scripts/gcs land                          # listen on udp 14550 (sitl / PX4 SITL GCS link)\n"
+            "  scripts/gcs --url udpout:192.168.1.10:14550 abort\n"
+            "  scripts/gcs status --duration 0           # until Ctrl-C\n"
+            "  scripts/gcs --signing-key ~/.precland/key land\n"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_common(ap, suppress=False)
+    sub = ap.add_subparsers(dest="action", required=True, metavar="{land,abort,status}")
+    common = argparse.ArgumentParser(add_help=False)
+    _add_common(common, suppress=True)
+    sub.add_parser("land", parents=[common], help="start a precision landing (MAV_CMD_NAV_LAND, param2 = 2)")
+    sub.add_parser("abort", parents=[common], help="abort the landing (MAV_CMD_USER_2): climb / hold, hand back")
+    st = sub.add_parser("status", parents=[common], help="print heartbeats, STATUSTEXT and NAMED_VALUE_FLOAT")
+    st.add_argument("--duration", type=float, default=5.0, help="seconds to listen, 0 = until Ctrl-C (default 5)")
+    return ap
+
+
+def main(argv: list[str] | None = None, out: TextIO = sys.stdout) -> int:
+    args = build_parser().parse_args(argv)
+    key = None
+    if args.signing_key:
+        from companion.signing import SigningKeyError, load_key
+
+        try:
+            key = load_key(args.signing_key)
+        except SigningKeyError as err:
+            print(f"gcs: {err}", file=sys.stderr)
+            return EXIT_USAGE
+    # A GCS hears the autopilot too, which may not sign: accept unsigned incoming, sign outgoing.
+    codec = MavCodec(args.sysid, args.compid, signing_key=key, accept_unsigned=lambda _mid: True)
+    try:
+        link = UdpLink(args.url, codec)
+    except (ValueError, OSError) as err:
+        print(f"gcs: cannot open {args.url}: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    client = GcsClient(link, target_system=args.target_system, target_component=args.target_component, out=out)
+    try:
+        if args.action == "status":
+            return client.status(args.duration)
+        if not client.wait_vehicle(args.timeout):
+            print(f"no heartbeat from system {args.target_system} on {args.url} within {args.timeout:g} s", file=out)
+            return EXIT_TIMEOUT
+        if args.action == "land":
+            cmd, params = mavlink.MAV_CMD_NAV_LAND, (0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        else:
+            cmd, params = mavlink.MAV_CMD_USER_2, ()
+        res = client.command(cmd, params, ack_timeout_s=args.ack_timeout, retries=args.retries)
+        return res.code
+    finally:
+        link.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
