@@ -1,0 +1,306 @@
+"""The rendered downward camera (thesis 4.2, 4.3.1): ground truth pose in, 8-bit grey image out.
+
+Rendering is ray-plane intersection done as one 3x3 homogeneous transform of
+a precomputed per-pixel ray map (distortion and fisheye live entirely in the
+ray map, computed once), followed by ``cv2.remap`` of a texture:
+
+- ground plane z_E = 0: a seamless clutter tile, map computed on an 8-px grid
+  and upsampled (the ground needs no sub-pixel accuracy);
+- pad deck plane z_M = 0: exact per-pixel map, but only inside the pad's
+  bounding box, sampling the mip level whose texel matches the pixel footprint
+  (area-correct edges -> unbiased corners).
+
+Then motion blur (camera motion during the exposure), exposure gain with
+per-frame jitter, black level and sensor noise (a pre-drawn seeded bank).
+
+``t_s`` passed to :meth:`CameraSim.render` is the capture instant: the middle
+of the exposure (blur is symmetric about it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Literal
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .config import CameraConfig, PadConfig, load_camera_config, load_pad_config
+from .rays import pixel_rays, project_points
+from .textures import ground_tile, mip_pyramid, render_pad_texture
+
+_COARSE = 8
+_GROUND_TILE_TEXELS = 2048
+_NOISE_BANK = 6
+_OUTSIDE = -1.0e5
+
+
+@dataclass(frozen=True, eq=False)
+class CameraMotion:
+    """Camera motion during the exposure, in the camera frame C.
+
+    ``omega_c_radps``: angular velocity of C; ``v_c_mps``: velocity of the
+    camera relative to the scene (world, or the deck for the pad region).
+    """
+
+    omega_c_radps: np.ndarray
+    v_c_mps: np.ndarray
+
+    @staticmethod
+    def from_body(
+        R_e_q: Rotation, omega_q_radps: np.ndarray, v_e_mps: np.ndarray, R_q_c: Rotation,
+        v_scene_e_mps: np.ndarray | None = None,
+    ) -> "CameraMotion":
+        """From the vehicle's truth (body rates in Q, velocity in E) and the extrinsic R_q_c."""
+        v = np.asarray(v_e_mps, float) - (0.0 if v_scene_e_mps is None else np.asarray(v_scene_e_mps, float))
+        R_c_q = R_q_c.inv()
+        return CameraMotion(
+            omega_c_radps=R_c_q.apply(np.asarray(omega_q_radps, float)),
+            v_c_mps=(R_c_q * R_e_q.inv()).apply(v),
+        )
+
+
+def _as_matrix(R: Rotation | np.ndarray) -> np.ndarray:
+    return R.as_matrix() if isinstance(R, Rotation) else np.asarray(R, dtype=np.float64).reshape(3, 3)
+
+
+class CameraSim:
+    """Renders what the downward camera sees from the true poses at one capture instant.
+
+    ``CameraSim(camera_cfg, pad_cfg, rng)``; configs may also be given by name
+    (``"ueye752"``, ``"default"``).  ``rng`` seeds the ground texture, the
+    noise bank and the per-frame gain / delay draws.
+    """
+
+    def __init__(
+        self,
+        camera_cfg: CameraConfig | str,
+        pad_cfg: PadConfig | str,
+        rng: np.random.Generator,
+        *,
+        vision_dropouts: Iterable[tuple[float, float]] = (),
+        dropout_mode: Literal["no_pad", "black"] = "black",
+        delay_s: float | None = None,
+        delay_jitter_s: float | None = None,
+        rate_hz: float | None = None,
+    ) -> None:
+        cam = load_camera_config(camera_cfg) if isinstance(camera_cfg, str) else camera_cfg
+        pad = load_pad_config(pad_cfg) if isinstance(pad_cfg, str) else pad_cfg
+        self.cam = cam
+        self.pad = pad
+        self.rate_hz = float(rate_hz if rate_hz is not None else cam.rate_hz)
+        self.delay_s = float(delay_s if delay_s is not None else cam.sensor.delay_s)
+        self.delay_jitter_s = float(delay_jitter_s if delay_jitter_s is not None else cam.sensor.delay_jitter_s)
+        self.vision_dropouts = tuple((float(a), float(b)) for a, b in vision_dropouts)
+        self.dropout_mode = dropout_mode
+        # independent child streams: changing the noise draw count never changes the texture
+        tex_rng, noise_rng, self._gain_rng, self._delay_rng, self._pick_rng = rng.spawn(5)
+        W, H = cam.width_px, cam.height_px
+        self.shape = (H, W)
+
+        uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        rays, ok = pixel_rays(cam, uu, vv)
+        self._rays = np.ascontiguousarray(rays, dtype=np.float32)
+        self._valid_mask = None if ok.all() else ok.astype(np.float32)
+        # coarse grid aligned with cv2.resize's INTER_LINEAR sampling: dst x <- src (x + 0.5)/S - 0.5
+        cw, ch = -(-W // _COARSE), -(-H // _COARSE)
+        cu = _COARSE * np.arange(cw) + (_COARSE - 1) / 2.0
+        cvv = _COARSE * np.arange(ch) + (_COARSE - 1) / 2.0
+        cuu, cvv2 = np.meshgrid(cu, cvv)
+        crays, _ = pixel_rays(cam, cuu, cvv2)
+        self._crays = np.ascontiguousarray(crays, dtype=np.float32)
+        self._coarse_hw = (ch, cw)
+
+        self._pad_levels = [np.ascontiguousarray(l, dtype=np.float32) for l in mip_pyramid(render_pad_texture(pad))]
+        self._pad_hw = self._pad_levels[0].shape
+        tile = ground_tile(tex_rng, _GROUND_TILE_TEXELS, cam.sensor.ground_texel_m, cam.sensor.ground_clutter)
+        self._ground = np.ascontiguousarray(np.tile(tile, (2, 2)))
+        self._tile_m = _GROUND_TILE_TEXELS * cam.sensor.ground_texel_m
+        s = cam.sensor
+        self._noise = [
+            (noise_rng.standard_normal((H, W)) * s.noise_std_dn + s.black_level).astype(np.float32)
+            for _ in range(_NOISE_BANK)
+        ]
+        self.frames_rendered = 0
+
+    # -- timing -------------------------------------------------------------------------------
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def sample_delay_s(self) -> float:
+        """Capture-to-delivery delay for one frame: fixed + Gaussian jitter, never negative."""
+        return max(0.0, self.delay_s + self.delay_jitter_s * float(self._delay_rng.standard_normal()))
+
+    def in_dropout(self, t_s: float) -> bool:
+        return any(a <= t_s < a + d for a, d in self.vision_dropouts)
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(
+        self,
+        R_e_c: Rotation | np.ndarray,
+        p_e_c_m: np.ndarray,
+        R_e_m: Rotation | np.ndarray,
+        p_e_m: np.ndarray,
+        *,
+        t_s: float,
+        motion: CameraMotion | None = None,
+    ) -> np.ndarray:
+        """One frame (H x W uint8) seen from camera pose (R_e_c, p_e_c_m) with the pad at (R_e_m, p_e_m)."""
+        H, W = self.shape
+        dropout = self.in_dropout(t_s)
+        if dropout and self.dropout_mode == "black":
+            img = np.zeros((H, W), np.float32)
+            return self._finish(img, blackout=True)
+        Rec = _as_matrix(R_e_c)
+        p = np.asarray(p_e_c_m, dtype=np.float64).reshape(3)
+        img = self._render_ground(Rec, p)
+        depth = max(p[2], 0.05)
+        if not dropout:
+            Rem = _as_matrix(R_e_m)
+            pm = np.asarray(p_e_m, dtype=np.float64).reshape(3)
+            d = self._render_pad(img, Rec, p, Rem, pm)
+            if d is not None:
+                depth = d
+        if motion is not None:
+            img = self._motion_blur(img, motion, depth)
+        return self._finish(img)
+
+    def _render_ground(self, Rec: np.ndarray, p: np.ndarray) -> np.ndarray:
+        H, W = self.shape
+        res = self.cam.sensor.ground_texel_m
+        T = self._tile_m
+        pz = p[2]
+        if pz <= 1e-3:  # camera at or below the ground: it sees nothing useful
+            return np.zeros((H, W), np.float32)
+        ox = math.floor((p[0] - T / 2.0) / T) * T
+        oy = math.ceil((p[1] + T / 2.0) / T) * T
+        A = np.array(
+            [[-pz / res, 0.0, (p[0] - ox) / res - 0.5], [0.0, pz / res, (oy - p[1]) / res - 0.5], [0.0, 0.0, 1.0]]
+        )
+        mx, my = self._plane_map(self._crays, (A @ Rec).astype(np.float32))
+        mx = cv2.resize(mx, (W, H), interpolation=cv2.INTER_LINEAR)
+        my = cv2.resize(my, (W, H), interpolation=cv2.INTER_LINEAR)
+        g = cv2.remap(self._ground, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                      borderValue=float(self.cam.sensor.sky_dn))
+        return g.astype(np.float32)
+
+    @staticmethod
+    def _plane_map(rays: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Texture coordinates of rays hitting a plane: homogeneous transform, divide, reject upward rays."""
+        h = cv2.transform(rays, M)
+        w = h[..., 2]
+        down = w < -1e-7
+        wsafe = np.where(down, w, -1.0)
+        mx = np.where(down, h[..., 0] / wsafe, _OUTSIDE).astype(np.float32)
+        my = np.where(down, h[..., 1] / wsafe, _OUTSIDE).astype(np.float32)
+        np.clip(mx, _OUTSIDE, -_OUTSIDE, out=mx)
+        np.clip(my, _OUTSIDE, -_OUTSIDE, out=my)
+        return mx, my
+
+    def _pad_matrix(self, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray, level: int) -> np.ndarray | None:
+        x0, x1, y0, y1 = self.pad.deck_m
+        t = self.pad.texel_m
+        Rme = Rem.T
+        q = Rme @ (p - pm)  # camera position in M
+        if q[2] <= 1e-4:  # camera at or below the deck plane
+            return None
+        rows = np.array([[0.0, q[2] / t, (y1 - q[1]) / t - 0.5], [q[2] / t, 0.0, (x1 - q[0]) / t - 0.5], [0.0, 0.0, 1.0]])
+        s = 0.5**level
+        rows[0] = rows[0] * s + (0.5 * s - 0.5) * rows[2]
+        rows[1] = rows[1] * s + (0.5 * s - 0.5) * rows[2]
+        return rows @ Rme @ Rec
+
+    def _render_pad(self, img: np.ndarray, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> float | None:
+        """Composite the pad into ``img`` in place; returns the camera-to-pad depth (for blur) or None."""
+        M0 = self._pad_matrix(Rec, p, Rem, pm, 0)
+        if M0 is None:
+            return None
+        th, tw = self._pad_hw
+        mx, my = self._plane_map(self._crays, M0.astype(np.float32))
+        inside = (mx > -_COARSE * 4) & (mx < tw + _COARSE * 4) & (my > -_COARSE * 4) & (my < th + _COARSE * 4)
+        # the coarse grid can step over a small pad: also mark the cell where the pad centre projects
+        H, W = self.shape
+        centre = project_points(self.cam, ((Rec.T @ (pm - p))).reshape(1, 3))[0]
+        rows_any = np.flatnonzero(inside.any(axis=1))
+        cols_any = np.flatnonzero(inside.any(axis=0))
+        boxes = []
+        if len(rows_any):
+            boxes.append((rows_any[0] - 1, rows_any[-1] + 2, cols_any[0] - 1, cols_any[-1] + 2))
+        if np.all(np.isfinite(centre)) and -W < centre[0] < 2 * W and -H < centre[1] < 2 * H:
+            ci, cj = int(centre[1] // _COARSE), int(centre[0] // _COARSE)
+            boxes.append((ci - 2, ci + 3, cj - 2, cj + 3))
+        if not boxes:
+            return None
+        r0 = max(min(b[0] for b in boxes) * _COARSE, 0)
+        r1 = min(max(b[1] for b in boxes) * _COARSE, H)
+        c0 = max(min(b[2] for b in boxes) * _COARSE, 0)
+        c1 = min(max(b[3] for b in boxes) * _COARSE, W)
+        if r1 <= r0 or c1 <= c0:
+            return None
+        rays = self._rays[r0:r1, c0:c1]
+        # mip level from the pixel footprint (texels per pixel) at the ROI's middle
+        ri, ci = (r1 - r0) // 2, (c1 - c0) // 2
+        trip = np.stack([rays[ri, ci], rays[ri, min(ci + 1, c1 - c0 - 1)], rays[min(ri + 1, r1 - r0 - 1), ci]])
+        hh = trip.astype(np.float64) @ M0.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = hh[:, :2] / hh[:, 2:3]
+        fp = max(np.linalg.norm(uv[1] - uv[0]), np.linalg.norm(uv[2] - uv[0]))
+        level = 0
+        if np.isfinite(fp) and fp > 1.0:
+            level = min(int(math.floor(math.log2(fp))), len(self._pad_levels) - 1)
+        M = M0 if level == 0 else self._pad_matrix(Rec, p, Rem, pm, level)
+        pmx, pmy = self._plane_map(rays, M.astype(np.float32))
+        padv = cv2.remap(self._pad_levels[level], pmx, pmy, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        roi = img[r0:r1, c0:c1]
+        on = padv >= 0.0
+        roi[on] = padv[on] * 255.0
+        depth = float(np.linalg.norm(pm - p))
+        return depth
+
+    def _motion_blur(self, img: np.ndarray, motion: CameraMotion, depth_m: float) -> np.ndarray:
+        """Linear blur along the image motion of the scene point on the optical axis during the exposure."""
+        T = self.cam.sensor.exposure_s
+        if T <= 0.0:
+            return img
+        X = np.array([0.0, 0.0, max(depth_m, 0.05)])
+        w = np.asarray(motion.omega_c_radps, float)
+        v = np.asarray(motion.v_c_mps, float)
+        Xdot = -v - np.cross(w, X)  # a static point seen from a moving, rotating camera
+        ends = project_points(self.cam, np.stack([X - 0.5 * T * Xdot, X + 0.5 * T * Xdot]))
+        if not np.all(np.isfinite(ends)):
+            return img
+        d = ends[1] - ends[0]
+        L = float(np.hypot(*d))
+        if L < 0.5:
+            return img
+        L = min(L, 60.0)
+        k = 2 * int(math.ceil(L / 2.0)) + 1
+        ker = np.zeros((k, k), np.float32)
+        n = max(2, int(math.ceil(L * 4)))
+        c = (k - 1) / 2.0
+        dirv = d / max(np.hypot(*d), 1e-12)
+        for s in np.linspace(-L / 2.0, L / 2.0, n):
+            x, y = c + s * dirv[0], c + s * dirv[1]
+            x0, y0 = int(math.floor(x)), int(math.floor(y))
+            fx, fy = x - x0, y - y0
+            for (yy, xx, wgt) in ((y0, x0, (1 - fx) * (1 - fy)), (y0, x0 + 1, fx * (1 - fy)),
+                                  (y0 + 1, x0, (1 - fx) * fy), (y0 + 1, x0 + 1, fx * fy)):
+                if 0 <= yy < k and 0 <= xx < k:
+                    ker[yy, xx] += wgt
+        ker /= ker.sum()
+        return cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
+
+    def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
+        s = self.cam.sensor
+        gain = 0.0 if blackout else max(0.0, s.gain * (1.0 + s.gain_jitter * float(self._gain_rng.standard_normal())))
+        noise = self._noise[int(self._pick_rng.integers(0, _NOISE_BANK))]
+        out = cv2.scaleAdd(img, gain, noise)
+        if self._valid_mask is not None:
+            out = cv2.multiply(out, self._valid_mask)
+        self.frames_rendered += 1
+        return np.clip(out, 0.0, 255.0, out=out).astype(np.uint8)
+
