@@ -1,0 +1,92 @@
+# Landing-core gains and thresholds (guidance/params.py documents every key).
+# Controller gains: thesis Table 4.1; thresholds: thesis 3.2-3.4 and 4.3.1.
+# relative: the relative estimator (3.15), estimation/relative.py.
+vehicle:
+  mass_kg: 1.6
+  drag_coeff_q:
+  - 0.1
+  - 0.1
+  - 0.15
+  max_tilt_deg: 30.0
+  max_accel_mps2: 6.0
+  thrust_map_a: 23.133
+  thrust_map_b: 21.646
+  thrust_map_c: -0.492
+  thrust_map: linear
+  hover_thrust_init: 0.5
+  hover_thrust_tau_s: 2.0
+  thrust_min: 0.05
+  thrust_max: 0.95
+rendezvous:
+  v_m_mps: 6.0
+  recompute_period_s: 5.0
+  recompute_min_shift_m: 5.0
+  handover_radius_m: 15.0
+  min_time_to_go_s: 2.0
+  k_at_i: 0.04
+  k_at_d: 0.3
+  k_ct_p: 0.2
+  k_ct_i: 0.04
+  k_ct_d: 0.4
+  integrator_limit_mps2: 3.0
+acquisition:
+  k_e_p: 0.2
+  k_e_i: 0.15
+  k_e_d: 0.85
+  integrator_limit_mps2: 3.0
+  search_pattern: expanding_square
+  search_after_s: 4.0
+  search_start_radius_m: 4.0
+  search_speed_mps: 1.5
+  search_spacing_m: 0.0
+  search_max_radius_m: 15.0
+  camera_fov_deg: 65.0
+  rendezvous_again_m: 30.0
+tracking:
+  k_r_p: 0.6
+  k_r_i: 0.3
+  k_r_d: 0.85
+  integrator_limit_mps2: 3.0
+  descent_rate_mps: 0.4
+  descent_error_m: 0.3
+  blind_height_m: 0.35
+  final_descent_rate_mps: 0.4
+  touchdown_height_m: 0.08
+  final_timeout_s: 6.0
+  loss_timeout_s: 1.5
+  lost_low_height_m: 2.0
+  reacquire_height_m: 5.0
+  max_retries: 3
+  tracking_height_m: 10.0
+height:
+  k_z_p: 1.2
+  k_z_i: 0.3
+  k_z_d: 1.8
+  integrator_limit_mps2: 2.0
+  max_up_accel_mps2: 4.0
+  max_down_accel_mps2: 4.0
+  cruise_height_m: 10.0
+  max_climb_rate_mps: 2.5
+  max_descent_rate_mps: 2.5
+  climb_rate_gain: 1.0
+abort:
+  safe_height_m: 10.0
+  hold_s: 3.0
+  k_p: 0.5
+  k_d: 1.2
+start:
+  stale_attitude_s: 0.5
+  stale_nav_s: 1.5
+  stale_target_s: 3.0
+relative:
+  q_accel_xy: 0.5
+  q_accel_z: 0.2
+  estimate_accel_bias: true
+  q_bias: 0.05
+  init_vel_sigma_mps: 1.0
+  init_bias_sigma_mps2: 0.5
+  history_s: 0.5
+  nis_gate: 16.27
+  reinit_after_rejections: 5
+  lost_timeout_s: 1.0
+  min_meas_sigma_m: 0.005

@@ -1,0 +1,625 @@
+"""The sans-IO landing core: measurements in (each with its own timestamp), setpoints out.
+
+Both drivers call exactly this object: the asyncio daemon (real time, MAVLink)
+and the lockstep harness (simulated time).  It never sees ground truth and
+never reads a clock: every call is handed its time.
+
+    lander = Lander(cfg, autopilot="px4")
+    lander.on_attitude(s); lander.on_imu(s); lander.on_nav(s); lander.on_target_gps(s)
+    lander.on_baro(s); lander.on_range(s); lander.on_frame_detections(obs_or_miss)
+    ok, why = lander.start(t)
+    sp = lander.step(t)            # estimation/measurements.Setpoint
+
+Stages (thesis ch. 3): RENDEZVOUS (3.4)-(3.10) on the inertial estimates ->
+ACQUISITION (3.11)-(3.14) with a search pattern -> TRACKING (3.16)-(3.18) on
+the relative estimate (3.15) -> DESCENT (ramp, frozen while the error is
+large) -> FINAL (blind, on prediction) -> LANDED.  Integrators are seeded
+across the inertial/relative switch (3.19).  Height: (3.26) with the thrust
+map (4.1) and an online hover-thrust estimate.  ABORT climbs to a safe height,
+holds, then hands back (``Setpoint.active`` False).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from estimation.measurements import (
+    AttitudeSample,
+    BaroSample,
+    FrameMiss,
+    ImuSample,
+    PadObservation,
+    Phase,
+    RangeSample,
+    Setpoint,
+    TargetGpsSample,
+    VehicleNavSample,
+)
+from estimation.relative import (
+    RelativeEstimator,
+    relative_velocity_init_q0,
+    vehicle_accel_q0_from_imu,
+    yaw_of,
+    yaw_rate_from_body_rates,
+)
+from guidance.acquisition import AcquisitionController
+from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
+from guidance.inversion import G_MPS2, invert, rot2
+from guidance.params import LanderConfig
+from guidance.rendezvous import RendezvousController
+from guidance.state_machine import ACTIVE, StateMachine
+from guidance.switching import rotate_integrator
+from guidance.tracking import DescentRamp, TrackingController
+
+P = Phase
+
+
+class _AttitudeBuffer:
+    """Attitude samples by time; slerp between neighbours (used until/unless estimation.attitude_history)."""
+
+    def __init__(self, horizon_s: float = 3.0) -> None:
+        self.horizon_s = horizon_s
+        self.t: deque[float] = deque()
+        self.q: deque[np.ndarray] = deque()
+        self.misses = 0
+
+    def add(self, s: AttitudeSample) -> None:
+        if self.t and s.t_s <= self.t[-1]:
+            return  # out of order / duplicate: keep the buffer monotonic
+        self.t.append(float(s.t_s))
+        self.q.append(s.R_e_q.as_quat())
+        while self.t and self.t[0] < s.t_s - self.horizon_s:
+            self.t.popleft()
+            self.q.popleft()
+
+    def at(self, t_s: float) -> Rotation | None:
+        if not self.t or t_s < self.t[0] - 1e-9 or t_s > self.t[-1] + 0.05:
+            self.misses += 1
+            return None
+        if t_s >= self.t[-1]:
+            return Rotation.from_quat(self.q[-1])
+        ts = list(self.t)
+        i = bisect_left(ts, t_s)
+        if i == 0:
+            return Rotation.from_quat(self.q[0])
+        sl = Slerp([ts[i - 1], ts[i]], Rotation.from_quat([self.q[i - 1], self.q[i]]))
+        return sl([t_s])[0]
+
+
+@dataclass
+class _Inertial:
+    """Latest vehicle / target inertial estimates, extrapolated at constant velocity to the query time."""
+
+    t_s: float | None = None
+    p_e: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    v_e: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.t_s is None:
+            return self.p_e.copy(), self.v_e.copy()
+        dt = min(max(t_s - self.t_s, 0.0), 1.0)  # never extrapolate a stale estimate far
+        return self.p_e + self.v_e * dt, self.v_e.copy()
+
+
+class Lander:
+    """The landing core (see module docstring). Not thread-safe: one driver calls it."""
+
+    def __init__(self, cfg: LanderConfig | None = None, autopilot: Literal["px4", "ardupilot"] = "px4") -> None:
+        if autopilot not in ("px4", "ardupilot"):
+            raise ValueError(f"Lander: autopilot must be 'px4' or 'ardupilot', got {autopilot!r}")
+        self.cfg = cfg or LanderConfig()
+        self.autopilot = autopilot
+        v = self.cfg.vehicle
+        self._drag = np.asarray(v.drag_coeff_q, dtype=float)
+        self._att = _AttitudeBuffer()
+        self._last_att: AttitudeSample | None = None
+        self._veh = _Inertial()
+        self._tgt = _Inertial()
+        self._baro: BaroSample | None = None
+        self._range: RangeSample | None = None
+        self._last_imu: ImuSample | None = None
+        self.rel = RelativeEstimator(self.cfg.relative)
+        self._sm = StateMachine()
+        self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
+        self._reset_controllers()
+        self._t_last_step: float | None = None
+        self._last_cmd_thrust: float | None = None
+        self._last_seen_s: float | None = None
+        self._frames = 0
+        self._detections = 0
+        self._retries = 0
+        self._status: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ inputs
+    def on_attitude(self, s: AttitudeSample) -> None:
+        if not _finite_time(s.t_s):
+            return
+        self._att.add(s)
+        if self._last_att is None or s.t_s >= self._last_att.t_s:
+            self._last_att = s
+
+    def on_imu(self, s: ImuSample) -> None:
+        if not _finite_time(s.t_s):
+            return
+        acc = np.asarray(s.accel_q_mps2, dtype=float)
+        gyr = np.asarray(s.gyro_q_radps, dtype=float)
+        if acc.shape != (3,) or gyr.shape != (3,) or not (np.all(np.isfinite(acc)) and np.all(np.isfinite(gyr))):
+            return
+        R = self._att.at(s.t_s) or (self._last_att.R_e_q if self._last_att else None)
+        if R is None:
+            return
+        a_q0 = vehicle_accel_q0_from_imu(R, acc)
+        psi_dot = yaw_rate_from_body_rates(R, gyr)
+        self.rel.propagate(s.t_s, a_q0, psi_dot)
+        if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
+            self._hover.update(s.t_s - self._last_imu.t_s, self._last_cmd_thrust, float(acc[2]))
+        self._last_imu = s
+
+    def on_nav(self, s: VehicleNavSample) -> None:
+        p, v = np.asarray(s.p_e_m, dtype=float), np.asarray(s.v_e_mps, dtype=float)
+        if not (_finite_time(s.t_s) and p.shape == (3,) and v.shape == (3,) and np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+            return
+        if self._veh.t_s is None or s.t_s >= self._veh.t_s:
+            self._veh = _Inertial(float(s.t_s), p.copy(), v.copy())
+
+    def on_target_gps(self, s: TargetGpsSample) -> None:
+        p = np.asarray(s.p_e_m, dtype=float)
+        if not (_finite_time(s.t_s) and p.shape == (3,) and np.all(np.isfinite(p))):
+            return
+        if self._tgt.t_s is not None and s.t_s < self._tgt.t_s:
+            return
+        if s.v_e_mps is not None and np.all(np.isfinite(s.v_e_mps)):
+            v = np.asarray(s.v_e_mps, dtype=float)
+        elif self._tgt.t_s is not None and s.t_s - self._tgt.t_s > 1e-3:
+            v = (p - self._tgt.p_e) / (s.t_s - self._tgt.t_s)
+        else:
+            v = np.zeros(3)
+        self._tgt = _Inertial(float(s.t_s), p.copy(), v)
+
+    def on_baro(self, s: BaroSample) -> None:
+        if _finite_time(s.t_s) and math.isfinite(s.alt_m):
+            self._baro = s
+
+    def on_range(self, s: RangeSample) -> None:
+        if _finite_time(s.t_s):
+            self._range = s
+
+    def on_frame_detections(self, obs: PadObservation | FrameMiss) -> None:
+        """A processed frame, stamped with its capture time; fused there (delayed fusion)."""
+        self._frames += 1
+        if isinstance(obs, FrameMiss) or not isinstance(obs, PadObservation):
+            return
+        if not _finite_time(obs.t_capture_s):
+            return
+        v0 = None
+        R = self._att.at(obs.t_capture_s) or (self._last_att.R_e_q if self._last_att else None)
+        if R is not None and self._veh.t_s is not None and self._tgt.t_s is not None:
+            _, vq = self._veh.at(obs.t_capture_s)
+            _, vt = self._tgt.at(obs.t_capture_s)
+            v0 = relative_velocity_init_q0(yaw_of(R), vt, vq)  # 3.4 initialisation
+        if self.rel.t_s is None:
+            return  # no IMU yet: nothing to propagate with
+        out = self.rel.on_observation(obs, v0)
+        if out.accepted:
+            self._detections += 1
+            self._last_seen_s = max(self._last_seen_s or -math.inf, float(obs.t_capture_s))
+
+    # ------------------------------------------------------------------ queries
+    def attitude_at(self, t_s: float) -> Rotation | None:
+        return self._att.at(t_s)
+
+    def predict_p_rel_q0(self, t_s: float) -> np.ndarray | None:
+        if not self.rel.initialised or self.rel.t_s is None:
+            return None
+        if self._last_seen_s is None or t_s - self._last_seen_s > 3.0 * self.cfg.tracking.loss_timeout_s:
+            return None  # the prediction has drifted too far to centre a window on
+        st = self.rel.predict(t_s)
+        return None if st is None else st.p_rel_q0_m.copy()
+
+    @property
+    def phase(self) -> Phase:
+        return self._sm.phase
+
+    @property
+    def transitions(self) -> list[tuple[float, Phase, Phase, str]]:
+        return [tr.as_tuple() for tr in self._sm.history]
+
+    def status(self) -> dict[str, float]:
+        return dict(self._status)
+
+    def can_start(self, t_s: float) -> tuple[bool, str]:
+        st = self.cfg.start
+        if self._sm.active:
+            return False, f"already landing ({self._sm.phase.value})"
+        if self._last_att is None:
+            return False, "no attitude"
+        if t_s - self._last_att.t_s > st.stale_attitude_s:
+            return False, f"attitude stale ({t_s - self._last_att.t_s:.2f} s old)"
+        if self._veh.t_s is None:
+            return False, "no vehicle position"
+        if t_s - self._veh.t_s > st.stale_nav_s:
+            return False, f"vehicle position stale ({t_s - self._veh.t_s:.2f} s old)"
+        if self._tgt.t_s is None:
+            return False, "no target GPS"
+        if t_s - self._tgt.t_s > st.stale_target_s:
+            return False, f"target GPS stale ({t_s - self._tgt.t_s:.2f} s old)"
+        if self._last_imu is None:
+            return False, "no IMU"
+        return True, "ready"
+
+    # ------------------------------------------------------------------ commands
+    def start(self, t_s: float) -> tuple[bool, str]:
+        ok, why = self.can_start(t_s)
+        if not ok:
+            return False, why
+        self._reset_controllers()
+        self._retries = 0
+        self._t_last_step = None
+        R = self._last_att.R_e_q
+        self._yaw_hold = yaw_of(R)
+        p_q, v_q = self._veh.at(t_s)
+        p_s, v_s = self._tgt.at(t_s)
+        self._z_cmd_e = max(self.cfg.height.cruise_height_m, 0.0)
+        if self._pad_recent(t_s):
+            self._enter_tracking(t_s, "pad in view at start")
+            return True, self._sm.reason
+        dist = float(np.hypot(*(p_s - p_q)[:2]))
+        if dist <= self.cfg.rendezvous.handover_radius_m:
+            self._sm.go(t_s, P.ACQUISITION, f"start: {dist:.1f} m from the target (<= {self.cfg.rendezvous.handover_radius_m:.0f} m)")
+            self._acq.reset_search()
+        else:
+            self._rdv.adopt(self._solve(p_q, p_s, v_s), p_q)
+            self._rdv.t_solved_s = t_s
+            sol = self._rdv.solution
+            self._sm.go(t_s, P.RENDEZVOUS, f"start: {dist:.1f} m from the target; {sol.reason}, t_r {sol.t_r_s:.1f} s")
+        return True, self._sm.reason
+
+    def abort(self, t_s: float, reason: str) -> None:
+        if self._sm.phase in ACTIVE:
+            self._enter_abort(t_s, reason or "abort requested")
+
+    # ------------------------------------------------------------------ control step
+    def step(self, t_s: float) -> Setpoint:
+        dt = self._dt(t_s)
+        ph = self._sm.phase
+        if ph == P.IDLE:
+            return self._passive(t_s, "idle")
+        if self._last_att is None:
+            return self._passive(t_s, "no attitude")
+        if ph in ACTIVE:
+            stale = self._stale_reason(t_s)
+            if stale:
+                self._enter_abort(t_s, stale)
+        # Bring the relative estimate to now (no IMU after the last sample: hold inputs).
+        if self.rel.t_s is not None and t_s > self.rel.t_s:
+            last = self._last_imu
+            if last is not None:
+                self.on_imu(ImuSample(t_s, last.accel_q_mps2, last.gyro_q_radps))
+        R = self._last_att.R_e_q
+        psi = yaw_of(R)
+        p_q, v_q = self._veh.at(t_s)
+        p_s, v_s = self._tgt.at(t_s)
+        rel = self.rel.state if self.rel.initialised else None
+        self._status = {"t_s": t_s}
+
+        ph = self._sm.phase
+        if ph == P.RENDEZVOUS:
+            sp = self._step_rendezvous(t_s, dt, psi, p_q, v_q, p_s, v_s)
+        elif ph == P.ACQUISITION:
+            sp = self._step_acquisition(t_s, dt, psi, p_q, v_q, p_s, v_s)
+        elif ph in (P.TRACKING, P.DESCENT, P.FINAL):
+            sp = self._step_relative(t_s, dt, psi, p_q, v_q, v_s, rel)
+        elif ph == P.ABORT:
+            sp = self._step_abort(t_s, dt, psi, p_q, v_q)
+        elif ph == P.LANDED:
+            sp = self._setpoint(t_s, 0.0, 0.0, 0.0, psi, "landed: motors idle", thrust_override=0.0)
+        else:
+            sp = self._passive(t_s, ph.value.lower())
+        self._status.update(
+            {
+                "phase_time_s": self._sm.time_in_phase(t_s),
+                "hover_thrust": self._hover.hover,
+                "thrust_norm": sp.thrust_norm,
+                "roll_deg": math.degrees(sp.roll_rad),
+                "pitch_deg": math.degrees(sp.pitch_rad),
+                "frames": float(self._frames),
+                "detections": float(self._detections),
+                "rel_accepted": float(self.rel.n_accepted),
+                "rel_rejected": float(self.rel.n_rejected),
+                "retries": float(self._retries),
+            }
+        )
+        if rel is not None:
+            self._status.update(
+                {"rel_x_m": float(rel.p_rel_q0_m[0]), "rel_y_m": float(rel.p_rel_q0_m[1]), "rel_z_m": float(rel.p_rel_q0_m[2]),
+                 "rel_vx_mps": float(rel.v_rel_q0_mps[0]), "rel_vy_mps": float(rel.v_rel_q0_mps[1])}
+            )
+        return sp
+
+    # ------------------------------------------------------------------ stages
+    def _step_rendezvous(self, t_s, dt, psi, p_q, v_q, p_s, v_s) -> Setpoint:
+        r = self.cfg.rendezvous
+        dist = float(np.hypot(*(p_s - p_q)[:2]))
+        if self._pad_recent(t_s):
+            self._enter_tracking(t_s, "pad seen during the approach")
+            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.rel.state)
+        if self._rdv.maybe_resolve(t_s, p_q, p_s, v_s):
+            self._status["rendezvous_recomputed"] = 1.0
+        ttg = self._rdv.time_to_go(t_s, p_q, v_q)
+        if dist <= r.handover_radius_m or (self._rdv.solution.feasible and ttg < r.min_time_to_go_s):
+            why = (f"{dist:.1f} m from the target GPS (<= {r.handover_radius_m:.0f} m)" if dist <= r.handover_radius_m
+                   else f"time to rendezvous {ttg:.1f} s < {r.min_time_to_go_s:.1f} s")
+            self._to_acquisition_from_rendezvous(t_s, why)
+            return self._step_acquisition(t_s, dt, psi, p_q, v_q, p_s, v_s)
+        if not self._rdv.solution.feasible:
+            # Pursuit: fly at v_m straight at the target's current position (re-aimed every step).
+            sol = self._solve(p_q, p_s, v_s)
+            self._rdv.solution = sol
+            self._rdv.p0_e = p_q[:2].copy()
+        u_e = self._rdv.update(dt, p_q, v_q)
+        self._status.update({"dist_to_target_m": dist, "time_to_go_s": ttg, "e_along_track_mps": self._rdv.last_e_at_rate,
+                             "e_cross_track_m": self._rdv.last_e_ct, "heading_deg": math.degrees(self._rdv.solution.heading_rad)})
+        u_q0 = rot2(psi) @ u_e  # (3.10)
+        return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, self._sm.reason)
+
+    def _step_acquisition(self, t_s, dt, psi, p_q, v_q, p_s, v_s) -> Setpoint:
+        a = self.cfg.acquisition
+        if self._pad_recent(t_s):
+            self._enter_tracking(t_s, "pad acquired")
+            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.rel.state)
+        dist = float(np.hypot(*(p_s - p_q)[:2]))
+        if dist > a.rendezvous_again_m:
+            self._acq_to_rendezvous(t_s, p_q, p_s, v_s, dist)
+            return self._step_rendezvous(t_s, dt, psi, p_q, v_q, p_s, v_s)
+        height = p_q[2] - p_s[2]
+        ref_dist = float(np.hypot(*(p_s[:2] + self._search_offset - p_q[:2])))
+        self._search_offset = self._acq.search_offset(dt, ref_dist, height)
+        u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, self._search_offset)
+        self._status.update({"dist_to_target_m": dist, "e_acq_x_m": float(e[0]), "e_acq_y_m": float(e[1]),
+                             "searching": float(self._acq.searching)})
+        u_q0 = rot2(psi) @ u_e  # (3.14)
+        reason = self._sm.reason + ("; searching" if self._acq.searching else "")
+        return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, reason)
+
+    def _step_relative(self, t_s, dt, psi, p_q, v_q, v_s, rel) -> Setpoint:
+        tr = self.cfg.tracking
+        ph = self._sm.phase
+        if rel is None:
+            self._enter_acquisition(t_s, "relative estimate missing", climb=False)
+            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
+        h = -float(rel.p_rel_q0_m[2])  # CG height above the pad
+        dh = -float(rel.v_rel_q0_mps[2])
+        err = float(np.hypot(rel.p_rel_q0_m[0], rel.p_rel_q0_m[1]))
+        lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
+        if lost and ph in (P.TRACKING, P.DESCENT):
+            low = h < tr.lost_low_height_m
+            if low:
+                self._retries += 1
+                if self._retries > tr.max_retries:
+                    self._enter_abort(t_s, f"pad lost at {h:.1f} m {self._retries - 1} times (retry limit {tr.max_retries})")
+                    return self._step_abort(t_s, dt, psi, p_q, v_q)
+                self._enter_acquisition(
+                    t_s, f"pad lost low at {h:.1f} m: climbing to {tr.reacquire_height_m:.1f} m to re-acquire (retry {self._retries}/{tr.max_retries})",
+                    climb=True, h_now=h)
+            else:
+                self._enter_acquisition(t_s, f"pad lost at {h:.1f} m for > {tr.loss_timeout_s:.1f} s", climb=False)
+            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
+
+        if ph == P.TRACKING and err < tr.descent_error_m:
+            self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
+            self._ramp.z_cmd_m = self._h_cmd
+            ph = P.DESCENT
+        if ph == P.DESCENT:
+            self._h_cmd = self._ramp.update(dt, err)
+            self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
+            if h < tr.blind_height_m:
+                self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
+                ph = P.FINAL
+        if ph == P.FINAL:
+            self._h_cmd -= tr.final_descent_rate_mps * dt
+            self._dh_cmd = -tr.final_descent_rate_mps
+            if self._touched_down(t_s, h, dh):
+                self._sm.go(t_s, P.LANDED, f"touched down (predicted height {h:.2f} m)")
+                return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
+            if self._sm.time_in_phase(t_s) > tr.final_timeout_s:
+                self._retries += 1
+                if self._retries > tr.max_retries:
+                    self._enter_abort(t_s, "final descent never touched down (retry limit)")
+                    return self._step_abort(t_s, dt, psi, p_q, v_q)
+                self._enter_acquisition(t_s, f"no touchdown after {tr.final_timeout_s:.0f} s of final descent: re-acquire", climb=True, h_now=h)
+                return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
+        if ph == P.TRACKING:
+            self._dh_cmd = 0.0
+
+        u_q0 = self._trk.update(dt, rel.p_rel_q0_m, rel.v_rel_q0_mps, v_s, psi)  # (3.16)-(3.18)
+        a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh)
+        self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
+                             "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
+        reason = self._sm.reason
+        if ph == P.DESCENT and self._ramp.frozen:
+            reason = f"descent frozen: horizontal error {err:.2f} m >= {tr.descent_error_m:.2f} m"
+        climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
+        return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
+
+    def _step_abort(self, t_s, dt, psi, p_q, v_q) -> Setpoint:
+        ab = self.cfg.abort
+        e = self._abort_p_e[:2] - p_q[:2]
+        u_e = ab.k_p * e - ab.k_d * v_q[:2]
+        u_q0 = rot2(psi) @ u_e
+        near = abs(self._z_cmd_e - p_q[2]) < 1.0
+        if near and self._abort_reached_s is None:
+            self._abort_reached_s = t_s
+        if self._abort_reached_s is not None and t_s - self._abort_reached_s >= ab.hold_s:
+            self._sm.go(t_s, P.IDLE, f"aborted ({self._abort_reason}); held {ab.hold_s:.0f} s at {p_q[2]:.1f} m, handing back")
+            return self._passive(t_s, self._sm.reason)
+        return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, f"abort: {self._abort_reason}; holding at a safe height")
+
+    # ------------------------------------------------------------------ transitions
+    def _enter_tracking(self, t_s: float, why: str) -> None:
+        """Inertial -> relative: rotate the integrators into Q0 (3.19), take the current height."""
+        psi = yaw_of(self._last_att.R_e_q)
+        acc_e = self._inertial_integral_effort()
+        self._trk.pid.set_integral(rotate_integrator(acc_e, psi, True) / max(self._trk.pid.k_i, 1e-9))
+        self._sm.go(t_s, P.TRACKING, why)
+        st = self.rel.state
+        self._h_cmd = -float(st.p_rel_q0_m[2]) if st is not None else self.cfg.tracking.tracking_height_m
+        self._dh_cmd = 0.0
+        self._ramp = DescentRamp(self.cfg.tracking, self._h_cmd)
+
+    def _enter_acquisition(self, t_s: float, why: str, climb: bool, h_now: float | None = None) -> None:
+        """Relative -> inertial: rotate the integrator back to E (3.19)."""
+        psi = yaw_of(self._last_att.R_e_q)
+        acc_e = rotate_integrator(self._trk.pid.integral_effort(), psi, False)
+        self._acq.pid.set_integral(acc_e / max(self._acq.pid.k_i, 1e-9))
+        self._acq.reset_search()
+        self._search_offset = np.zeros(2)
+        p_q, _ = self._veh.at(t_s)
+        if climb and h_now is not None:
+            self._z_cmd_e = p_q[2] + max(0.0, self.cfg.tracking.reacquire_height_m - h_now)
+        else:
+            self._z_cmd_e = p_q[2]
+        self._sm.go(t_s, P.ACQUISITION, why)
+
+    def _to_acquisition_from_rendezvous(self, t_s: float, why: str) -> None:
+        acc_e = self._rdv.integrator_accel_e()
+        self._acq.pid.set_integral(acc_e / max(self._acq.pid.k_i, 1e-9))
+        self._acq.reset_search()
+        self._search_offset = np.zeros(2)
+        self._sm.go(t_s, P.ACQUISITION, why)
+
+    def _acq_to_rendezvous(self, t_s, p_q, p_s, v_s, dist) -> None:
+        acc_e = self._acq.pid.integral_effort()
+        self._rdv = RendezvousController(self.cfg.rendezvous, self.cfg.vehicle.mass_kg, self._drag)
+        self._rdv.adopt(self._solve(p_q, p_s, v_s), p_q)
+        self._rdv.t_solved_s = t_s
+        self._rdv.seed_from_accel_e(acc_e)
+        self._sm.go(t_s, P.RENDEZVOUS, f"target {dist:.0f} m away: new rendezvous ({self._rdv.solution.reason})")
+
+    def _enter_abort(self, t_s: float, reason: str) -> None:
+        p_q, _ = self._veh.at(t_s)
+        self._abort_reason = reason
+        self._abort_p_e = p_q.copy()
+        self._abort_reached_s = None
+        self._z_cmd_e = max(p_q[2], self.cfg.abort.safe_height_m)
+        self._sm.go(t_s, P.ABORT, reason)
+
+    # ------------------------------------------------------------------ helpers
+    def _reset_controllers(self) -> None:
+        c = self.cfg
+        m = c.vehicle.mass_kg
+        self._rdv = RendezvousController(c.rendezvous, m, self._drag)
+        self._acq = AcquisitionController(c.acquisition, m, self._drag)
+        self._trk = TrackingController(c.tracking, m, self._drag)
+        self._hctl = HeightController(c.height)
+        self._ramp = DescentRamp(c.tracking, c.tracking.tracking_height_m)
+        self._search_offset = np.zeros(2)
+        self._z_cmd_e = c.height.cruise_height_m
+        self._h_cmd = c.tracking.tracking_height_m
+        self._dh_cmd = 0.0
+        self._yaw_hold = 0.0
+        self._abort_reason = ""
+        self._abort_p_e = np.zeros(3)
+        self._abort_reached_s: float | None = None
+        self._touch_s: float | None = None
+
+    def _inertial_integral_effort(self) -> np.ndarray:
+        if self._sm.phase == P.RENDEZVOUS:
+            return self._rdv.integrator_accel_e()
+        return self._acq.pid.integral_effort()
+
+    def _solve(self, p_q, p_s, v_s):
+        from guidance.rendezvous import solve_rendezvous
+
+        return solve_rendezvous(p_q, p_s, v_s, self.cfg.rendezvous.v_m_mps)
+
+    def _pad_recent(self, t_s: float) -> bool:
+        return (self.rel.initialised and self._last_seen_s is not None
+                and t_s - self._last_seen_s <= self.cfg.tracking.loss_timeout_s)
+
+    def _touched_down(self, t_s: float, h: float, dh: float) -> bool:
+        tr = self.cfg.tracking
+        rng = self._range
+        rng_low = (rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3
+                   and rng.distance_m < tr.touchdown_height_m + 0.05)
+        if h <= tr.touchdown_height_m or rng_low:
+            return True
+        # Contact: descending was commanded but the vehicle has stopped moving down for 0.5 s.
+        _, v_q = self._veh.at(t_s)
+        if h < 0.5 and v_q[2] > -0.05:
+            if self._touch_s is None:
+                self._touch_s = t_s
+            return t_s - self._touch_s > 0.5
+        self._touch_s = None
+        return False
+
+    def _stale_reason(self, t_s: float) -> str:
+        st = self.cfg.start
+        if t_s - self._last_att.t_s > st.stale_attitude_s:
+            return f"attitude stale ({t_s - self._last_att.t_s:.2f} s)"
+        if self._veh.t_s is None or t_s - self._veh.t_s > st.stale_nav_s:
+            return "vehicle position stale"
+        if self._sm.phase in (P.RENDEZVOUS, P.ACQUISITION) and (self._tgt.t_s is None or t_s - self._tgt.t_s > st.stale_target_s):
+            return "target GPS stale"
+        return ""
+
+    def _dt(self, t_s: float) -> float:
+        if self._t_last_step is None or t_s <= self._t_last_step:
+            dt = 0.02 if self._t_last_step is None else 0.0
+        else:
+            dt = min(t_s - self._t_last_step, 0.5)  # a long gap must not explode the integrators
+        self._t_last_step = max(t_s, self._t_last_step or t_s)
+        return dt
+
+    def _hold_height_e(self, t_s, dt, psi, u_q0, p_q, v_q, reason) -> Setpoint:
+        """Inertial-stage height hold on the vehicle's nav altitude (3.26)."""
+        a_z = self._hctl.update(dt, self._z_cmd_e, p_q[2], 0.0, v_q[2])
+        climb = self._hctl.climb_rate(self._z_cmd_e, p_q[2], 0.0)
+        self._status.update({"alt_m": float(p_q[2]), "alt_cmd_m": float(self._z_cmd_e)})
+        return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
+
+    def _setpoint(self, t_s, u_x, u_y, a_z, psi, reason, climb_rate: float = 0.0,
+                  thrust_override: float | None = None) -> Setpoint:
+        v = self.cfg.vehicle
+        ux, uy = _clip_norm(u_x, u_y, v.max_accel_mps2)
+        inv = invert(ux, uy, a_z, math.radians(v.max_tilt_deg))  # (3.1)-(3.2) + (3.26)
+        if thrust_override is not None:
+            thrust = thrust_override
+            roll = pitch = 0.0
+        else:
+            thrust = min(v.thrust_max, max(v.thrust_min, self._hover.normalized(inv.specific_thrust_mps2)))
+            roll, pitch = inv.roll_rad, inv.pitch_rad
+        self._last_cmd_thrust = thrust
+        R_t = Rotation.from_euler("ZYX", [self._yaw_hold, pitch, roll])
+        return Setpoint(
+            t_s=t_s, roll_rad=roll, pitch_rad=pitch, yaw_rate_radps=0.0, thrust_norm=float(thrust), phase=self._sm.phase,
+            reason=reason, R_e_q_target=R_t, climb_rate_mps=float(climb_rate) if thrust_override is None else -self.cfg.height.max_descent_rate_mps,
+            active=True, debug={"u_x": float(ux), "u_y": float(uy), "a_z": float(a_z), "tilt_limited": float(inv.tilt_limited)},
+        )
+
+    def _passive(self, t_s: float, reason: str) -> Setpoint:
+        self._last_cmd_thrust = None
+        return Setpoint(t_s=t_s, roll_rad=0.0, pitch_rad=0.0, yaw_rate_radps=0.0, thrust_norm=0.0,
+                        phase=self._sm.phase, reason=reason, R_e_q_target=None, active=False)
+
+
+def _finite_time(t: float) -> bool:
+    return isinstance(t, (int, float)) and math.isfinite(t)
+
+
+def _clip_norm(x: float, y: float, lim: float) -> tuple[float, float]:
+    n = math.hypot(x, y)
+    if not math.isfinite(n):
+        return 0.0, 0.0
+    if n > lim:
+        return x * lim / n, y * lim / n
+    return x, y
+
+
+__all__ = ["Lander", "G_MPS2"]

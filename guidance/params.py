@@ -1,0 +1,145 @@
+"""Gains and thresholds of the landing core (defaults: thesis Table 4.1 and section 4.3.1).
+
+Every field is a :func:`config.loader.param` so ``config/lander.yaml`` (or any
+user file) is validated on load: ``load_lander_config(path)``.
+
+Units: SI; gains act on errors in metres (or m/s) and give accelerations in
+m/s^2, as the thesis's controllers (3.8)-(3.17) do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from config.loader import load_config, param, resolve
+from estimation.relative import RelativeEstimatorConfig
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """What the core must know of the airframe: mass, drag (2.13), thrust map (4.1), tilt limits."""
+
+    mass_kg: float = param(1.6, min=0.05, max=50.0, unit="kg", doc="vehicle mass m")
+    drag_coeff_q: tuple[float, float, float] = param(
+        (0.10, 0.10, 0.15), unit="N/(m/s)^2", doc="parasitic drag mu^t per body axis (2.13)"
+    )
+    max_tilt_deg: float = param(30.0, min=1.0, max=60.0, unit="deg", doc="tilt limit of the inversion (3.1)-(3.2)")
+    max_accel_mps2: float = param(6.0, min=0.1, max=30.0, unit="m/s^2", doc="horizontal acceleration command limit")
+    # Thrust map (4.1): u_z = a*c^2 + b*c + k0 [N] for command c in 0..1.  Only its SHAPE is
+    # used: the scale is fixed online by the hover-thrust estimate (any vehicle, any autopilot).
+    thrust_map_a: float = param(23.133, unit="N", doc="(4.1) quadratic coefficient")
+    thrust_map_b: float = param(21.646, unit="N", doc="(4.1) linear coefficient")
+    thrust_map_c: float = param(-0.492, unit="N", doc="(4.1) constant")
+    thrust_map: Literal["quadratic", "linear"] = param(
+        "linear", doc="'quadratic' = shape of (4.1); 'linear' = thrust proportional to command (PX4/ArduPilot hover-thrust scaling)"
+    )
+    hover_thrust_init: float = param(0.5, min=0.05, max=0.95, doc="initial hover thrust guess (normalized)")
+    hover_thrust_tau_s: float = param(2.0, min=0.05, max=60.0, unit="s", doc="hover-thrust estimator time constant")
+    thrust_min: float = param(0.05, min=0.0, max=0.5, doc="normalized thrust floor while airborne")
+    thrust_max: float = param(0.95, min=0.5, max=1.0, doc="normalized thrust ceiling")
+
+
+@dataclass(frozen=True)
+class RendezvousParams:
+    """Rendezvous (3.4)-(3.10), Table 4.1 gains, section 4.3.1 thresholds."""
+
+    v_m_mps: float = param(6.0, min=0.1, max=40.0, unit="m/s", doc="programmed approach speed v_m")
+    recompute_period_s: float = param(5.0, min=0.1, max=120.0, unit="s", doc="rendezvous point recomputation period")
+    recompute_min_shift_m: float = param(5.0, min=0.0, max=1000.0, unit="m", doc="adopt a new point only if it moved more")
+    handover_radius_m: float = param(15.0, min=0.5, max=1000.0, unit="m", doc="go to acquisition inside this GPS distance")
+    min_time_to_go_s: float = param(2.0, min=0.0, max=120.0, unit="s", doc="go to acquisition below this time to rendezvous")
+    k_at_i: float = param(0.04, min=0.0, max=10.0, doc="K_at,i (3.8)")
+    k_at_d: float = param(0.3, min=0.0, max=10.0, doc="K_at,d (3.8)")
+    k_ct_p: float = param(0.2, min=0.0, max=10.0, doc="K_ct,p (3.9)")
+    k_ct_i: float = param(0.04, min=0.0, max=10.0, doc="K_ct,i (3.9)")
+    k_ct_d: float = param(0.4, min=0.0, max=10.0, doc="K_ct,d (3.9)")
+    integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+
+
+@dataclass(frozen=True)
+class AcquisitionParams:
+    """Acquisition (3.11)-(3.14) and the search pattern."""
+
+    k_e_p: float = param(0.2, min=0.0, max=10.0, doc="K_E,p (3.12)")
+    k_e_i: float = param(0.15, min=0.0, max=10.0, doc="K_E,i (3.12)")
+    k_e_d: float = param(0.85, min=0.0, max=10.0, doc="K_E,d (3.12)")
+    integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+    search_pattern: Literal["expanding_square", "spiral", "none"] = param("expanding_square")
+    search_after_s: float = param(4.0, min=0.0, max=300.0, unit="s", doc="start searching when the pad is unseen this long near the GPS target")
+    search_start_radius_m: float = param(4.0, min=0.0, max=100.0, unit="m", doc="'near the GPS target' for starting the search")
+    search_speed_mps: float = param(1.5, min=0.1, max=20.0, unit="m/s", doc="speed of the search reference about the target")
+    search_spacing_m: float = param(0.0, min=0.0, max=100.0, unit="m", doc="leg spacing; 0 = 70 % of the camera footprint")
+    search_max_radius_m: float = param(15.0, min=1.0, max=500.0, unit="m", doc="restart the pattern beyond this")
+    camera_fov_deg: float = param(65.0, min=5.0, max=200.0, unit="deg", doc="camera field of view (footprint of the search)")
+    rendezvous_again_m: float = param(30.0, min=1.0, max=10000.0, unit="m", doc="fall back to rendezvous if the target gets this far")
+
+
+@dataclass(frozen=True)
+class TrackingParams:
+    """Relative tracking (3.16)-(3.18), descent, blind final, loss handling."""
+
+    k_r_p: float = param(0.6, min=0.0, max=20.0, doc="K_r,p (3.16)")
+    k_r_i: float = param(0.3, min=0.0, max=20.0, doc="K_r,i (3.16)")
+    k_r_d: float = param(0.85, min=0.0, max=20.0, doc="K_r,d (3.16)")
+    integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+    descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="height-command ramp rate of the descent")
+    descent_error_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="ramp the descent only while |horizontal error| is below")
+    blind_height_m: float = param(0.35, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
+    final_descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="descent rate in FINAL")
+    touchdown_height_m: float = param(0.08, min=0.0, max=1.0, unit="m", doc="predicted height above the pad that counts as touched down")
+    final_timeout_s: float = param(6.0, min=0.1, max=60.0, unit="s", doc="FINAL longer than this without touchdown -> re-acquire")
+    loss_timeout_s: float = param(1.5, min=0.05, max=30.0, unit="s", doc="back to acquisition after this long without the pad")
+    lost_low_height_m: float = param(2.0, min=0.0, max=50.0, unit="m", doc="a loss below this height counts as 'lost low'")
+    reacquire_height_m: float = param(5.0, min=0.5, max=100.0, unit="m", doc="climb here to re-acquire after a low loss")
+    max_retries: int = param(3, min=0, max=100, doc="low-loss retries before aborting")
+    tracking_height_m: float = param(10.0, min=0.5, max=200.0, unit="m", doc="height held while aligning before the descent")
+
+
+@dataclass(frozen=True)
+class HeightParams:
+    """Height control (3.26)."""
+
+    k_z_p: float = param(1.2, min=0.0, max=50.0, doc="K_z,p (3.26), per s^2")
+    k_z_i: float = param(0.3, min=0.0, max=50.0, doc="K_z,i (3.26), per s^3")
+    k_z_d: float = param(1.8, min=0.0, max=50.0, doc="K_z,d (3.26), per s")
+    integrator_limit_mps2: float = param(2.0, min=0.0, max=20.0, unit="m/s^2")
+    max_up_accel_mps2: float = param(4.0, min=0.1, max=30.0, unit="m/s^2")
+    max_down_accel_mps2: float = param(4.0, min=0.1, max=9.8, unit="m/s^2")
+    cruise_height_m: float = param(10.0, min=0.5, max=500.0, unit="m", doc="height of rendezvous / acquisition above home")
+    max_climb_rate_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="ArduPilot climb-rate scale (thrust 1.0 = this up)")
+    max_descent_rate_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="ArduPilot climb-rate scale (thrust 0.0 = this down)")
+    climb_rate_gain: float = param(1.0, min=0.0, max=20.0, unit="1/s", doc="climb-rate output = command ramp + gain * height error")
+
+
+@dataclass(frozen=True)
+class AbortParams:
+    safe_height_m: float = param(10.0, min=1.0, max=500.0, unit="m", doc="abort: climb to at least this height above home")
+    hold_s: float = param(3.0, min=0.0, max=600.0, unit="s", doc="hold at the safe height this long, then hand back")
+    k_p: float = param(0.5, min=0.0, max=20.0, doc="position-hold P gain during the abort hold")
+    k_d: float = param(1.2, min=0.0, max=20.0, doc="position-hold D gain during the abort hold")
+
+
+@dataclass(frozen=True)
+class StartParams:
+    stale_attitude_s: float = param(0.5, min=0.01, max=10.0, unit="s", doc="attitude older than this -> cannot start / abort")
+    stale_nav_s: float = param(1.5, min=0.01, max=30.0, unit="s", doc="vehicle nav older than this -> cannot start / abort")
+    stale_target_s: float = param(3.0, min=0.01, max=60.0, unit="s", doc="target GPS older than this -> cannot start / abort")
+
+
+@dataclass(frozen=True)
+class LanderConfig:
+    vehicle: VehicleModel = field(default_factory=VehicleModel)
+    rendezvous: RendezvousParams = field(default_factory=RendezvousParams)
+    acquisition: AcquisitionParams = field(default_factory=AcquisitionParams)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    height: HeightParams = field(default_factory=HeightParams)
+    abort: AbortParams = field(default_factory=AbortParams)
+    start: StartParams = field(default_factory=StartParams)
+    relative: RelativeEstimatorConfig = field(default_factory=RelativeEstimatorConfig)
+
+
+def load_lander_config(name_or_path: str | Path = "lander") -> LanderConfig:
+    """``config/lander.yaml`` by default; a name under config/ or a path otherwise."""
+    return load_config(resolve(name_or_path), LanderConfig)

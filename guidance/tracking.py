@@ -1,0 +1,54 @@
+"""Relative tracking (3.16)-(3.18) and the descent logic of thesis 3.4 "Descent".
+
+Feedback acts on the relative estimate in Q0 and is NOT rotated (3.18): no
+GPS or magnetometer error enters the loop.  The feed-forward is the drag
+balance (3.3) at the target's estimated velocity, rotated by R̄_psi.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidance.inversion import drag_feedforward, rot2
+from guidance.params import TrackingParams
+from guidance.pid import Pid2
+
+
+@dataclass
+class TrackingController:
+    params: TrackingParams
+    mass_kg: float
+    drag_coeff_e: np.ndarray
+    pid: Pid2 = field(init=False)
+
+    def __post_init__(self) -> None:
+        p = self.params
+        self.pid = Pid2(p.k_r_p, p.k_r_i, p.k_r_d, p.integrator_limit_mps2)
+
+    def update(
+        self, dt_s: float, p_rel_q0: np.ndarray, v_rel_q0: np.ndarray, v_s_e: np.ndarray | None, psi_rad: float
+    ) -> np.ndarray:
+        """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle)."""
+        u_fb = self.pid.update(dt_s, p_rel_q0[:2], v_rel_q0[:2])  # (3.16)-(3.17), not rotated
+        if v_s_e is None:
+            return u_fb
+        u_f = drag_feedforward(np.asarray(v_s_e, dtype=float)[:2], self.drag_coeff_e, self.mass_kg)
+        return u_fb + rot2(psi_rad) @ u_f  # (3.18)
+
+
+@dataclass
+class DescentRamp:
+    """Height command ramp: -rate while |error| < threshold, frozen above it (thesis 3.4 "Descent")."""
+
+    params: TrackingParams
+    z_cmd_m: float = 10.0
+    frozen: bool = False
+
+    def update(self, dt_s: float, horiz_err_m: float, rate_mps: float | None = None) -> float:
+        rate = self.params.descent_rate_mps if rate_mps is None else rate_mps
+        self.frozen = not (horiz_err_m < self.params.descent_error_m)
+        if not self.frozen:
+            self.z_cmd_m -= rate * dt_s
+        return self.z_cmd_m
