@@ -89,8 +89,9 @@ def test_replay_reproduces_recorded_setpoints_and_wire(tmp_path):
     record = _fly_and_record(tmp_path)
     rep = replay(record, lander_factory=lambda h: StatefulFake(h["lander_config"]["gain"]))
     assert rep.steps == 149 and rep.inputs == 400
-    assert rep.worst() < 1e-12 and rep.phase_mismatches == 0  # quaternion re-normalisation: ~1e-16 and rep.start_mismatches == 0
-    assert rep.wire_compared == 130  # active steps 22..278
+    # exact up to the quaternion re-normalisation of a JSON round trip (~1e-16)
+    assert rep.worst() < 1e-12 and rep.phase_mismatches == 0 and rep.start_mismatches == 0
+    assert rep.wire_compared == 140  # active steps: i = 2, 4, ... 280 (abort at 280)
     assert max(rep.wire_max_diff.values()) < 1e-6  # float32 quaternion / thrust on the wire
     assert rep.reproduced()
     assert "REPRODUCED" in format_report(rep, 1e-6)
