@@ -1,0 +1,289 @@
+"""The autopilot's own navigation estimate, from the World's sensor readings only.
+
+What the simulated autopilot *believes*, and therefore what it reports over
+MAVLink and flies its own modes on.  It never reads ground truth.
+
+- Attitude: a Mahony complementary filter (gyro integration, accelerometer
+  tilt correction, gyro-bias integral, magnetometer yaw correction).  Because
+  yaw is pulled to the magnetometer, the estimate carries the magnetometer
+  yaw bias of (2.22); roll / pitch carry the small transient errors an
+  accelerometer-levelled filter has while the vehicle accelerates.
+- Position / velocity: accelerometer-driven prediction in E, fixed-gain
+  corrections from GPS position / velocity (so it carries the GPS random-walk
+  bias of (2.23), as a real EKF does: fine for rendezvous, not for the last metre).
+- Altitude: baro-referenced (PX4 EKF2_HGT_REF = baro, ArduPilot EK3_SRC1_POSZ = baro),
+  so it carries the drifting baro bias of (2.24); GPS only helps vertical velocity.
+
+Pure python-float quaternion maths on the hot path (one update per IMU
+sample): scipy ``Rotation`` is built only when a :class:`NavState` is asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from companion.frames import GeoRef, wrap_pi
+
+from .params import NavParams
+
+G_MPS2 = 9.80665
+
+
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _qnorm(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
+
+
+def _qexp(wx: float, wy: float, wz: float, dt: float) -> tuple[float, float, float, float]:
+    """Quaternion of a rotation by body rate (wx, wy, wz) over dt."""
+    ang = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
+    if ang < 1e-12:
+        return (1.0, 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
+    s = math.sin(0.5 * ang) / (ang / dt)
+    return (math.cos(0.5 * ang), wx * s, wy * s, wz * s)
+
+
+def _rot_body_to_e(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
+    w, x, y, z = q
+    vx, vy, vz = v
+    # v' = v + 2w (u x v) + 2 u x (u x v), u = (x, y, z)
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )
+
+
+def _up_in_body(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """R_e_q^T e_z: the E 'up' axis expressed in body axes (third row of R)."""
+    w, x, y, z = q
+    return (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+def _yaw(q: tuple[float, float, float, float]) -> float:
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _from_euler_zyx(yaw: float, pitch: float, roll: float) -> tuple[float, float, float, float]:
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    return _qnorm((
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ))
+
+
+@dataclass(frozen=True, eq=False)
+class NavState:
+    """The autopilot's estimate at ``t_s`` (ENU / FLU, SI; local frame about ``origin``)."""
+
+    t_s: float
+    attitude_valid: bool
+    position_valid: bool
+    R_e_q: Rotation
+    rates_q_radps: np.ndarray  # gyro minus estimated bias
+    p_e_m: np.ndarray          # horizontal from GPS, z = baro altitude above origin
+    v_e_mps: np.ndarray
+    a_e_mps2: np.ndarray       # estimated inertial acceleration (gravity removed)
+    gyro_bias_q_radps: np.ndarray
+    origin: GeoRef
+
+    @property
+    def alt_m(self) -> float:
+        return float(self.p_e_m[2])
+
+    @property
+    def yaw_rad(self) -> float:
+        return float(self.R_e_q.as_euler("ZYX")[0])
+
+
+class NavEstimator:
+    """Feed it readings (``on_imu``, ``on_mag``, ``on_gps``, ``on_baro``) in time order."""
+
+    def __init__(self, params: NavParams, origin: GeoRef) -> None:
+        self.p = params
+        self.origin = origin
+        self.t_s = 0.0
+        self.q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # w, x, y, z of R_e_q
+        self.bias = [0.0, 0.0, 0.0]
+        self.rates = (0.0, 0.0, 0.0)
+        self.pos = [0.0, 0.0, 0.0]
+        self.vel = [0.0, 0.0, 0.0]
+        self.acc = (0.0, 0.0, 0.0)
+        self.attitude_valid = False
+        self.horizontal_valid = False
+        self.vertical_valid = False
+        self._pending_accel: tuple[float, float, float] | None = None
+        self._t_imu: float | None = None
+        self._t_mag: float | None = None
+        self._t_gps: float | None = None
+        self._t_baro: float | None = None
+        self.rejected = 0  # non-finite readings dropped
+
+    # ---------------------------------------------------------------- inputs
+    def on_imu(self, t_s: float, accel_q: np.ndarray, gyro_q: np.ndarray) -> None:
+        ax, ay, az = float(accel_q[0]), float(accel_q[1]), float(accel_q[2])
+        gx, gy, gz = float(gyro_q[0]), float(gyro_q[1]), float(gyro_q[2])
+        if not all(math.isfinite(v) for v in (ax, ay, az, gx, gy, gz)):
+            self.rejected += 1
+            return
+        self.t_s = t_s
+        if not self.attitude_valid:
+            self._pending_accel = (ax, ay, az)
+            self._t_imu = t_s
+            self.rates = (gx, gy, gz)
+            return
+        dt = t_s - self._t_imu if self._t_imu is not None else 0.0
+        self._t_imu = t_s
+        if dt <= 0.0 or dt > 0.5:
+            return
+        p = self.p
+        bx, by, bz = self.bias
+        cx = cy = cz = 0.0
+        fn = math.sqrt(ax * ax + ay * ay + az * az)
+        if fn > 1e-3 and abs(fn - G_MPS2) < p.accel_gate_frac * G_MPS2:
+            # Mahony: error = measured up x predicted up (both in body axes).
+            mx, my, mz = ax / fn, ay / fn, az / fn
+            ux, uy, uz = _up_in_body(self.q)
+            ex = my * uz - mz * uy
+            ey = mz * ux - mx * uz
+            ez = mx * uy - my * ux
+            cx, cy, cz = p.att_kp * ex, p.att_kp * ey, p.att_kp * ez
+            # gyro bias integral (bias estimate moves against the persistent error)
+            bx -= p.att_ki * ex * dt
+            by -= p.att_ki * ey * dt
+            bz -= p.att_ki * ez * dt
+            self.bias = [bx, by, bz]
+        wx, wy, wz = gx - bx, gy - by, gz - bz
+        self.rates = (wx, wy, wz)
+        self.q = _qnorm(_qmul(self.q, _qexp(wx + cx, wy + cy, wz + cz, dt)))
+        # Translational prediction with the specific force rotated into E.
+        fx, fy, fz = _rot_body_to_e(self.q, (ax, ay, az))
+        acc = (fx, fy, fz - G_MPS2)
+        self.acc = acc
+        if self.horizontal_valid or self.vertical_valid:
+            pos, vel = self.pos, self.vel
+            for i in range(3):
+                pos[i] += vel[i] * dt + 0.5 * acc[i] * dt * dt
+                vel[i] += acc[i] * dt
+
+    def on_mag(self, t_s: float, yaw_enu_rad: float) -> None:
+        y = float(yaw_enu_rad)
+        if not math.isfinite(y):
+            self.rejected += 1
+            return
+        if not self.attitude_valid:
+            if self._pending_accel is None:
+                return
+            ax, ay, az = self._pending_accel
+            roll = math.atan2(ay, az)
+            pitch = math.atan2(-ax, math.hypot(ay, az))
+            self.q = _from_euler_zyx(y, pitch, roll)
+            self.attitude_valid = True
+            self._t_mag = t_s
+            return
+        dt = t_s - self._t_mag if self._t_mag is not None else 0.0
+        self._t_mag = t_s
+        if dt <= 0.0 or dt > 1.0:
+            return
+        err = wrap_pi(y - _yaw(self.q))
+        ang = self.p.mag_kp * err * dt
+        # rotate about the inertial up axis: left-multiply
+        self.q = _qnorm(_qmul((math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)), self.q))
+
+    def on_gps(self, t_s: float, p_e_m: np.ndarray, v_e_mps: np.ndarray | None) -> None:
+        px, py, pz = float(p_e_m[0]), float(p_e_m[1]), float(p_e_m[2])
+        vv = None
+        if v_e_mps is not None:
+            vv = (float(v_e_mps[0]), float(v_e_mps[1]), float(v_e_mps[2]))
+            if not all(math.isfinite(v) for v in vv):
+                vv = None
+        if not all(math.isfinite(v) for v in (px, py, pz)):
+            self.rejected += 1
+            return
+        if not self.horizontal_valid:
+            self.pos[0], self.pos[1] = px, py
+            if vv is not None:
+                self.vel[0], self.vel[1] = vv[0], vv[1]
+            if not self.vertical_valid:  # no baro yet: start from GPS height
+                self.pos[2] = pz
+                if vv is not None:
+                    self.vel[2] = vv[2]
+            self.horizontal_valid = True
+            self._t_gps = t_s
+            return
+        dt = min(max(t_s - (self._t_gps or t_s), 0.0), 1.0)
+        self._t_gps = t_s
+        p = self.p
+        for i in range(2):
+            d = (px, py)[i] - self.pos[i]
+            self.pos[i] += p.gps_pos_gain * d
+            self.vel[i] += p.gps_pos_to_vel_gain * d * dt
+            if vv is not None:
+                self.vel[i] += p.gps_vel_gain * (vv[i] - self.vel[i])
+        if vv is not None:
+            self.vel[2] += p.gps_vz_gain * (vv[2] - self.vel[2])
+
+    def on_baro(self, t_s: float, alt_m: float) -> None:
+        a = float(alt_m)
+        if not math.isfinite(a):
+            self.rejected += 1
+            return
+        if not self.vertical_valid:
+            self.pos[2] = a
+            self.vertical_valid = True
+            self._t_baro = t_s
+            return
+        dt = min(max(t_s - (self._t_baro or t_s), 0.0), 1.0)
+        self._t_baro = t_s
+        d = a - self.pos[2]
+        self.pos[2] += self.p.baro_gain * d
+        self.vel[2] += self.p.baro_to_vz_gain * d * dt
+
+    # ---------------------------------------------------------------- outputs
+    @property
+    def valid(self) -> bool:
+        return self.attitude_valid and self.horizontal_valid and self.vertical_valid
+
+    def yaw(self) -> float:
+        return _yaw(self.q)
+
+    def state(self) -> NavState:
+        w, x, y, z = self.q
+        return NavState(
+            t_s=self.t_s,
+            attitude_valid=self.attitude_valid,
+            position_valid=self.horizontal_valid and self.vertical_valid,
+            R_e_q=Rotation.from_quat([x, y, z, w]),
+            rates_q_radps=np.array(self.rates),
+            p_e_m=np.array(self.pos),
+            v_e_mps=np.array(self.vel),
+            a_e_mps2=np.array(self.acc),
+            gyro_bias_q_radps=np.array(self.bias),
+            origin=self.origin,
+        )
