@@ -1,0 +1,118 @@
+"""ArduPilot Copter: GUIDED_NOGPS with SET_ATTITUDE_TARGET.
+
+ArduPilot reads SET_ATTITUDE_TARGET.thrust as a climb rate (0.5 = hold)
+unless GUID_OPTIONS bit 3 ("SetAttitudeTarget interprets thrust as thrust")
+is set.  With ``use_thrust`` the adapter reads GUID_OPTIONS, sets bit 3 with
+PARAM_SET and only calls itself ready once a PARAM_VALUE shows the bit; if
+that never happens it falls back to climb-rate thrust (and says so).  Hold is
+LOITER.  Copter mode numbers: STABILIZE 0, GUIDED 4, LOITER 5, RTL 6, LAND 9,
+GUIDED_NOGPS 20.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from ..mavlink_codec import MAVLinkMessage, mavlink
+from .base import Adapter, Send
+
+log = logging.getLogger("precland.adapter")
+
+COPTER_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND", 16: "POSHOLD", 20: "GUIDED_NOGPS"}
+GUIDED_NOGPS = 20
+LOITER = 5
+GUID_OPTIONS = "GUID_OPTIONS"
+BIT_THRUST = 1 << 3
+
+
+def _param_id(msg: MAVLinkMessage) -> str:
+    pid = msg.param_id
+    if isinstance(pid, bytes):
+        pid = pid.decode("ascii", "replace")
+    return pid.rstrip("\x00")
+
+
+class ArduPilotAdapter(Adapter):
+    flavour = "ardupilot"
+
+    def __init__(self, send: Send, *, use_thrust: bool = True, param_retry_s: float = 1.0, param_tries: int = 5, **kw) -> None:
+        super().__init__(send, **kw)
+        self.use_thrust = use_thrust
+        self.param_retry_s = param_retry_s
+        self.param_tries = param_tries
+        self.guid_options: int | None = None
+        self.thrust_verified = False
+        self._param_sent = 0
+        self._t_param: float | None = None
+        self._gave_up = False
+
+    @property
+    def thrust_mode(self) -> str:  # type: ignore[override]
+        return "thrust" if self.thrust_verified else "climb_rate"
+
+    @property
+    def offboard_mode(self) -> int:
+        return GUIDED_NOGPS
+
+    @property
+    def hold_mode(self) -> int:
+        return LOITER
+
+    @property
+    def land_mode(self) -> int:
+        return 9  # LAND
+
+    def mode_name(self, custom_mode: int | None) -> str:
+        if custom_mode is None:
+            return "unknown"
+        return COPTER_MODES.get(custom_mode, f"mode{custom_mode}")
+
+    def set_mode_command(self, custom_mode: int) -> MAVLinkMessage:
+        return self._command_long(
+            mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(custom_mode)
+        )
+
+    # --------------------------------------------------------- GUID_OPTIONS
+    def prepare(self, t_s: float) -> None:
+        """Read GUID_OPTIONS (then set bit 3); retried from :meth:`tick_params`."""
+        if not self.use_thrust or self.thrust_verified or self._gave_up:
+            return
+        if self._t_param is not None and t_s - self._t_param < self.param_retry_s:
+            return
+        if self._param_sent >= self.param_tries:
+            self._gave_up = True
+            log.warning("GUID_OPTIONS bit 3 not confirmed after %d tries: thrust is sent as climb rate", self._param_sent)
+            return
+        self._t_param = t_s
+        self._param_sent += 1
+        if self.guid_options is None:
+            self.send(mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, GUID_OPTIONS.encode(), -1))
+        else:
+            self._send_set(self.guid_options | BIT_THRUST)
+
+    tick_params = prepare
+
+    def _send_set(self, value: int) -> None:
+        self.send(
+            mavlink.MAVLink_param_set_message(
+                self.target_system, self.target_component, GUID_OPTIONS.encode(), float(value), mavlink.MAV_PARAM_TYPE_INT32
+            )
+        )
+
+    def on_param_value(self, msg: MAVLinkMessage, t_s: float) -> None:
+        if _param_id(msg) != GUID_OPTIONS:
+            return
+        value = int(round(msg.param_value))
+        self.guid_options = value
+        if value & BIT_THRUST:
+            if not self.thrust_verified:
+                log.info("GUID_OPTIONS = %d: thrust is read as thrust", value)
+            self.thrust_verified = True
+        elif self.use_thrust and not self._gave_up:
+            self._t_param = t_s
+            self._send_set(value | BIT_THRUST)
+
+    def ready(self) -> tuple[bool, str]:
+        if self.use_thrust and not self.thrust_verified and not self._gave_up:
+            return False, "GUID_OPTIONS bit 3 not yet confirmed by the autopilot"
+        return True, ""

@@ -1,0 +1,182 @@
+"""The adapter state machine shared by PX4 and ArduPilot.
+
+The daemon streams SET_ATTITUDE_TARGET while :attr:`Adapter.commanding`; the
+adapter decides when to ask the autopilot for its offboard-style mode, checks
+the HEARTBEAT confirms it, and notices when the mode changes away (the pilot
+took over): then it stops commanding at once and never fights the pilot by
+asking for the mode again.
+
+::
+
+    IDLE --engage--> ENGAGING --heartbeat shows our mode--> ENGAGED
+                        |  denied / timeout                    | heartbeat shows another mode
+                        v                                      v
+                      FAILED                                 LOST
+    any --release--> IDLE (optionally asking for the autopilot's hold mode)
+"""
+
+from __future__ import annotations
+
+import logging
+from enum import Enum
+from typing import Callable
+
+from ..mavlink_codec import MAVLinkMessage, mavlink
+
+log = logging.getLogger("precland.adapter")
+
+Send = Callable[[MAVLinkMessage], bool]
+
+
+class AdapterState(str, Enum):
+    IDLE = "IDLE"
+    ENGAGING = "ENGAGING"
+    ENGAGED = "ENGAGED"
+    LOST = "LOST"
+    FAILED = "FAILED"
+
+
+def flavour_from_heartbeat(msg: MAVLinkMessage) -> str | None:
+    if msg.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        return "px4"
+    if msg.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return "ardupilot"
+    return None
+
+
+_RESULT_NAMES = {v: k for k, v in vars(mavlink).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
+
+
+def result_name(result: int) -> str:
+    return _RESULT_NAMES.get(int(result), str(result)).replace("MAV_RESULT_", "")
+
+
+class Adapter:
+    """Base: mode handshake and mode-change detection.  Subclasses give modes and thrust reading."""
+
+    flavour = "base"
+    thrust_mode = "thrust"  # "thrust" or "climb_rate" (how SET_ATTITUDE_TARGET.thrust is read)
+
+    def __init__(
+        self,
+        send: Send,
+        *,
+        target_system: int = 1,
+        target_component: int = 1,
+        warmup_s: float = 0.5,
+        retry_s: float = 1.0,
+        mode_timeout_s: float = 4.0,
+    ) -> None:
+        self.send = send
+        self.target_system = target_system
+        self.target_component = target_component
+        self.warmup_s = warmup_s
+        self.retry_s = retry_s
+        self.mode_timeout_s = mode_timeout_s
+        self.state = AdapterState.IDLE
+        self.reason = ""
+        self.custom_mode: int | None = None
+        self.armed = False
+        self.t_last_heartbeat: float | None = None
+        self._t_engage = 0.0
+        self._t_last_request: float | None = None
+        self.t_lost: float | None = None
+        self.mode_requests = 0
+
+    # ----------------------------------------------------------- subclass API
+    @property
+    def offboard_mode(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def hold_mode(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def land_mode(self) -> int:
+        raise NotImplementedError
+
+    def mode_name(self, custom_mode: int | None) -> str:
+        return str(custom_mode)
+
+    def set_mode_command(self, custom_mode: int) -> MAVLinkMessage:
+        raise NotImplementedError
+
+    def prepare(self, t_s: float) -> None:
+        """Called once the autopilot is seen (ArduPilot sets GUID_OPTIONS here)."""
+
+    def ready(self) -> tuple[bool, str]:
+        """Whether a landing may start as far as this autopilot is concerned."""
+        return True, ""
+
+    def on_param_value(self, msg: MAVLinkMessage, t_s: float) -> None:
+        pass
+
+    # ------------------------------------------------------------- inputs
+    def on_heartbeat(self, msg: MAVLinkMessage, t_s: float) -> str | None:
+        """Update mode / armed.  Returns a reason if we just lost control (pilot took over)."""
+        self.t_last_heartbeat = t_s
+        self.custom_mode = int(msg.custom_mode)
+        self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if self.state == AdapterState.ENGAGING and self.custom_mode == self.offboard_mode:
+            self.state = AdapterState.ENGAGED
+            self.reason = f"autopilot in {self.mode_name(self.custom_mode)}"
+            log.info("engaged: %s", self.reason)
+        elif self.state == AdapterState.ENGAGED and self.custom_mode != self.offboard_mode:
+            self.state = AdapterState.LOST
+            self.t_lost = t_s
+            self.reason = f"mode changed to {self.mode_name(self.custom_mode)}: pilot has control"
+            log.warning("lost control: %s", self.reason)
+            return self.reason
+        return None
+
+    def on_command_ack(self, msg: MAVLinkMessage, t_s: float) -> None:
+        if msg.command != mavlink.MAV_CMD_DO_SET_MODE or self.state != AdapterState.ENGAGING:
+            return
+        if msg.result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+            return  # wait for the heartbeat to show the mode
+        self.state = AdapterState.FAILED
+        self.reason = f"autopilot refused {self.mode_name(self.offboard_mode)} ({result_name(msg.result)})"
+        log.warning("engage failed: %s", self.reason)
+
+    # ------------------------------------------------------------- actions
+    @property
+    def commanding(self) -> bool:
+        """Stream setpoints now?  (Before the mode switch too: PX4 demands a stream first.)"""
+        return self.state in (AdapterState.ENGAGING, AdapterState.ENGAGED)
+
+    def engage(self, t_s: float) -> None:
+        self.state = AdapterState.ENGAGING
+        self.reason = "streaming setpoints before the mode switch"
+        self._t_engage = t_s
+        self._t_last_request = None
+        self.t_lost = None
+
+    def tick(self, t_s: float) -> None:
+        """Once per control period: the mode request and its retries / timeout."""
+        if self.state != AdapterState.ENGAGING:
+            return
+        if t_s - self._t_engage > self.warmup_s + self.mode_timeout_s:
+            self.state = AdapterState.FAILED
+            self.reason = f"autopilot did not enter {self.mode_name(self.offboard_mode)} within {self.mode_timeout_s:.0f} s"
+            return
+        if t_s - self._t_engage < self.warmup_s:
+            return
+        if self._t_last_request is None or t_s - self._t_last_request >= self.retry_s:
+            self._t_last_request = t_s
+            self.mode_requests += 1
+            self.send(self.set_mode_command(self.offboard_mode))
+
+    def release(self, t_s: float, *, to_hold: bool) -> None:
+        """Stop commanding; ask for the autopilot's hold mode unless the pilot already has it."""
+        was = self.state
+        self.state = AdapterState.IDLE
+        if to_hold and was in (AdapterState.ENGAGING, AdapterState.ENGAGED, AdapterState.FAILED):
+            self.send(self.set_mode_command(self.hold_mode))
+            self.reason = f"handed back in {self.mode_name(self.hold_mode)}"
+        else:
+            self.reason = "idle"
+
+    def _command_long(self, command: int, *params: float) -> MAVLinkMessage:
+        p = list(params) + [0.0] * (7 - len(params))
+        return mavlink.MAVLink_command_long_message(self.target_system, self.target_component, command, 0, *p)

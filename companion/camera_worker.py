@@ -1,0 +1,171 @@
+"""Camera capture + pad detection off the event loop.
+
+One thread per camera: it pulls a frame from the source (blocking there is
+fine: it is not the loop), asks the landing core for the attitude at the
+frame's *capture* instant and the predicted relative position (for the
+window), runs the tracker (the AprilTag C library releases the GIL, so the
+loop keeps its 50 Hz meanwhile) and hands the result to the loop with
+``call_soon_threadsafe``.  The loop side never waits on the camera.
+
+The core is not thread-safe, so the two read-only queries are made under the
+``core_lock`` the daemon also holds while it feeds or steps the core; the
+lock is held for microseconds, never during detection.
+
+Drops are counted: frame ids that never arrived (the source or transport
+dropped them), frames older than the newest already processed, and frames
+the source refused.  Nothing raised inside the thread escapes it.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+log = logging.getLogger("precland.camera")
+
+
+class FrameSource(Protocol):
+    """What the worker needs of a camera source (vision's sources satisfy it)."""
+
+    def read(self, timeout_s: float = ...) -> Any: ...  # a vision.Frame or None
+    def close(self) -> None: ...
+
+
+class Tracker(Protocol):
+    def process(self, frame: Any, R_e_q_at_capture: Any, predicted_p_rel_q0_m: Any) -> Any: ...
+
+
+@dataclass
+class CameraStats:
+    frames: int = 0
+    detections: int = 0
+    misses: int = 0
+    dropped: int = 0  # frame ids skipped by the source / transport
+    stale: int = 0  # older than a frame already processed
+    no_attitude: int = 0  # no attitude at the capture instant (history gap)
+    errors: int = 0
+    t_last_frame_s: float | None = None  # companion clock, when the last frame was processed
+    process_ms_last: float = 0.0
+
+
+class CameraWorker:
+    def __init__(
+        self,
+        open_source: Callable[[], FrameSource],
+        tracker: Tracker | Callable[[], Tracker],
+        core: Callable[[], Any],
+        core_lock: threading.Lock,
+        deliver: Callable[[Any, Any, float], None],
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        read_timeout_s: float = 0.5,
+        reopen_s: float = 1.0,
+    ) -> None:
+        """``open_source()`` opens (and re-opens after a failure) the camera; ``core()``
+        returns the current landing core (or None); ``deliver(result, frame, t_done)`` runs
+        in the worker thread and must only schedule work onto the loop."""
+        self.open_source = open_source
+        self._tracker = tracker
+        self.core = core
+        self.core_lock = core_lock
+        self.deliver = deliver
+        self.clock = clock
+        self.read_timeout_s = read_timeout_s
+        self.reopen_s = reopen_s
+        self.stats = CameraStats()
+        self.source_error = ""
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_id: int | None = None
+        self._last_t: float | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="camera-worker", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+
+    def frames_recent(self, now_s: float, within_s: float) -> bool:
+        t = self.stats.t_last_frame_s
+        return t is not None and now_s - t <= within_s
+
+    # ------------------------------------------------------------------ thread
+    def _tracker_obj(self) -> Tracker:
+        if not hasattr(self._tracker, "process"):
+            self._tracker = self._tracker()  # type: ignore[operator]
+        return self._tracker  # type: ignore[return-value]
+
+    def _run(self) -> None:
+        source: FrameSource | None = None
+        while not self._stop.is_set():
+            if source is None:
+                try:
+                    source = self.open_source()
+                    self.source_error = ""
+                except Exception as err:  # noqa: BLE001 - a missing camera is a state, not a crash
+                    if str(err) != self.source_error:
+                        log.warning("camera: %s", err)
+                    self.source_error = str(err) or type(err).__name__
+                    self._stop.wait(self.reopen_s)
+                    continue
+            try:
+                frame = source.read(self.read_timeout_s)
+            except Exception as err:  # noqa: BLE001
+                self.stats.errors += 1
+                self.source_error = f"read failed: {err}"
+                log.warning("camera read failed (%s); reopening", err)
+                try:
+                    source.close()
+                except Exception:  # noqa: BLE001
+                    pass
+                source = None
+                self._stop.wait(self.reopen_s)
+                continue
+            if frame is None:
+                continue
+            try:
+                self._process(frame)
+            except Exception:  # noqa: BLE001 - one bad frame must not end the camera
+                self.stats.errors += 1
+                log.exception("camera: processing a frame failed")
+        if source is not None:
+            try:
+                source.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+    def _process(self, frame: Any) -> None:
+        fid = int(getattr(frame, "frame_id", 0))
+        t_cap = float(frame.t_capture_s)
+        if self._last_t is not None and t_cap <= self._last_t:
+            self.stats.stale += 1
+            return
+        if self._last_id is not None and fid > self._last_id + 1:
+            self.stats.dropped += fid - self._last_id - 1
+        self._last_id, self._last_t = fid, t_cap
+        core = self.core()
+        R = pred = None
+        if core is not None:
+            with self.core_lock:
+                R = core.attitude_at(t_cap)
+                pred = core.predict_p_rel_q0(t_cap)
+        if R is None:
+            self.stats.no_attitude += 1
+        t0 = time.perf_counter()
+        result = self._tracker_obj().process(frame, R, pred)
+        self.stats.process_ms_last = (time.perf_counter() - t0) * 1e3
+        self.stats.frames += 1
+        if type(result).__name__ == "PadObservation":
+            self.stats.detections += 1
+        else:
+            self.stats.misses += 1
+        t_done = self.clock()
+        self.stats.t_last_frame_s = t_done
+        if core is not None and result is not None:
+            self.deliver(result, frame, t_done)

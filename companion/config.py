@@ -1,0 +1,177 @@
+"""Configuration of the companion daemon (``python -m companion --config FILE``).
+
+Frozen dataclasses loaded with :mod:`config.loader`: every key has a default,
+a range and a unit, and a bad file stops start-up with one line naming the
+file and the key (exit status 2).  ``config/sitl-px4.yaml`` and
+``config/sitl-ardupilot.yaml`` are the SITL presets that find
+``python -m sitl`` on loopback with no other flag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from config.loader import ConfigError, from_dict, load_yaml, param, resolve
+
+from .transport import parse_url
+
+
+@dataclass(frozen=True)
+class LinksConfig:
+    """MAVLink links, MAVSDK-like URLs (see :func:`companion.transport.parse_url`)."""
+
+    autopilot: str = param("udpin://0.0.0.0:14540", doc="link to the autopilot (serial on a vehicle)")
+    gcs: str | None = param(None, doc="optional direct GCS link; normally the autopilot routes the GCS to us")
+
+    def __post_init__(self) -> None:
+        for name in ("autopilot", "gcs"):
+            url = getattr(self, name)
+            if url is None:
+                continue
+            try:
+                parse_url(url)
+            except ValueError as err:
+                raise ConfigError("", f"links.{name}", str(err)) from None
+
+
+@dataclass(frozen=True)
+class IdentityConfig:
+    """Our MAVLink identity and who we talk to."""
+
+    system_id: int = param(1, min=1, max=255, doc="the vehicle's system id (a companion shares it)")
+    component_id: int = param(191, min=1, max=255, doc="MAV_COMP_ID_ONBOARD_COMPUTER = 191")
+    autopilot_system_id: int = param(1, min=1, max=255)
+    autopilot_component_id: int = param(1, min=1, max=255)
+
+
+@dataclass(frozen=True)
+class StreamsConfig:
+    """Rates asked of the autopilot with MAV_CMD_SET_MESSAGE_INTERVAL (0 = do not ask)."""
+
+    attitude_quaternion_hz: float = param(100.0, min=0.0, max=500.0, unit="Hz")
+    highres_imu_hz: float = param(50.0, min=0.0, max=500.0, unit="Hz")
+    global_position_int_hz: float = param(20.0, min=0.0, max=100.0, unit="Hz")
+    local_position_ned_hz: float = param(0.0, min=0.0, max=100.0, unit="Hz")
+    altitude_hz: float = param(20.0, min=0.0, max=100.0, unit="Hz")
+    distance_sensor_hz: float = param(20.0, min=0.0, max=100.0, unit="Hz")
+    check_after_s: float = param(3.0, min=0.5, max=60.0, unit="s", doc="when to check the streams arrive")
+    min_fraction: float = param(0.5, min=0.0, max=1.0, doc="a stream is OK above this fraction of its rate")
+
+
+@dataclass(frozen=True)
+class TimesyncConfig:
+    """TIMESYNC with the autopilot (see :mod:`companion.timesync`)."""
+
+    request_hz: float = param(5.0, min=0.2, max=50.0, unit="Hz")
+    max_rtt_s: float = param(0.05, min=0.001, max=2.0, unit="s", doc="samples with a longer round trip are discarded")
+    min_samples: int = param(5, min=2, max=1000, doc="samples before the estimate may converge")
+    converged_sigma_s: float = param(0.002, min=1e-5, max=0.5, unit="s", doc="offset 1-sigma to call it converged")
+    reset_jump_s: float = param(1.0, min=0.01, max=1e6, unit="s", doc="an offset jump above this restarts the filter")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Where frames come from and what sees the pad.
+
+    ``source``: ``none`` (no camera: landings are refused), ``sitl://HOST:PORT``
+    (the sitl renderer's socket), a V4L2 device ``/dev/videoN``, a GStreamer
+    pipeline string or a video file (OpenCV VideoCapture).
+    """
+
+    source: str = param("none")
+    calibration: str = param("thesis65", doc="config/cameras NAME or a path (OpenCV / ROS YAML)")
+    pad: str = param("default", doc="config/pads NAME or a path")
+    fixed_delay_s: float = param(0.0, min=0.0, max=1.0, unit="s", doc="capture -> driver timestamp (4.13)")
+    max_queue: int = param(2, min=1, max=64, doc="frames buffered before the oldest is dropped")
+    connect_timeout_s: float = param(5.0, min=0.1, max=120.0, unit="s")
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """The target vehicle that carries the pad and broadcasts its GPS."""
+
+    system_id: int = param(2, min=1, max=255)
+    source: Literal["GLOBAL_POSITION_INT", "FOLLOW_TARGET"] = param("GLOBAL_POSITION_INT")
+
+
+@dataclass(frozen=True)
+class StaleConfig:
+    """Inputs older than these during a landing abort it to the autopilot's hold."""
+
+    attitude_s: float = param(0.3, min=0.01, max=10.0, unit="s")
+    nav_s: float = param(1.5, min=0.05, max=30.0, unit="s")
+    target_gps_s: float = param(5.0, min=0.1, max=120.0, unit="s", doc="refuse a start without a fresher target fix")
+    heartbeat_s: float = param(3.0, min=0.5, max=60.0, unit="s")
+
+
+@dataclass(frozen=True)
+class ArduPilotConfig:
+    use_thrust: bool = param(True, doc="set GUID_OPTIONS bit 3 so thrust is thrust, not climb rate")
+    max_climb_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="climb rate at thrust 1 when read as climb rate")
+    max_descent_mps: float = param(1.5, min=0.1, max=20.0, unit="m/s", doc="descent rate at thrust 0")
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    links: LinksConfig = field(default_factory=LinksConfig)
+    identity: IdentityConfig = field(default_factory=IdentityConfig)
+    autopilot: Literal["auto", "px4", "ardupilot"] = param("auto", doc="flavour; auto = from the HEARTBEAT")
+    control_hz: float = param(50.0, min=5.0, max=400.0, unit="Hz")
+    status_hz: float = param(5.0, min=0.2, max=50.0, unit="Hz", doc="NAMED_VALUE_FLOAT / DEBUG_VECT rate")
+    streams: StreamsConfig = field(default_factory=StreamsConfig)
+    timesync: TimesyncConfig = field(default_factory=TimesyncConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    stale: StaleConfig = field(default_factory=StaleConfig)
+    ardupilot: ArduPilotConfig = field(default_factory=ArduPilotConfig)
+    signing_key: str | None = param(None, doc="MAVLink 2 signing key file (mode 0600); null = no signing")
+    record_dir: str | None = param(None, doc="flight records (.tlog + .jsonl) per landing; null = none")
+    lander: str = param("lander", doc="config/NAME.yaml or a path; or an inline mapping in the YAML")
+    log_level: Literal["debug", "info", "warning", "error"] = param("info")
+    # Filled by load_companion_config from an inline ``lander:`` mapping (not a YAML key itself).
+    lander_inline: dict[str, Any] | None = field(default=None, compare=False, repr=False, metadata={"internal": True}, init=False)
+
+
+def load_companion_config(path: str | Path) -> CompanionConfig:
+    """Load the daemon's YAML; ``lander:`` may be a name/path or an inline mapping.
+
+    Raises :class:`config.loader.ConfigError` naming the file and the key.
+    """
+    src = str(path)
+    data = load_yaml(path)
+    inline = None
+    if isinstance(data.get("lander"), dict):
+        inline = data.pop("lander")
+    try:
+        cfg = from_dict(CompanionConfig, data, source=src)
+    except ConfigError as err:
+        if not err.source:  # raised from a nested __post_init__ before the source was known
+            raise ConfigError(src, err.key, err.expected) from None
+        raise
+    if inline is not None:
+        object.__setattr__(cfg, "lander_inline", inline)
+    return cfg
+
+
+def with_overrides(cfg: CompanionConfig, **kw: Any) -> CompanionConfig:
+    """Command-line overrides (``--autopilot-url`` ...) on a loaded config."""
+    links = cfg.links
+    if kw.get("autopilot_url"):
+        links = replace(links, autopilot=kw["autopilot_url"])
+    if kw.get("gcs_url"):
+        links = replace(links, gcs=kw["gcs_url"])
+    camera = cfg.camera
+    if kw.get("camera"):
+        camera = replace(camera, source=kw["camera"])
+    out = replace(cfg, links=links, camera=camera)
+    if kw.get("record_dir"):
+        out = replace(out, record_dir=kw["record_dir"])
+    if cfg.lander_inline is not None:
+        object.__setattr__(out, "lander_inline", cfg.lander_inline)
+    return out
+
+
+def resolve_lander_path(cfg: CompanionConfig) -> Path:
+    return resolve(cfg.lander, "")

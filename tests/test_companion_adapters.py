@@ -1,0 +1,130 @@
+"""Adapter mode logic against a fake link: stream first, mode switch, pilot takeover, GUID_OPTIONS."""
+
+from __future__ import annotations
+
+from companion.adapters import AdapterState, ArduPilotAdapter, PX4Adapter, flavour_from_heartbeat, make_adapter
+from companion.adapters.px4 import AUTO_LOITER, OFFBOARD
+from companion.mavlink_codec import mavlink
+
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def hb(custom_mode: int, autopilot: int = mavlink.MAV_AUTOPILOT_PX4, base_mode: int = ARMED):
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, autopilot, base_mode, custom_mode, 4, 3)
+
+
+def ack(result: int, command: int = mavlink.MAV_CMD_DO_SET_MODE):
+    return mavlink.MAVLink_command_ack_message(command, result, 0, 0, 1, 191)
+
+
+class Link:
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def __call__(self, msg) -> bool:
+        self.sent.append(msg)
+        return True
+
+    def commands(self) -> list:
+        return [m for m in self.sent if m.get_type() == "COMMAND_LONG"]
+
+
+def test_flavour_from_heartbeat() -> None:
+    assert flavour_from_heartbeat(hb(0)) == "px4"
+    assert flavour_from_heartbeat(hb(0, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)) == "ardupilot"
+    assert flavour_from_heartbeat(hb(0, mavlink.MAV_AUTOPILOT_GENERIC)) is None
+    assert isinstance(make_adapter("px4", send=Link()), PX4Adapter)
+
+
+def test_px4_streams_before_asking_for_offboard_then_engages() -> None:
+    link = Link()
+    ad = PX4Adapter(link, warmup_s=0.5, retry_s=1.0)
+    ad.on_heartbeat(hb(AUTO_LOITER), 0.0)
+    assert ad.armed and ad.mode_name(ad.custom_mode) == "AUTO.LOITER"
+    ad.engage(10.0)
+    assert ad.commanding  # setpoints stream from the start ...
+    for i in range(25):  # ... but the mode request waits for the warm-up
+        ad.tick(10.0 + i * 0.02)
+    assert link.commands() == []
+    ad.tick(10.5)
+    (cmd,) = link.commands()
+    assert cmd.command == mavlink.MAV_CMD_DO_SET_MODE and (cmd.param1, cmd.param2, cmd.param3) == (1.0, 6.0, 0.0)
+    ad.on_command_ack(ack(mavlink.MAV_RESULT_ACCEPTED), 10.52)
+    ad.on_heartbeat(hb(AUTO_LOITER), 10.6)  # a heartbeat from before the switch is not a takeover
+    assert ad.state == AdapterState.ENGAGING
+    ad.tick(11.51)  # retried once per second while not confirmed
+    assert len(link.commands()) == 2
+    assert ad.on_heartbeat(hb(OFFBOARD), 11.6) is None
+    assert ad.state == AdapterState.ENGAGED and ad.commanding
+
+
+def test_px4_pilot_mode_change_stops_commanding_at_once() -> None:
+    link = Link()
+    ad = PX4Adapter(link)
+    ad.engage(0.0)
+    ad.on_heartbeat(hb(OFFBOARD), 0.1)
+    reason = ad.on_heartbeat(hb(3 << 16), 5.0)  # POSCTL
+    assert reason is not None and "POSCTL" in reason
+    assert ad.state == AdapterState.LOST and not ad.commanding
+    n = len(link.sent)
+    ad.release(5.0, to_hold=False)  # the pilot has it: we must not ask for any mode
+    assert len(link.sent) == n
+
+
+def test_px4_denied_offboard_fails_and_release_asks_for_hold() -> None:
+    link = Link()
+    ad = PX4Adapter(link, warmup_s=0.0)
+    ad.engage(0.0)
+    ad.tick(0.0)
+    ad.on_command_ack(ack(mavlink.MAV_RESULT_DENIED), 0.01)
+    assert ad.state == AdapterState.FAILED and "DENIED" in ad.reason and not ad.commanding
+    ad.release(0.1, to_hold=True)
+    last = link.commands()[-1]
+    assert (last.param2, last.param3) == (4.0, 3.0)  # AUTO.LOITER
+
+
+def test_mode_timeout_fails() -> None:
+    ad = PX4Adapter(Link(), warmup_s=0.5, mode_timeout_s=2.0)
+    ad.engage(0.0)
+    for i in range(200):
+        ad.tick(i * 0.02)
+    assert ad.state == AdapterState.FAILED and "did not enter OFFBOARD" in ad.reason
+
+
+def pv(value: float):
+    return mavlink.MAVLink_param_value_message(b"GUID_OPTIONS", value, mavlink.MAV_PARAM_TYPE_INT32, 1, 0)
+
+
+def test_ardupilot_sets_guid_options_bit3_and_verifies() -> None:
+    link = Link()
+    ad = ArduPilotAdapter(link, target_system=1, target_component=1)
+    assert ad.ready()[0] is False and ad.thrust_mode == "climb_rate"
+    ad.prepare(0.0)
+    assert link.sent[-1].get_type() == "PARAM_REQUEST_READ"
+    ad.on_param_value(pv(1.0), 0.1)  # bit 0 set by the user: keep it, add bit 3
+    s = link.sent[-1]
+    assert s.get_type() == "PARAM_SET" and s.param_id == "GUID_OPTIONS" and int(s.param_value) == 9
+    assert not ad.ready()[0]
+    ad.on_param_value(pv(9.0), 0.2)
+    assert ad.ready() == (True, "") and ad.thrust_mode == "thrust"
+
+
+def test_ardupilot_without_confirmation_falls_back_to_climb_rate() -> None:
+    link = Link()
+    ad = ArduPilotAdapter(link, param_tries=3, param_retry_s=1.0)
+    for i in range(10):
+        ad.prepare(float(i))
+    assert sum(m.get_type() == "PARAM_REQUEST_READ" for m in link.sent) == 3
+    assert ad.ready()[0] and ad.thrust_mode == "climb_rate"
+
+
+def test_ardupilot_guided_nogps_and_takeover() -> None:
+    link = Link()
+    ad = ArduPilotAdapter(link, use_thrust=False, warmup_s=0.0)
+    ad.on_heartbeat(hb(5, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA), 0.0)
+    ad.engage(1.0)
+    ad.tick(1.0)
+    assert link.commands()[-1].param2 == 20.0
+    ad.on_heartbeat(hb(20, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA), 1.5)
+    assert ad.state == AdapterState.ENGAGED
+    assert "STABILIZE" in ad.on_heartbeat(hb(0, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA), 3.0)
