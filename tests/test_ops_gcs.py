@@ -188,3 +188,14 @@ def test_script_help_and_bad_url():
     r = subprocess.run([sys.executable, str(REPO / "scripts" / "gcs"), "--url", "serial:///dev/x", "land"],
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and "udpin" in r.stderr
+
+
+def test_qgc_actions_file_sends_the_same_commands_as_scripts_gcs():
+    import json
+
+    spec = json.loads((REPO / "docs" / "qgc-precland-actions.json").read_text())
+    assert spec["fileType"] == "MavlinkActions" and spec["version"] == 1
+    by_cmd = {a["mavCmd"]: a for a in spec["actions"]}
+    assert set(by_cmd) == {mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_USER_2}
+    assert all(a["compId"] == 191 and a["label"] and a["description"] for a in spec["actions"])
+    assert by_cmd[mavlink.MAV_CMD_NAV_LAND]["param2"] == 2
