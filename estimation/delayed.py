@@ -5,10 +5,13 @@ after the exposure (thesis 4.2.3 tunes a fixed camera delay by hand).  Fusing
 such a measurement as if it were current biases the estimate by the motion
 during the delay.  ArduPilot's AC_PrecLand avoids that by running its
 PosVelEKF on lagged inertial data and adding the inertial delta back; here we
-do the exact equivalent for a linear filter: every prediction step stores its
-inputs and the state it started from, and a measurement stamped ``t_capture``
-rewinds to the stored state at that instant, fuses, and re-propagates the
-stored inputs up to "now".  On-time measurements need no replay.
+do the exact equivalent for a linear filter: every prediction step (with its
+inputs) and every measurement update (as a closure) is stored with the state
+it started from; a measurement stamped ``t_capture`` rewinds to the stored
+state at that instant, fuses, and replays the later steps *and the later
+updates* (other sensors fused on time meanwhile) up to "now".  The result is
+exactly what an in-order filter would have computed.  On-time measurements
+need no replay.
 
 API summary
 -----------
@@ -46,11 +49,13 @@ _EPS_S = 1e-9
 
 
 @dataclass
-class _Step:
+class _Event:
+    kind: str  # "step" | "update"
     t0: float
-    t1: float
+    t1: float  # == t0 for updates
     u: Any
-    x0: np.ndarray | None
+    fn: Any
+    x0: np.ndarray | None  # state before the event
     P0: np.ndarray | None
 
 
@@ -80,18 +85,41 @@ class DelayedFusion:
         self.x: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.last_u: Any = None
-        self._steps: deque[_Step] = deque()
+        self._events: list[_Event] = []
         self.n_out_of_order_inputs = 0
 
     def set_state(self, x: np.ndarray | None, P: np.ndarray | None) -> None:
-        """Overwrite the current state (e.g. a re-initialisation); history kept for inputs."""
+        """Overwrite the current state (e.g. a re-initialisation)."""
         self.x = None if x is None else np.array(x, dtype=float)
         self.P = None if P is None else np.array(P, dtype=float)
         # Older snapshots belong to a different estimate: forget them so no
         # late measurement is fused into a state it does not belong to.
-        for st in self._steps:
-            st.x0 = None
-            st.P0 = None
+        self._events = []
+
+    # -- recording primitives ------------------------------------------------
+
+    def _prune(self) -> None:
+        cutoff = self.t - self.horizon_s
+        k = 0
+        while k < len(self._events) and self._events[k].t1 < cutoff:
+            k += 1
+        if k:
+            del self._events[:k]
+
+    def _do_step(self, t1: float, u: Any) -> None:
+        self._events.append(_Event("step", self.t, t1, u, None, self.x, self.P))
+        if self.x is not None:
+            self.x, self.P = self._step_fn(self.x, self.P, t1 - self.t, u)
+        self.t = t1
+
+    def _do_update(self, fn: UpdateFn) -> tuple[bool, Any]:
+        x, P, ok, info = fn(self.x, self.P)
+        self._events.append(_Event("update", self.t, self.t, None, fn, self.x, self.P))
+        if ok:
+            self.x, self.P = x, P
+        return ok, info
+
+    # -- public --------------------------------------------------------------
 
     def propagate(self, t_s: float, u: Any) -> None:
         """Advance to ``t_s`` with input ``u`` held over (t, t_s]."""
@@ -111,15 +139,8 @@ class DelayedFusion:
         self.last_u = u
         if dt <= _EPS_S:
             return
-        self._steps.append(
-            _Step(self.t, t_s, u, None if self.x is None else self.x, None if self.P is None else self.P)
-        )
-        if self.x is not None:
-            self.x, self.P = self._step_fn(self.x, self.P, dt, u)
-        self.t = t_s
-        cutoff = t_s - self.horizon_s
-        while self._steps and self._steps[0].t1 < cutoff:
-            self._steps.popleft()
+        self._do_step(t_s, u)
+        self._prune()
 
     def peek(self, t_s: float) -> tuple[np.ndarray | None, np.ndarray | None]:
         """State predicted to ``t_s`` (>= t) with the last input held; nothing changes."""
@@ -131,44 +152,56 @@ class DelayedFusion:
         return self._step_fn(self.x, self.P, dt, self.last_u)
 
     def fuse_at(self, t_capture_s: float, update_fn: UpdateFn) -> FuseStatus:
-        """Fuse a measurement taken at ``t_capture_s``; replays history if it is late."""
+        """Fuse a measurement taken at ``t_capture_s``; replays history if it is late.
+
+        A rejected late measurement leaves everything as it was (it is not
+        kept in the history, so later replays do not re-evaluate it).
+        """
         tc = float(t_capture_s)
+        if not np.isfinite(tc):
+            return FuseStatus("too_old", "non-finite capture time")
         if self.t is None:
             self.t = tc
         if tc >= self.t - _EPS_S:
             if tc > self.t + _EPS_S:
                 self.propagate(tc, self.last_u)
-            x, P, ok, info = update_fn(self.x, self.P)
-            if ok:
-                self.x, self.P = x, P
-                return FuseStatus("accepted", info)
-            return FuseStatus("rejected", info)
+            ok, info = self._do_update(update_fn)
+            return FuseStatus("accepted" if ok else "rejected", info)
 
-        # Late: find the stored step whose interval contains the capture time.
-        k = None
-        for i in range(len(self._steps) - 1, -1, -1):
-            if self._steps[i].t0 <= tc + _EPS_S:
-                k = i
+        # Late: the new update goes after every event that ends at or before tc.
+        ev = self._events
+        j = len(ev)
+        while j > 0:
+            e = ev[j - 1]
+            ends_after = (e.t0 > tc + _EPS_S) if e.kind == "update" else (e.t1 > tc + _EPS_S)
+            if not ends_after:
                 break
-        if k is None:
+            j -= 1
+        if j == len(ev):  # cannot happen for tc < t, kept for safety
             return FuseStatus("too_old")
-        st = self._steps[k]
-        if self.x is not None and st.x0 is None:
+        first = ev[j]
+        if first.t0 > tc + _EPS_S:
+            return FuseStatus("too_old")
+        if self.x is not None and first.x0 is None:
             return FuseStatus("too_old", "measurement predates the current estimate")
 
-        saved = (self.t, self.x, self.P, self.last_u, deque(self._steps))
-        tail = list(self._steps)[k:]
-        while len(self._steps) > k:
-            self._steps.pop()
-        self.t, self.x, self.P = st.t0, st.x0, st.P0
-        self.propagate(tc, st.u)
-        x, P, ok, info = update_fn(self.x, self.P)
+        saved = (self.t, self.x, self.P, self.last_u, list(ev))
+        tail = ev[j:]
+        del ev[j:]
+        self.t, self.x, self.P = first.t0, first.x0, first.P0
+        if first.kind == "step" and first.t0 < tc - _EPS_S:
+            self._do_step(tc, first.u)
+        ok, info = self._do_update(update_fn)
         if not ok:
-            self.t, self.x, self.P, self.last_u, self._steps = saved
+            self.t, self.x, self.P, self.last_u, self._events = saved
             return FuseStatus("rejected", info)
-        self.x, self.P = x, P
-        self.propagate(st.t1, st.u)
-        for s in tail[1:]:
-            self.propagate(s.t1, s.u)
+        n_steps = 0
+        for k, e in enumerate(tail):
+            if e.kind == "step":
+                if self.t < e.t1 - _EPS_S:
+                    self._do_step(e.t1, e.u)
+                n_steps += 1
+            else:
+                self._do_update(e.fn)
         self.last_u = saved[3]
-        return FuseStatus("accepted", info, replayed_steps=len(tail))
+        return FuseStatus("accepted", info, replayed_steps=n_steps)

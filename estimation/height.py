@@ -1,0 +1,279 @@
+"""Height estimator of thesis 3.6, eqs. (3.20)-(3.25).
+
+States (3.20), variant ``"relative"`` (target-tracking stage):
+``x = [z, dz, b_baro, b_sonar]`` with
+
+- ``z``: height of the vehicle's centre of gravity above the *pad* (what the
+  camera measures, (3.25));
+- ``b_sonar`` (3.22): offset between the sonar's reference (whatever is under
+  the vehicle) and the pad, so y_sonar = z + b_sonar (3.24) — non-zero when
+  the pad sits on a raised deck and the vehicle is beside it;
+- ``b_baro`` (3.21): offset between the barometer and the sonar reference,
+  so y_baro = z + b_baro + b_sonar, first row of (3.23); the second row of
+  (3.23) measures dz from the low-level (autopilot) climb rate.
+
+Variant ``"inertial"`` (rendezvous / acquisition): ``x = [z, dz, b_baro]``
+with z the height above the sonar's reference (ground); y_baro = z + b_baro,
+y_sonar = z; no camera.
+
+Prediction: the z component of (2.2), z_ddot = a_z, with the measured
+vertical acceleration as input (``vertical_accel_from_imu``: (R_Q^E f)_z - g);
+the biases are random walks.  Sonar goes through the 2.3.1 pre-filter
+(``estimation.sonar_prefilter``) with the filter's own prediction of the
+reading as the reference; sonar distance is tilt-corrected when the attitude
+is given.  Camera heights are late and fused at capture time by replay.
+
+API summary
+-----------
+- ``HeightEstimatorConfig`` (frozen).
+- ``HeightEstimator(cfg)``: ``propagate(t_s, a_z_mps2)``;
+  ``on_baro(sample, climb_rate_mps=None)``; ``on_range(sample, R_e_q=None)``;
+  ``on_camera_height(t_capture_s, h_m, var_m2)``; ``on_pad_observation(obs)``;
+  ``initialise(t_s, z_m, dz_mps=0, b_baro_m=0, b_sonar_m=0)``;
+  ``state -> HeightState | None``; ``predict(t_s)``; ``prefilter`` (counters).
+  Each ``on_*`` returns a ``HeightOutcome`` (status, nis).
+- Pure: ``height_step(x, P, dt, a_z, cfg)``, ``C_baro(variant, with_climb)``,
+  ``C_sonar(variant)``, ``C_camera(variant)``, ``height_update(x, P, y, C, R, gate)``,
+  ``vertical_accel_from_imu(R_e_q, accel_q)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from config.loader import param
+from estimation import kalman
+from estimation.delayed import DelayedFusion
+from estimation.measurements import BaroSample, PadObservation, RangeSample
+from estimation.sonar_prefilter import SonarPrefilter, SonarPrefilterConfig, SonarVerdict
+
+G_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class HeightEstimatorConfig:
+    variant: Literal["relative", "inertial"] = "relative"
+    q_accel: float = param(0.2, min=1e-6, max=1e3, unit="m^2/s^3", doc="vertical acceleration input noise density")
+    q_b_baro: float = param(0.01, min=0.0, max=10.0, unit="m^2/s", doc="barometer bias random walk (2.24)")
+    q_b_sonar: float = param(
+        0.02, min=0.0, max=10.0, unit="m^2/s", doc="sonar-to-pad offset random walk (deck edges, heave)"
+    )
+    sigma_baro_m: float = param(0.4, min=1e-3, max=50.0, unit="m")
+    sigma_climb_mps: float = param(0.15, min=1e-3, max=10.0, unit="m/s", doc="autopilot climb-rate noise (3.23 row 2)")
+    sigma_sonar_m: float = param(0.03, min=1e-3, max=5.0, unit="m")
+    min_camera_sigma_m: float = param(0.01, min=0.0, max=1.0, unit="m")
+    init_sigma_z_m: float = param(1.0, min=1e-3, max=100.0, unit="m")
+    init_sigma_dz_mps: float = param(0.5, min=1e-3, max=20.0, unit="m/s")
+    init_sigma_b_baro_m: float = param(3.0, min=1e-3, max=100.0, unit="m")
+    init_sigma_b_sonar_m: float = param(0.5, min=1e-3, max=100.0, unit="m")
+    nis_gate_1dof: float = param(10.83, min=1.0, max=1e6, doc="chi-square gate, 1 dof (10.83 = 99.9 %)")
+    nis_gate_2dof: float = param(13.82, min=1.0, max=1e6, doc="chi-square gate, 2 dof (13.82 = 99.9 %)")
+    history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late camera heights")
+    sonar: SonarPrefilterConfig = field(default_factory=SonarPrefilterConfig)
+
+    @property
+    def n_states(self) -> int:
+        return 4 if self.variant == "relative" else 3
+
+
+# --------------------------------------------------------------------------- pure
+
+
+def C_baro(variant: str, with_climb: bool) -> np.ndarray:
+    """(3.23): [1 0 1 1] (and [0 1 0 0] with the climb rate); inertial: [1 0 1]."""
+    row = np.array([[1.0, 0.0, 1.0, 1.0]]) if variant == "relative" else np.array([[1.0, 0.0, 1.0]])
+    if not with_climb:
+        return row
+    climb = np.zeros((1, row.shape[1]))
+    climb[0, 1] = 1.0
+    return np.vstack([row, climb])
+
+
+def C_sonar(variant: str) -> np.ndarray:
+    """(3.24): [1 0 0 1]; inertial variant: [1 0 0] (sonar is the reference)."""
+    return np.array([[1.0, 0.0, 0.0, 1.0]]) if variant == "relative" else np.array([[1.0, 0.0, 0.0]])
+
+
+def C_camera(variant: str) -> np.ndarray:
+    """(3.25): [1 0 0 0]."""
+    if variant != "relative":
+        raise ValueError("camera height is only fused by the relative-stage height estimator")
+    return np.array([[1.0, 0.0, 0.0, 0.0]])
+
+
+def vertical_accel_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> float:
+    """z component of (2.2) from the accelerometer: (R_Q^E f)_z - g."""
+    return float(R_e_q.apply(np.asarray(accel_q_mps2, dtype=float))[2] - G_MPS2)
+
+
+def height_step(x: np.ndarray, P: np.ndarray, dt: float, a_z_mps2: float, cfg: HeightEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """z += dz dt + a dt^2/2, dz += a dt; biases random walks."""
+    n = x.shape[0]
+    F = np.eye(n)
+    F[0, 1] = dt
+    B = np.zeros((n, 1))
+    B[0, 0] = 0.5 * dt * dt
+    B[1, 0] = dt
+    Q = np.zeros((n, n))
+    Q[:2, :2] = kalman.cv_process_noise(dt, cfg.q_accel, 1)
+    Q[2, 2] = cfg.q_b_baro * dt
+    if n == 4:
+        Q[3, 3] = cfg.q_b_sonar * dt
+    return kalman.predict(x, P, F, Q, B, np.array([float(a_z_mps2)]))
+
+
+def height_update(
+    x: np.ndarray, P: np.ndarray, y: np.ndarray, C: np.ndarray, R: np.ndarray, gate: float | None
+) -> kalman.UpdateResult:
+    return kalman.update(x, P, y, C, R, gate)
+
+
+# --------------------------------------------------------------------------- class
+
+
+@dataclass(frozen=True, eq=False)
+class HeightState:
+    t_s: float
+    z_m: float
+    dz_mps: float
+    b_baro_m: float
+    b_sonar_m: float
+    cov: np.ndarray
+
+
+@dataclass(frozen=True)
+class HeightOutcome:
+    status: str  # accepted | initialised | rejected | too_old | invalid | prefiltered
+    nis: float = float("nan")
+    sonar: SonarVerdict | None = None
+
+    @property
+    def accepted(self) -> bool:
+        return self.status in ("accepted", "initialised")
+
+
+class HeightEstimator:
+    """Stateful height filter (3.20)-(3.25) with delayed camera fusion."""
+
+    def __init__(self, cfg: HeightEstimatorConfig | None = None) -> None:
+        self.cfg = cfg or HeightEstimatorConfig()
+        self._df = DelayedFusion(self._step, self.cfg.history_s)
+        self.prefilter = SonarPrefilter(self.cfg.sonar)
+        self.n_rejected = 0
+
+    def _step(self, x, P, dt, u):
+        return height_step(x, P, dt, 0.0 if u is None else u, self.cfg)
+
+    @property
+    def initialised(self) -> bool:
+        return self._df.x is not None
+
+    def initialise(self, t_s: float, z_m: float, dz_mps: float = 0.0, b_baro_m: float = 0.0, b_sonar_m: float = 0.0) -> None:
+        """Seed the state (e.g. from the inertial-stage estimator at hand-over)."""
+        x0 = np.array([z_m, dz_mps, b_baro_m, b_sonar_m][: self.cfg.n_states], dtype=float)
+        self._df.propagate(t_s, self._df.last_u)
+        self._df.set_state(x0, self._P0())
+
+    def _P0(self) -> np.ndarray:
+        c = self.cfg
+        d = [c.init_sigma_z_m, c.init_sigma_dz_mps, c.init_sigma_b_baro_m, c.init_sigma_b_sonar_m][: c.n_states]
+        return np.diag(np.square(d))
+
+    def propagate(self, t_s: float, a_z_mps2: float) -> None:
+        a = float(a_z_mps2)
+        if not np.isfinite(a):
+            a = self._df.last_u if self._df.last_u is not None else 0.0
+        self._df.propagate(t_s, a)
+
+    def _fuse(self, t_s: float, y: np.ndarray, C: np.ndarray, R: np.ndarray, gate: float, init_z: float | None) -> HeightOutcome:
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(R))):
+            return HeightOutcome("invalid")
+        cfg = self.cfg
+
+        def upd(x, P):
+            if x is None:
+                if init_z is None:
+                    return None, None, False, ("rejected", float("nan"))
+                x0 = np.zeros(cfg.n_states)
+                x0[0] = init_z
+                return x0, self._P0(), True, ("initialised", float("nan"))
+            res = height_update(x, P, y, C, R, gate)
+            return res.x, res.P, res.accepted, ("accepted" if res.accepted else "rejected", res.nis)
+
+        fs = self._df.fuse_at(t_s, upd)
+        if fs.status == "too_old":
+            return HeightOutcome("too_old")
+        status, value = fs.info
+        if status == "rejected":
+            self.n_rejected += 1
+        return HeightOutcome(status, value)
+
+    def on_baro(self, sample: BaroSample, climb_rate_mps: float | None = None) -> HeightOutcome:
+        """Barometric altitude (2.24), optionally with the autopilot's climb rate (3.23 row 2)."""
+        v = self.cfg.variant
+        with_climb = climb_rate_mps is not None and np.isfinite(climb_rate_mps)
+        C = C_baro(v, with_climb)
+        if with_climb:
+            y = np.array([sample.alt_m, climb_rate_mps], dtype=float)
+            R = np.diag([self.cfg.sigma_baro_m**2, self.cfg.sigma_climb_mps**2])
+            gate = self.cfg.nis_gate_2dof
+        else:
+            y = np.array([sample.alt_m], dtype=float)
+            R = np.array([[self.cfg.sigma_baro_m**2]])
+            gate = self.cfg.nis_gate_1dof
+        return self._fuse(sample.t_s, y, C, R, gate, init_z=float(sample.alt_m))
+
+    def expected_sonar_m(self, t_s: float) -> float | None:
+        x, _ = self._df.peek(t_s)
+        if x is None:
+            return None
+        return float((C_sonar(self.cfg.variant) @ x)[0])
+
+    def on_range(self, sample: RangeSample, R_e_q: Rotation | None = None) -> HeightOutcome:
+        """Sonar (2.25) behind the 2.3.1 pre-filter; tilt-corrected with the attitude if given."""
+        verdict = self.prefilter.check(sample, self.expected_sonar_m(sample.t_s))
+        if not verdict.accepted:
+            return HeightOutcome("prefiltered", sonar=verdict)
+        d = float(verdict.distance_m)
+        if R_e_q is not None:
+            # The beam lies along body -z: vertical distance = d * cos(tilt).
+            d *= float(np.clip(R_e_q.apply([0.0, 0.0, 1.0])[2], 0.0, 1.0))
+        out = self._fuse(
+            sample.t_s, np.array([d]), C_sonar(self.cfg.variant), np.array([[self.cfg.sigma_sonar_m**2]]),
+            self.cfg.nis_gate_1dof, init_z=d,
+        )
+        return HeightOutcome(out.status, out.nis, verdict)
+
+    def on_camera_height(self, t_capture_s: float, h_m: float, var_m2: float) -> HeightOutcome:
+        """Camera height above the pad (3.25), fused at its capture time."""
+        if self.cfg.variant != "relative":
+            return HeightOutcome("invalid")
+        var = max(float(var_m2), 0.0) + self.cfg.min_camera_sigma_m**2
+        return self._fuse(
+            t_capture_s, np.array([float(h_m)]), C_camera("relative"), np.array([[var]]),
+            self.cfg.nis_gate_1dof, init_z=float(h_m),
+        )
+
+    def on_pad_observation(self, obs: PadObservation) -> HeightOutcome:
+        """Height from a pad measurement: h = -z_r (the pad is below)."""
+        p = np.asarray(obs.p_rel_q0_m, dtype=float)
+        cov = np.asarray(obs.cov_q0_m2, dtype=float)
+        return self.on_camera_height(obs.t_capture_s, -float(p[2]), float(cov[2, 2]))
+
+    def _state(self, t, x, P) -> HeightState | None:
+        if x is None:
+            return None
+        bs = float(x[3]) if x.shape[0] == 4 else 0.0
+        return HeightState(float(t), float(x[0]), float(x[1]), float(x[2]), bs, P.copy())
+
+    @property
+    def state(self) -> HeightState | None:
+        return self._state(self._df.t, self._df.x, self._df.P)
+
+    def predict(self, t_s: float) -> HeightState | None:
+        x, P = self._df.peek(t_s)
+        return self._state(max(float(t_s), self._df.t or 0.0), x, P)
