@@ -1,0 +1,61 @@
+"""Attitude compensation (2.26) and its inverse for windowing (4.2).
+
+(2.26):  [R_Q0^M  P_r; 0 1] = T_Q^Q0 T_C^Q T_M^C
+
+Q0 is E rotated by the vehicle's yaw (body-planar), so T_Q^Q0 is the
+vehicle's roll and pitch only.  Pure functions of the attitude *at the
+capture instant* (the caller interpolates it from the attitude history).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def yaw_of(R_e_q: Rotation) -> float:
+    """Yaw (ENU, from east, counter-clockwise) of the body x axis projected on the horizontal plane."""
+    m = R_e_q.as_matrix()
+    return math.atan2(m[1, 0], m[0, 0])
+
+
+def R_q0_q(R_e_q: Rotation) -> np.ndarray:
+    """T_Q^Q0's rotation: R_Q0^E R_E^Q with R_E^Q0 = Rz(yaw)."""
+    psi = yaw_of(R_e_q)
+    c, s = math.cos(psi), math.sin(psi)
+    Rz_T = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Rz_T @ R_e_q.as_matrix()
+
+
+def compensate(
+    R_e_q: Rotation, R_q_c: np.ndarray, p_q_c_m: np.ndarray, R_c_m: np.ndarray, t_c_m_m: np.ndarray,
+    cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(2.26): camera-frame pad pose -> (P_r in Q0, R_Q0^M, cov of P_r in Q0).
+
+    The covariance adds the effect of an attitude error of ``attitude_sigma_rad``
+    (per axis) on the lever arm: sigma^2 (|P|^2 I - P P^T).
+    """
+    Rq0q = R_q0_q(R_e_q)
+    A = Rq0q @ np.asarray(R_q_c, float)
+    p_rel = A @ np.asarray(t_c_m_m, float) + Rq0q @ np.asarray(p_q_c_m, float)
+    R_q0_m = A @ np.asarray(R_c_m, float)
+    cov = A @ np.asarray(cov_c_m2, float) @ A.T
+    if attitude_sigma_rad > 0.0:
+        r = A @ np.asarray(t_c_m_m, float)
+        cov = cov + attitude_sigma_rad**2 * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return p_rel, R_q0_m, 0.5 * (cov + cov.T)
+
+
+def predicted_in_camera(R_e_q: Rotation, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray) -> np.ndarray:
+    """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame."""
+    p_q = R_q0_q(R_e_q).T @ np.asarray(p_rel_q0_m, float)
+    return np.asarray(R_q_c, float).T @ (p_q - np.asarray(p_q_c_m, float))
+
+
+def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) of a rotation matrix, Z-Y-X intrinsic (pad orientation, Fig 4.11)."""
+    yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX")
+    return float(yaw), float(pitch), float(roll)

@@ -1,0 +1,89 @@
+"""AprilTag 3 detection through ``apriltag-python`` (the one binding in this process).
+
+Two conventions of the library are fixed here, once, and tested against
+rendered ground truth (tests/test_vision_detector.py):
+
+- corners: the library puts (0, 0) at the top-left *corner* of the first
+  pixel; OpenCV puts it at that pixel's *centre*.  We subtract 0.5 px.
+- order: the library returns left-bottom, right-bottom, right-top, left-top;
+  SOLVEPNP_IPPE_SQUARE (and our tag frame) wants top-left, top-right,
+  bottom-right, bottom-left.  We reverse.
+
+A detector instance has a fixed decimation, so one instance per decimation
+is kept (search: full frame, decimation 2; track: window, decimation 1 or
+chosen from the predicted tag size).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from apriltag import apriltag  # the only AprilTag binding: two in one process clash
+
+from config.loader import param
+
+APRILTAG_TO_OPENCV_PX = -0.5
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    family: str = "tag36h11"
+    threads: int = param(1, min=1, max=64, doc="detector worker threads (bench: 1)")
+    search_decimate: float = param(2.0, min=1.0, max=8.0, doc="quad decimation for full-frame search")
+    track_decimate: float = param(1.0, min=1.0, max=8.0, doc="decimation in the window (1 = full resolution)")
+    blur_sigma: float = param(0.0, min=0.0, max=5.0, unit="px", doc="apriltag quad_sigma (hurts tags < ~25 px)")
+    refine_edges: bool = True
+    max_hamming: int = param(1, min=0, max=3, doc="corrected bits accepted; more = more false positives")
+    min_margin: float = param(20.0, min=0.0, max=255.0, doc="reject decodes with a smaller decision margin")
+
+
+@dataclass(frozen=True, eq=False)
+class TagDetection:
+    """One decoded tag; ``corners_px`` (4, 2) in full-image OpenCV pixel coordinates, IPPE_SQUARE order."""
+
+    tag_id: int
+    corners_px: np.ndarray
+    hamming: int
+    margin: float
+
+
+class TagDetector:
+    """Sans-IO wrapper: ``detect(image, roi, decimate) -> list[TagDetection]`` (full-image coords)."""
+
+    def __init__(self, cfg: DetectorConfig = DetectorConfig()) -> None:
+        self.cfg = cfg
+        self._by_decimate: dict[float, apriltag] = {}
+
+    def _instance(self, decimate: float) -> apriltag:
+        d = float(decimate)
+        inst = self._by_decimate.get(d)
+        if inst is None:
+            inst = apriltag(
+                self.cfg.family, threads=self.cfg.threads, maxhamming=self.cfg.max_hamming,
+                decimate=d, blur=self.cfg.blur_sigma, refine_edges=self.cfg.refine_edges,
+            )
+            self._by_decimate[d] = inst
+        return inst
+
+    def detect(
+        self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None
+    ) -> list[TagDetection]:
+        """Detect in ``image`` (uint8 HxW) or its window ``roi`` = (x0, y0, x1, y1), end-exclusive."""
+        dec = self.cfg.search_decimate if decimate is None else decimate
+        x0 = y0 = 0
+        sub = image
+        if roi is not None:
+            x0, y0, x1, y1 = roi
+            sub = image[y0:y1, x0:x1]
+        if sub.size == 0:
+            return []
+        raw = self._instance(dec).detect(sub)
+        out: list[TagDetection] = []
+        for d in raw:
+            if d["margin"] < self.cfg.min_margin:
+                continue
+            c = np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[::-1]  # -> lt, rt, rb, lb = TL, TR, BR, BL
+            c = c + np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
+            out.append(TagDetection(int(d["id"]), c, int(d["hamming"]), float(d["margin"])))
+        return out

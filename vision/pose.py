@@ -1,0 +1,138 @@
+"""Pad pose T_M^C from all visible tags of a pad layout, solved together (thesis 2.26's T_M^C).
+
+All corners are undistorted to normalized image coordinates first, so one
+solver serves the pinhole and the fisheye model.  One tag: IPPE_SQUARE in the
+tag frame; several: IPPE on the coplanar pad points; then Levenberg-Marquardt
+on every corner.  IPPE's two-fold ambiguity (a small tag seen nearly
+face-on) is broken by reprojection error, and when the errors are close by
+the expected deck normal (the pad is near level; the caller knows "up" in C
+from the attitude).
+
+Covariance: first-order, cov = (J^T W J)^-1 with J the Jacobian of the
+normalized projections w.r.t. (rvec, tvec) and W from a per-corner pixel
+noise mapped through the local image scale.  It grows with range (about
+Z^2 in depth, Z in the plane) and shrinks with the number of corners; it is
+inflated when the fit residual exceeds the assumed noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera_model import CameraModel
+from .detector import TagDetection
+from .pad_layout import PadLayout, R_m_t, tag_corners_m, tag_corners_t
+
+_I3 = np.eye(3)
+_MAX_NORMALIZED_R = 8.0  # ~83 deg off-axis: beyond it normalized coordinates are too ill-conditioned
+
+
+@dataclass(frozen=True, eq=False)
+class CameraPadPose:
+    """Pad pose in the camera frame: p_c = R_c_m p_m + t_c_m_m."""
+
+    R_c_m: np.ndarray  # (3, 3)
+    t_c_m_m: np.ndarray  # (3,) pad origin in C
+    cov_c_m2: np.ndarray  # (3, 3) covariance of t_c_m_m
+    tag_ids: tuple[int, ...]
+    reproj_rms_px: float
+    corners_px: np.ndarray  # (4 n, 2) the corners used
+
+    @property
+    def n_tags(self) -> int:
+        return len(self.tag_ids)
+
+
+def solve_pad_pose(
+    camera: CameraModel,
+    layout: PadLayout,
+    detections: list[TagDetection],
+    *,
+    sigma_px: float = 0.3,
+    up_c: np.ndarray | None = None,
+    ambiguity_ratio: float = 2.0,
+) -> CameraPadPose | None:
+    """Pose of the pad from its detected tags, or None if no usable tag."""
+    best: dict[int, TagDetection] = {}
+    for d in detections:
+        if layout.tag(d.tag_id) is None:
+            continue  # not ours (other pads, false decodes of foreign ids)
+        if d.tag_id not in best or d.margin > best[d.tag_id].margin:
+            best[d.tag_id] = d
+    if not best:
+        return None
+    ids = tuple(sorted(best))
+    obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
+    px = np.concatenate([best[i].corners_px for i in ids])
+    norm = camera.undistort_points(px)
+    if not np.all(np.isfinite(norm)) or np.any(np.hypot(norm[:, 0], norm[:, 1]) > _MAX_NORMALIZED_R):
+        return None
+    cands = _candidates(layout, ids, obj, norm)
+    if not cands:
+        return None
+    scored = sorted(((_reproj_rms(camera, obj, px, R, t), R, t) for R, t in cands), key=lambda c: c[0])
+    err, R, t = scored[0]
+    if up_c is not None and len(scored) > 1 and scored[1][0] < ambiguity_ratio * err + 0.5:
+        up = np.asarray(up_c, float)
+        # near-equal fits: the one whose deck normal is closer to "up" is the real one
+        err, R, t = max(scored[:2], key=lambda c: float(c[1][:, 2] @ up))
+    rvec, _ = cv2.Rodrigues(R)
+    rvec, tvec = cv2.solvePnPRefineLM(obj, norm.reshape(-1, 1, 2), _I3, None, rvec, t.reshape(3, 1).copy())
+    R = cv2.Rodrigues(rvec)[0]
+    t = tvec.reshape(3)
+    if t[2] <= 0 or not np.all(np.isfinite(t)):
+        return None
+    rms = _reproj_rms(camera, obj, px, R, t)
+    cov = _covariance(camera, obj, norm, rvec, tvec, sigma_px, rms)
+    return CameraPadPose(R_c_m=R, t_c_m_m=t, cov_c_m2=cov, tag_ids=ids, reproj_rms_px=rms, corners_px=px)
+
+
+def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    try:
+        if len(ids) == 1:
+            tag = layout.tag(ids[0])
+            assert tag is not None
+            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(
+                tag_corners_t(tag.size_m), norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+            )
+            Rmt = R_m_t(tag)
+            o = np.array([tag.x_m, tag.y_m, 0.0])
+            for rv, tv in zip(rvecs, tvecs):
+                R_c_t = cv2.Rodrigues(rv)[0]
+                R_c_m = R_c_t @ Rmt.T
+                out.append((R_c_m, tv.reshape(3) - R_c_m @ o))
+        else:
+            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE)
+            out = [(cv2.Rodrigues(rv)[0], tv.reshape(3)) for rv, tv in zip(rvecs, tvecs)]
+    except cv2.error:
+        return []
+    return [(R, t) for R, t in out if np.all(np.isfinite(t)) and t[2] > 0]
+
+
+def _reproj_rms(camera: CameraModel, obj: np.ndarray, px: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+    proj = camera.project(obj @ R.T + t)
+    e = proj - px
+    if not np.all(np.isfinite(e)):
+        return float("inf")
+    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+
+
+def _covariance(camera: CameraModel, obj: np.ndarray, norm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
+                sigma_px: float, rms_px: float) -> np.ndarray:
+    _, J = cv2.projectPoints(obj, rvec, tvec, _I3, None)
+    J6 = J[:, :6]
+    # per-corner normalized-coordinate noise: pixel noise over the local image scale
+    scale = np.array([camera.pixels_per_normalized_unit(x, y) for x, y in norm])
+    sig_n = sigma_px / np.repeat(scale, 2)
+    Jw = J6 / sig_n[:, None]
+    try:
+        cov6 = np.linalg.inv(Jw.T @ Jw)
+    except np.linalg.LinAlgError:
+        cov6 = np.linalg.pinv(Jw.T @ Jw)
+    inflate = max(1.0, (rms_px / sigma_px) ** 2) if sigma_px > 0 else 1.0
+    cov = 0.5 * (cov6[3:, 3:] + cov6[3:, 3:].T) * inflate
+    return cov

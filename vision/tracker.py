@@ -1,0 +1,213 @@
+"""PadTracker: one camera frame + the attitude at its capture instant -> PadObservation | FrameMiss.
+
+Search vs track (4.2.2): with no prediction (or after ``window_max_misses``
+windowed misses in a row) the whole frame is searched at
+``search_decimate`` (2); with a prediction of P_r the window around its
+reprojection is processed at ``track_decimate`` (1), or, with
+``track_decimate_auto``, at the coarsest decimation that still leaves the
+largest tag expected inside the window ``auto_px_per_decimate`` pixels per
+decimation step (a 300 px tag does not need full resolution).
+
+The tracker is pure apart from counters and the miss streak: the caller
+looks up ``R_e_q_at_capture`` in its attitude history (``AttitudeHistory.at``)
+at ``frame.t_capture_s`` (4.13); it never uses "the latest" attitude.
+Bad input (wrong type / size / dtype, no attitude) drops the frame: a
+FrameMiss is returned and the reason counted in ``stats``; no exception
+leaves :meth:`PadTracker.process`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from config.loader import param
+from estimation.measurements import FrameMiss, PadObservation
+
+from .camera_model import CameraModel
+from .compensation import compensate, predicted_in_camera
+from .detector import DetectorConfig, TagDetection, TagDetector
+from .pad_layout import PadLayout
+from .pose import CameraPadPose, solve_pad_pose
+from .window import Window, WindowConfig, compute_window
+
+_DECIMATIONS = (1.0, 1.5, 2.0, 3.0, 4.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """A camera frame stamped with its capture time on the companion clock (4.13)."""
+
+    frame_id: int
+    t_capture_s: float
+    image: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    window: WindowConfig = field(default_factory=WindowConfig)
+    corner_sigma_px: float = param(0.3, min=0.01, max=10.0, unit="px", doc="assumed corner noise for the covariance")
+    attitude_sigma_rad: float = param(0.005, min=0.0, max=0.2, unit="rad", doc="attitude error folded into cov")
+    min_cov_m: float = param(0.005, min=0.0, max=1.0, unit="m", doc="floor on each position std")
+    window_max_misses: int = param(2, min=0, max=1000, doc="windowed misses in a row before a full search")
+    search_on_window_miss: bool = True
+    track_decimate_auto: bool = True
+    auto_px_per_decimate: float = param(30.0, min=8.0, max=200.0, unit="px")
+
+
+@dataclass
+class TrackerStats:
+    frames: int = 0
+    observations: int = 0
+    misses: int = 0
+    search_frames: int = 0
+    track_frames: int = 0
+    window_fallbacks: int = 0  # a prediction existed but the window was clamped away / behind
+    dropped_bad_frame: int = 0
+    dropped_no_attitude: int = 0
+    dropped_bad_time: int = 0
+    errors: int = 0
+
+
+class PadTracker:
+    def __init__(
+        self,
+        camera_model: CameraModel,
+        pad_layout: PadLayout,
+        detector_cfg: DetectorConfig | TrackerConfig | None = None,
+        R_q_c: Rotation | np.ndarray | None = None,
+        p_q_c_m: np.ndarray | None = None,
+    ) -> None:
+        if isinstance(detector_cfg, TrackerConfig):
+            cfg = detector_cfg
+        else:
+            cfg = TrackerConfig(detector=detector_cfg or DetectorConfig())
+        self.cfg = cfg
+        self.camera = camera_model
+        self.layout = pad_layout
+        if R_q_c is None:
+            R_q_c = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # (4.12)
+        self.R_q_c = R_q_c.as_matrix() if isinstance(R_q_c, Rotation) else np.asarray(R_q_c, float).reshape(3, 3)
+        self.p_q_c_m = np.array([0.06, 0.0, -0.09]) if p_q_c_m is None else np.asarray(p_q_c_m, float).reshape(3)
+        self.detector = TagDetector(cfg.detector)
+        self.stats = TrackerStats()
+        self._miss_streak = 0
+        self._extent_m = pad_layout.extent_m()
+        # diagnostics of the last processed frame (benchmarks, logs)
+        self.last_pose: CameraPadPose | None = None
+        self.last_window: Window | None = None
+        self.last_mode: str = ""
+        self.last_decimate: float = 0.0
+        self.last_detections: list[TagDetection] = []
+
+    # -- camera-frame result (benchmarks) ----------------------------------------------------
+    def detect_camera(
+        self, image: np.ndarray, R_e_q: Rotation | None = None, predicted_p_c_m: np.ndarray | None = None
+    ) -> CameraPadPose | None:
+        """Detection + pose in C only (no attitude compensation)."""
+        win = None
+        if predicted_p_c_m is not None and self._miss_streak < max(1, self.cfg.window_max_misses):
+            win = compute_window(self.camera, predicted_p_c_m, self.cfg.window,
+                                 self._extent_m if self.cfg.window.adaptive else 0.0)
+            if win is None:
+                self.stats.window_fallbacks += 1
+        up_c = None
+        if R_e_q is not None:
+            up_c = (R_e_q.as_matrix() @ self.R_q_c).T @ np.array([0.0, 0.0, 1.0])
+        if win is not None:
+            self.stats.track_frames += 1
+            dec = self._track_decimation(predicted_p_c_m, win)  # type: ignore[arg-type]
+            self.last_mode, self.last_window, self.last_decimate = "track", win, dec
+            dets = self.detector.detect(image, win.roi, dec)
+            pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
+            if pose is not None or not self.cfg.search_on_window_miss:
+                self.last_detections = dets
+                self._count(pose)
+                return pose
+        self.stats.search_frames += 1
+        dec = self.cfg.detector.search_decimate
+        self.last_mode, self.last_window, self.last_decimate = "search", None, dec
+        dets = self.detector.detect(image, None, dec)
+        self.last_detections = dets
+        pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
+        self._count(pose)
+        return pose
+
+    def _count(self, pose: CameraPadPose | None) -> None:
+        self.last_pose = pose
+        self._miss_streak = 0 if pose is not None else self._miss_streak + 1
+
+    def _track_decimation(self, p_c: np.ndarray, win: Window) -> float:
+        d = self.cfg.detector.track_decimate
+        if not self.cfg.track_decimate_auto:
+            return d
+        p = np.asarray(p_c, float)
+        rng_m = float(np.linalg.norm(p))
+        if p[2] <= 1e-3 or rng_m <= 1e-3:
+            return d
+        scale = self.camera.pixels_per_normalized_unit(p[0] / p[2], p[1] / p[2]) / rng_m  # px per metre
+        half = 0.5 * min(win.x1 - win.x0, win.y1 - win.y0)
+        best_px = 0.0
+        for t in self.layout.tags:
+            reach = (math.hypot(t.x_m, t.y_m) + 0.71 * t.size_m) * scale
+            if reach <= half:  # wholly inside the window whatever the pad's yaw
+                best_px = max(best_px, t.size_m * scale)
+        for cand in reversed(_DECIMATIONS):
+            if cand >= d and best_px / cand >= self.cfg.auto_px_per_decimate:
+                return cand
+        return d
+
+    # -- the landing core's measurement -----------------------------------------------------
+    def process(
+        self, frame: Frame, R_e_q_at_capture: Rotation | None, predicted_p_rel_q0_m: np.ndarray | None = None
+    ) -> PadObservation | FrameMiss:
+        """(2.26) measurement for one frame, or FrameMiss.  Never raises."""
+        self.stats.frames += 1
+        try:
+            t = float(getattr(frame, "t_capture_s", float("nan")))
+            fid = int(getattr(frame, "frame_id", 0))
+        except (TypeError, ValueError):
+            self.stats.dropped_bad_frame += 1
+            return FrameMiss(t_capture_s=float("nan"), frame_id=0)
+        miss = FrameMiss(t_capture_s=t, frame_id=fid)
+        if not math.isfinite(t):
+            self.stats.dropped_bad_time += 1
+            return miss
+        img = getattr(frame, "image", None)
+        if (
+            not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 2
+            or img.shape != (self.camera.height_px, self.camera.width_px)
+        ):
+            self.stats.dropped_bad_frame += 1
+            return miss
+        if R_e_q_at_capture is None:
+            self.stats.dropped_no_attitude += 1
+            return miss
+        try:
+            R_e_q = R_e_q_at_capture
+            p_c = None
+            if predicted_p_rel_q0_m is not None:
+                pr = np.asarray(predicted_p_rel_q0_m, float).reshape(3)
+                if np.all(np.isfinite(pr)):
+                    p_c = predicted_in_camera(R_e_q, self.R_q_c, self.p_q_c_m, pr)  # (4.2)
+            pose = self.detect_camera(img, R_e_q, p_c)
+            if pose is None:
+                self.stats.misses += 1
+                return miss
+            p_rel, R_q0_m, cov = compensate(
+                R_e_q, self.R_q_c, self.p_q_c_m, pose.R_c_m, pose.t_c_m_m, pose.cov_c_m2,
+                self.cfg.attitude_sigma_rad,
+            )
+            cov = cov + (self.cfg.min_cov_m**2) * np.eye(3)
+            self.stats.observations += 1
+            return PadObservation(
+                t_capture_s=t, p_rel_q0_m=p_rel, cov_q0_m2=cov, R_q0_m=Rotation.from_matrix(R_q0_m),
+                n_tags=pose.n_tags, frame_id=fid,
+            )
+        except Exception:  # noqa: BLE001 - contract: a frame never crashes the caller; counted
+            self.stats.errors += 1
+            return miss
