@@ -208,6 +208,11 @@ class Autopilot:
         self._prune_sp()
         return float(len(self._sp_times))
 
+    @property
+    def last_setpoint_t_s(self) -> float | None:
+        """Time of the last accepted external setpoint (None before the first)."""
+        return self._target.t_s if self._target is not None else None
+
     def setpoint_stream_ok(self) -> bool:
         """True while setpoints stream at >= ``offboard.min_rate_hz`` (PX4's offboard signal)."""
         self._prune_sp()
@@ -393,11 +398,16 @@ class Autopilot:
         if use_att:
             x, y, z, w = R_e_q.as_quat()
             self._target_q = (float(w), float(x), float(y), float(z))
-        elif self._target_q is None:
+        elif self._target_q is None or not self._external_in_control():
+            # rates only: integrate from the attitude the vehicle has when they take effect
             self._target_q = self.nav_est.q
         if self.flavour == "ardupilot" and self.behaviour == Behaviour.GUIDED:
             self._guided_angle = True
         return True
+
+    def _external_in_control(self) -> bool:
+        b = self.behaviour
+        return b in (Behaviour.OFFBOARD, Behaviour.GUIDED_NOGPS) or (b == Behaviour.GUIDED and self._guided_angle)
 
     def reject_setpoint(self, reason: str) -> None:
         """For the MAVLink face: a setpoint that could not even be decoded (NaN quaternion ...)."""
@@ -415,6 +425,8 @@ class Autopilot:
         self.pos_ctl.reset_xy()
         if m.behaviour in (Behaviour.HOLD, Behaviour.LAND, Behaviour.GUIDED, Behaviour.TAKEOFF, Behaviour.RTL):
             self._capture_hold()
+        if m.behaviour == Behaviour.OFFBOARD and (self._target is None or self._target.R_e_q is None):
+            self._target_q = self.nav_est.q
         if m.behaviour == Behaviour.GUIDED_NOGPS:
             # ArduPilot angle_control_start: level at the current heading, climb rate 0
             self._target = None
