@@ -335,8 +335,7 @@ class World:
 
     def _contact_update(self, t: float) -> None:
         b = self.body
-        gear = self.vehicle.gear_height_m
-        z_feet = b.p[2] - gear
+        z_feet = b.p[2] - self.vehicle.gear_height_m
         if self.contact is None:
             if z_feet > self._deck_top_max:
                 return  # far above anything: the common case costs one comparison
@@ -347,14 +346,14 @@ class World:
                 self._been_airborne = True
             return
         # in contact: lift off if the body climbed clear of the surface, else stay on it
+        # (the body was integrated from the surface's state, so compare accelerations)
         if self.contact == "pad":
             ts = self.target.state(t)
-            surf, on_deck, _ = surface_below(b.p[0], b.p[1], ts, self._deck_half)
-            surf_here = surf if on_deck else ts.pad_p_e_m[2]
+            a_surf = (ts.pad_v_e_mps[2] - self.target.state(t - self._h).pad_v_e_mps[2]) / self._h
         else:
             ts = None
-            surf_here = 0.0
-        if z_feet > surf_here + 1e-4 and b.v[2] > (ts.pad_v_e_mps[2] if ts is not None else 0.0):
+            a_surf = 0.0
+        if b.a[2] > a_surf + 1e-6:
             self.contact = None
             return
         self._hold_on_surface(t, ts)
