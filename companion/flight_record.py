@@ -140,6 +140,31 @@ def _json_default(v: Any) -> Any:
     return out
 
 
+def _one_frame_length(data: bytes) -> int:
+    """Length of the MAVLink frame starting at data[0] from its header (0 if no frame starts there)."""
+    if len(data) >= 3 and data[0] == 0xFD:
+        return 10 + data[1] + 2 + (13 if data[2] & 0x01 else 0)
+    if len(data) >= 2 and data[0] == 0xFE:
+        return 6 + data[1] + 2
+    return 0
+
+
+def _crc_ok(frame: bytes) -> bool:
+    """MAVLink checksum (X.25 + the message's CRC_EXTRA) of one whole frame."""
+    from companion.mavlink_codec import mavlink
+
+    if frame[0] == 0xFD:
+        n, hdr, msgid = frame[1], 10, frame[7] | frame[8] << 8 | frame[9] << 16
+    else:
+        n, hdr, msgid = frame[1], 6, frame[5]
+    cls = mavlink.mavlink_map.get(msgid)
+    if cls is None:
+        return False
+    crc = mavlink.x25crc(frame[1 : hdr + n])
+    crc.accumulate(bytes([cls.crc_extra]))
+    return crc.crc == (frame[hdr + n] | frame[hdr + n + 1] << 8)
+
+
 # ------------------------------------------------------------------ recorder
 class FlightRecorder:
     """Writes one flight record (``flight.tlog`` + ``events.jsonl``) into ``directory``."""
@@ -165,13 +190,14 @@ class FlightRecorder:
         self.flush_interval_s = float(flush_interval_s)
         self.fsync = fsync
         self.state_every = max(1, int(state_every))
-        self.counts = {"in": 0, "out": 0, "events": 0, "write_errors": 0}
+        self.counts = {"in": 0, "out": 0, "events": 0, "write_errors": 0, "garbage_datagrams": 0}
         self._lock = threading.Lock()
         self._tlog = open(self.directory / TLOG_NAME, "wb")
         self._events = open(self.directory / EVENTS_NAME, "w", encoding="utf-8")
         self._last_flush_s = t_s
         self._steps = 0
         self._closed = False
+        self._splitter: MavCodec | None = None
         from config.loader import to_dict
 
         cfg = to_dict(lander_config) if dataclasses.is_dataclass(lander_config) else lander_config
@@ -211,28 +237,52 @@ class FlightRecorder:
 
     # ------------------------------------------------------------- mavlink
     def mavlink_in(self, t_s: float, msg: MAVLinkMessage | bytes) -> None:
-        """A frame received (a decoded message: its original bytes are kept, signature included)."""
+        """What was received: a decoded message (its original bytes, signature included) or a
+        raw datagram (split into frames; garbage is counted in ``counts`` and left out)."""
         self._tlog_write(t_s, msg)
         self.counts["in"] += 1
 
     def mavlink_out(self, t_s: float, frame: MAVLinkMessage | bytes) -> None:
-        """A frame sent: the encoded bytes of exactly one MAVLink frame (or the message)."""
+        """What was sent: encoded bytes (one or more frames) or the message."""
         self._tlog_write(t_s, frame)
         self.counts["out"] += 1
 
     def _tlog_write(self, t_s: float, msg: MAVLinkMessage | bytes) -> None:
-        raw = msg if isinstance(msg, (bytes, bytearray)) else msg.get_msgbuf()
-        if not raw:
-            return
-        usec = int(round((t_s + self.mono_to_unix_s) * 1e6))
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            frames = self._frames_of(bytes(msg))
+        else:
+            frames = [bytes(msg.get_msgbuf() or b"")]
+        usec = max(0, int(round((t_s + self.mono_to_unix_s) * 1e6)))
+        stamp = struct.pack(">Q", usec)
         with self._lock:
             if self._closed:
                 return
             try:
-                self._tlog.write(struct.pack(">Q", max(0, usec)) + bytes(raw))
+                for raw in frames:
+                    if raw:
+                        self._tlog.write(stamp + raw)
             except (OSError, ValueError):
                 self.counts["write_errors"] += 1
         self._maybe_flush(t_s)
+
+    def _frames_of(self, data: bytes) -> list[bytes]:
+        """Whole MAVLink frames in a datagram, so the tlog stays one stamp + one frame per record.
+
+        The common case (exactly one frame, CRC good: 2-3 us) is written as
+        is; anything else (several frames, garbage around them, a torn or
+        mutated frame) goes through a private parser and only intact frames
+        are logged, the rest counted: a stray or corrupt frame in a tlog
+        makes readers such as mavutil lose the records after it.
+        """
+        if _one_frame_length(data) == len(data) and _crc_ok(data):
+            return [data]
+        if self._splitter is None:
+            self._splitter = MavCodec(0, 0)
+        msgs = self._splitter.decode_datagram(data)
+        out = [bytes(m.get_msgbuf()) for m in msgs]
+        if sum(len(f) for f in out) != len(data):
+            self.counts["garbage_datagrams"] += 1
+        return out
 
     # ------------------------------------------------------------- events
     def sample(self, t_s: float, s: Any) -> None:
@@ -437,12 +487,8 @@ def read_tlog(path: str | Path) -> list[tuple[float, MAVLinkMessage]]:
     while i + 8 < len(data):
         (usec,) = struct.unpack_from(">Q", data, i)
         j = i + 8
-        magic = data[j]
-        if magic == 0xFD and j + 3 <= len(data):
-            n = 10 + data[j + 1] + 2 + (13 if data[j + 2] & 0x01 else 0)
-        elif magic == 0xFE and j + 2 <= len(data):
-            n = 6 + data[j + 1] + 2
-        else:
+        n = _one_frame_length(data[j : j + 3])
+        if n == 0:
             break  # not a tlog frame boundary: corrupt beyond here
         frame = data[j : j + n]
         if len(frame) < n:

@@ -210,3 +210,45 @@ def test_data_is_on_disk_within_the_flush_interval_after_sigkill(tmp_path):
     ticks = [r for r in read_events(tmp_path / "r") if r["kind"] == "event"]
     assert n > 20 and len(ticks) == n  # nothing lost: not even the writes after the last write-time flush
     assert len(read_tlog(tmp_path / "r")) == n
+
+
+def test_raw_datagrams_with_garbage_or_several_frames_keep_the_tlog_readable(tmp_path):
+    """The daemon taps raw datagrams; garbage injected on the wire must not corrupt the tlog.
+
+    The tlog holds exactly the frames a receiver's codec accepts from each datagram.
+    """
+    ap = MavCodec(1, 1)
+    reference = MavCodec(0, 0)
+    rng = np.random.default_rng(1)
+    rec = FlightRecorder(tmp_path / "r", t_s=0.0, mono_to_unix_s=1.7e9, auto_flush=False)
+    expected = []
+    for i in range(50):
+        t = 0.02 * i
+        a, b = ap.encode(_hb()), ap.encode(_att_target(i))
+        kind = i % 5
+        if kind == 0:
+            data = a + b  # two frames in one datagram
+        elif kind == 1:
+            data = bytes(rng.integers(0, 256, 30, dtype=np.uint8)) + a  # garbage first
+        elif kind == 2:
+            data = a[:7]  # torn frame alone
+        elif kind == 3:
+            bad = bytearray(b)
+            bad[12] ^= 0x55  # mutated payload, length intact: CRC fails
+            data = bytes(bad)
+        else:
+            data = a
+        expected += [m.get_type() for m in reference.decode_datagram(data)]
+        rec.mavlink_in(t, data)
+    rec.close()
+    assert rec.counts["garbage_datagrams"] >= 20
+    assert expected.count("HEARTBEAT") >= 25 and expected.count("SET_ATTITUDE_TARGET") == 10
+
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(tmp_path / "r" / "flight.tlog"))
+    types = []
+    while (m := conn.recv_match()) is not None:
+        types.append(m.get_type())
+    assert types == expected  # no BAD_DATA, nothing lost after a corrupt datagram
+    assert [m.get_type() for _, m in read_tlog(tmp_path / "r")] == expected
