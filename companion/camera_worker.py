@@ -97,7 +97,7 @@ class CameraWorker:
 
     # ------------------------------------------------------------------ thread
     def _tracker_obj(self) -> Tracker:
-        if not hasattr(self._tracker, "process"):
+        if isinstance(self._tracker, type) or not hasattr(self._tracker, "process"):
             self._tracker = self._tracker()  # type: ignore[operator]
         return self._tracker  # type: ignore[return-value]
 

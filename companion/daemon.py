@@ -190,6 +190,8 @@ class Daemon:
         self.t_last_setpoint_s: float | None = None
         self.t_stop_commanding_s: float | None = None
         self._tick_late_s = 0.0
+        self._t_landed: float | None = None
+        self.landed_hold_s = 1.0
 
     # =================================================================== setup
     def _make_codec(self) -> MavCodec:
@@ -526,16 +528,13 @@ class Daemon:
         self.statustext(f"precland: abort ({reason})", mavlink.MAV_SEVERITY_WARNING)
         log.warning("abort: %s", reason)
 
-    def _end_landing(self, t: float, reason: str, *, to_hold: bool, severity: int = mavlink.MAV_SEVERITY_NOTICE, land: bool = False) -> None:
-        """Stop commanding now; hand the vehicle to the autopilot's hold (or land) mode."""
+    def _end_landing(self, t: float, reason: str, *, to_hold: bool, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
+        """Stop commanding now; hand the vehicle to the autopilot's hold mode if asked."""
         self.landing = False
+        self._t_landed = None
         self.t_stop_commanding_s = t
         if self.adapter is not None:
-            if land:
-                self.adapter.release(t, to_hold=False)
-                self.send(self.adapter.set_mode_command(self.adapter.land_mode))
-            else:
-                self.adapter.release(t, to_hold=to_hold)
+            self.adapter.release(t, to_hold=to_hold)
         if self._pending_ack is not None:
             s, c, cmd = self._pending_ack
             self._ack((s, c), cmd, mavlink.MAV_RESULT_FAILED)
@@ -680,11 +679,16 @@ class Daemon:
         if phase != self.phase:
             self.statustext(f"precland: {phase}{f' - {sp.reason}' if sp.reason else ''}")
             self.phase = phase
+        if phase == "LANDED":
+            # Touched down: motors idle for a moment (the core says thrust 0), then disarm and let go.
+            if self._t_landed is None:
+                self._t_landed = t
+            if t - self._t_landed >= self.landed_hold_s or not ad.armed:
+                self.send(self._cmd(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0))
+                self._end_landing(t, f"landed{f' ({sp.reason})' if sp.reason else ''}", to_hold=False)
+                return True
         if not sp.active:
-            if phase == "LANDED":
-                self._end_landing(t, f"landed{f' ({sp.reason})' if sp.reason else ''}", to_hold=False, land=True)
-            else:
-                self._end_landing(t, f"handed back: {sp.reason or phase}", to_hold=True)
+            self._end_landing(t, f"handed back: {sp.reason or phase}", to_hold=True)
             return True
         remote = self.timesync.to_remote(t)
         msg = tm.set_attitude_target(
