@@ -15,6 +15,12 @@ tlog) against the replayed setpoint of the step that produced it (the last
 ``setpoint`` line recorded before the frame went out): roll and pitch of the
 sent quaternion (float32 on the wire) and its thrust.
 
+The thrust field's meaning is taken from ``event`` lines named
+``thrust_mode`` (``mode`` "thrust" | "climb_rate", ArduPilot's reading may
+change when GUID_OPTIONS is verified), else ``meta.thrust_mode``, else the
+flavour (PX4: thrust).  The companion's component id comes from
+``meta.compid`` or ``meta.companion.identity.component_id`` (default 191).
+
 ``scripts/replay RECORD_DIR`` prints the table; exit 0 if reproduced within
 ``--tolerance``, 1 if not, 2 for an unreadable record.
 """
@@ -111,16 +117,23 @@ def _roll_pitch_of(R: Rotation) -> tuple[float, float]:
     return float(roll), float(pitch)
 
 
-def _wire_thrust(sp: Any, header: dict[str, Any]) -> float:
-    meta = header.get("meta") or {}
-    mode = meta.get("thrust_mode", "thrust")
+def _wire_thrust(sp: Any, mode: str, climb: tuple[float, float]) -> float:
     if mode == "climb_rate":
         from companion.telemetry import ardupilot_climb_thrust
 
-        t = ardupilot_climb_thrust(sp.climb_rate_mps, float(meta.get("max_climb_mps", 2.5)), float(meta.get("max_descent_mps", 1.5)))
+        t = ardupilot_climb_thrust(sp.climb_rate_mps, climb[0], climb[1])
     else:
         t = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else 0.0
     return min(max(t, 0.0), 1.0)
+
+
+def _meta_get(header: dict[str, Any], *path: str, default: Any = None) -> Any:
+    cur: Any = header.get("meta") or {}
+    for k in path:
+        if not isinstance(cur, dict) or k not in cur:
+            return default
+        cur = cur[k]
+    return cur
 
 
 def replay(record: str | Path, *, lander_factory: Callable[[dict[str, Any]], Any] | None = None) -> ReplayReport:
@@ -142,8 +155,11 @@ def replay(record: str | Path, *, lander_factory: Callable[[dict[str, Any]], Any
         rep.notes.append(note)
 
     replayed: list[tuple[float, Any]] = []  # (record time t, replayed setpoint)
+    modes: list[tuple[float, str]] = []  # the daemon's "thrust_mode" events: how the wire thrust was meant
     for ev in events[1:]:
         kind = ev.get("kind")
+        if kind == "event" and ev.get("name") == "thrust_mode" and ev.get("mode") in ("thrust", "climb_rate"):
+            modes.append((float(ev["t"]), str(ev["mode"])))
         if kind == "sample":
             method = SAMPLE_METHODS.get(ev.get("type", ""))
             if method is None:
@@ -192,14 +208,26 @@ def replay(record: str | Path, *, lander_factory: Callable[[dict[str, Any]], Any
 
     tlog = record / TLOG_NAME if record.is_dir() else record.with_name(TLOG_NAME)
     if tlog.exists() and replayed:
-        _compare_wire(rep, header, tlog, replayed)
+        _compare_wire(rep, header, tlog, replayed, modes)
     return rep
 
 
-def _compare_wire(rep: ReplayReport, header: dict[str, Any], tlog: Path, replayed: list[tuple[float, Any]]) -> None:
+def _compare_wire(
+    rep: ReplayReport, header: dict[str, Any], tlog: Path, replayed: list[tuple[float, Any]], modes: list[tuple[float, str]]
+) -> None:
     from companion.frames import mavlink_quat_to_R_e_q
 
-    compid = int((header.get("meta") or {}).get("compid", 191))
+    compid = int(_meta_get(header, "compid", default=_meta_get(header, "companion", "identity", "component_id", default=191)))
+    climb = (
+        float(_meta_get(header, "max_climb_mps", default=_meta_get(header, "companion", "ardupilot", "max_climb_mps", default=2.5))),
+        float(_meta_get(header, "max_descent_mps", default=_meta_get(header, "companion", "ardupilot", "max_descent_mps", default=1.5))),
+    )
+    # How the thrust field was meant: the daemon's thrust_mode events, else the header, else the
+    # flavour's only reading (PX4).  ArduPilot with neither: unknown, so thrust is not compared.
+    default_mode = _meta_get(header, "thrust_mode") or ("thrust" if header.get("autopilot", "px4") == "px4" else None)
+    if default_mode is None and not modes:
+        rep.notes.append("ardupilot record without thrust_mode: wire thrust not compared")
+    mode_t = [t for t, _ in modes]
     offset = float(header.get("mono_to_unix_s", 0.0))
     times = [t for t, _ in replayed]
     for t_unix, m in read_tlog(tlog):
@@ -220,8 +248,10 @@ def _compare_wire(rep: ReplayReport, header: dict[str, Any], tlog: Path, replaye
                 roll_sp, pitch_sp = sp.roll_rad, sp.pitch_rad
             rep.wire_max_diff["roll_rad"] = max(rep.wire_max_diff["roll_rad"], _diff(roll, roll_sp))
             rep.wire_max_diff["pitch_rad"] = max(rep.wire_max_diff["pitch_rad"], _diff(pitch, pitch_sp))
-        if not m.type_mask & 64:
-            rep.wire_max_diff["thrust"] = max(rep.wire_max_diff["thrust"], _diff(float(m.thrust), _wire_thrust(sp, header)))
+        j = bisect_right(mode_t, t_mono + 1e-6) - 1
+        mode = modes[j][1] if j >= 0 else default_mode
+        if mode is not None and not m.type_mask & 64:
+            rep.wire_max_diff["thrust"] = max(rep.wire_max_diff["thrust"], _diff(float(m.thrust), _wire_thrust(sp, mode, climb)))
 
 
 def format_report(rep: ReplayReport, tol: float) -> str:

@@ -54,9 +54,13 @@ class StatefulFake:
                         R_e_q_target=R, active=self.phase != Phase.ABORT)
 
 
-def _fly_and_record(tmp_path, gain=0.1, seed=3):
+def _fly_and_record(tmp_path, gain=0.1, seed=3, autopilot="px4", thrust_mode="thrust", log_mode=True):
+    from companion.telemetry import ardupilot_climb_thrust
+
     rng = np.random.default_rng(seed)
-    rec = FlightRecorder(tmp_path / "rec", t_s=0.0, autopilot="px4", lander_config={"gain": gain}, auto_flush=False)
+    rec = FlightRecorder(tmp_path / "rec", t_s=0.0, autopilot=autopilot, lander_config={"gain": gain}, auto_flush=False)
+    if log_mode:
+        rec.event(0.0, "thrust_mode", mode=thrust_mode)
     codec = MavCodec(1, 191)
     t_clock = [0.0]
     lander = RecordingLander(StatefulFake(gain), rec, clock=lambda: t_clock[0])
@@ -76,8 +80,9 @@ def _fly_and_record(tmp_path, gain=0.1, seed=3):
             sp = lander.step(t)
             t_clock[0] = t + 0.0005  # the frame goes out just after the step was recorded
             if sp.active:
+                thrust = sp.thrust_norm if thrust_mode == "thrust" else ardupilot_climb_thrust(sp.climb_rate_mps, 2.5, 1.5)
                 msg = mavlink.MAVLink_set_attitude_target_message(
-                    boot_ms, 1, 1, 0b111, R_e_q_to_mavlink_quat(sp.R_e_q_target), 0, 0, 0, sp.thrust_norm)
+                    boot_ms, 1, 1, 0b111, R_e_q_to_mavlink_quat(sp.R_e_q_target), 0, 0, 0, thrust)
                 rec.mavlink_out(t_clock[0], codec.encode(msg))
         if i == 280:
             lander.abort(t, "gcs abort")
@@ -95,6 +100,25 @@ def test_replay_reproduces_recorded_setpoints_and_wire(tmp_path):
     assert max(rep.wire_max_diff.values()) < 1e-6  # float32 quaternion / thrust on the wire
     assert rep.reproduced()
     assert "REPRODUCED" in format_report(rep, 1e-6)
+
+
+def test_wire_thrust_is_read_as_the_daemon_meant_it(tmp_path):
+    factory = lambda h: StatefulFake(h["lander_config"]["gain"])  # noqa: E731
+    record = _fly_and_record(tmp_path / "a", autopilot="ardupilot", thrust_mode="climb_rate")
+    rep = replay(record, lander_factory=factory)
+    assert rep.reproduced() and rep.wire_compared == 140
+    # the same wire read as normalized thrust would not match: the mode matters
+    with open(record / "events.jsonl") as f:
+        lines = [l for l in f if '"thrust_mode"' not in l]
+    (record / "events.jsonl").write_text("".join(lines))
+    rep = replay(record, lander_factory=factory)
+    assert any("thrust not compared" in n for n in rep.notes) and rep.wire_max_diff["thrust"] == 0.0
+    # a climb-rate wire replayed as if it were normalized thrust is caught
+    record = _fly_and_record(tmp_path / "b", autopilot="ardupilot", thrust_mode="climb_rate", log_mode=False)
+    (record / "events.jsonl").write_text(
+        (record / "events.jsonl").read_text().replace('"autopilot":"ardupilot"', '"autopilot":"px4"', 1))
+    rep = replay(record, lander_factory=factory)
+    assert rep.wire_max_diff["thrust"] > 1e-3 and not rep.reproduced()
 
 
 def test_replay_detects_a_different_core(tmp_path):
