@@ -191,6 +191,7 @@ class Daemon:
         self.t_stop_commanding_s: float | None = None
         self._tick_late_s = 0.0
         self._t_landed: float | None = None
+        self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
 
     # =================================================================== setup
@@ -512,11 +513,19 @@ class Daemon:
             return
         assert self.adapter is not None
         self.adapter.engage(t)
+        self._record_thrust_mode(t)
         self.landing = True
         self._pending_ack = (src[0], src[1], cmd)
         self._ack(src, cmd, mavlink.MAV_RESULT_IN_PROGRESS, 0)
         self.statustext("precland: landing started", mavlink.MAV_SEVERITY_NOTICE)
         log.info("landing started (command %d from %s)", cmd, src)
+
+    def _record_thrust_mode(self, t: float) -> None:
+        """The record says how SET_ATTITUDE_TARGET.thrust is meant (replay compares the wire thrust)."""
+        mode = self.adapter.thrust_mode if self.adapter is not None else None
+        if mode != getattr(self, "_thrust_mode_recorded", None) and self.recorder is not None:
+            self.recorder.event(t, "thrust_mode", mode=mode)
+        self._thrust_mode_recorded = mode
 
     def abort_landing(self, t: float, reason: str) -> None:
         """GCS abort: the core climbs / holds at a safe height, then hands back."""
@@ -544,6 +553,7 @@ class Daemon:
         if self.recorder is not None:
             self.recorder.event(t, "landing_end", reason=reason)
         self._new_core_after_landing(t)
+        self._thrust_mode_recorded = None
         self.phase = "IDLE"
 
     def _pilot_took_over(self, t: float, reason: str) -> None:
@@ -673,6 +683,8 @@ class Daemon:
             self.statustext(f"precland: {ad.reason}")
         if not ad.commanding:
             return True
+        if ad.thrust_mode != self._thrust_mode_recorded:
+            self._record_thrust_mode(t)
         with self.core_lock:
             sp = self.core.step(t)
         phase = getattr(sp.phase, "value", str(sp.phase))

@@ -367,3 +367,29 @@ def test_plain_nav_land_and_other_targets_are_not_a_precision_landing() -> None:
         assert not d.landing
 
     run(_scenario(make_cfg(), body))
+
+
+def test_flight_record_holds_mavlink_both_ways_and_core_calls(tmp_path) -> None:
+    from companion.flight_record import read_events, read_tlog
+
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        fake.gcs_command(MAV_CMD_USER_1)
+        await wait_for(lambda: fake.mode == OFFBOARD)
+        await asyncio.sleep(0.5)
+        fake.gcs_command(MAV_CMD_USER_2)
+        await wait_for(lambda: not d.landing)
+
+    cfg = dataclasses.replace(make_cfg(), record_dir=str(tmp_path))
+    run(_scenario(cfg, body))
+    (rec,) = sorted(p for p in tmp_path.iterdir() if p.name.startswith("landing-"))[:1]
+    msgs = read_tlog(rec / "flight.tlog")
+    types_out = {m.get_type() for _, m in msgs if m.get_srcComponent() == 191}
+    types_in = {m.get_type() for _, m in msgs if m.get_srcComponent() != 191}
+    assert {"SET_ATTITUDE_TARGET", "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT", "TIMESYNC"} <= types_out
+    assert {"ATTITUDE_QUATERNION", "HIGHRES_IMU", "COMMAND_LONG", "HEARTBEAT"} <= types_in
+    kinds = [e["kind"] for e in read_events(rec)]
+    assert kinds[0] == "header" and {"sample", "detection", "command", "setpoint"} <= set(kinds)
+    ev = [e for e in read_events(rec) if e["kind"] == "event"]
+    assert any(e["name"] == "thrust_mode" and e["mode"] == "thrust" for e in ev)
+    assert any(e["name"] == "landing_end" for e in ev)
