@@ -62,8 +62,18 @@ def project_points(cam: CameraConfig, p_c: np.ndarray) -> np.ndarray:
         out = np.full((len(p), 2), np.nan)
         front = p[:, 2] > 1e-9
         if np.any(front):
-            img, _ = cv2.projectPoints(p[front].reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cam.K, cam.dist_array)
-            out[front] = img.reshape(-1, 2)
+            x = p[front, 0] / p[front, 2]  # (4.3)
+            y = p[front, 1] / p[front, 2]  # (4.4)
+            d = cam.dist_array
+            k1, k2, p1, p2, k3 = d[:5]
+            r2 = x * x + y * y  # (4.5)
+            radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            if len(d) >= 8:
+                radial = radial / (1 + r2 * (d[5] + r2 * (d[6] + r2 * d[7])))
+            xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)  # (4.6)
+            yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y  # (4.7)
+            out[front, 0] = cam.fx_px * xd + cam.cx_px  # (4.8)
+            out[front, 1] = cam.fy_px * yd + cam.cy_px  # (4.9)
         return out
     k = cam.dist_array
     r = np.hypot(p[:, 0], p[:, 1])

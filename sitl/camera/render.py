@@ -19,6 +19,7 @@ of the exposure (blur is symmetric about it).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Literal
@@ -62,6 +63,37 @@ class CameraMotion:
         )
 
 
+# Caches: textures and ray maps are pure functions of (frozen, hashable) configs and a seed, and
+# cost ~1 s to build; tests and campaigns build many CameraSims with the same ones.
+@functools.lru_cache(maxsize=8)
+def _ray_maps(cam: CameraConfig) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    W, H = cam.width_px, cam.height_px
+    uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    rays, ok = pixel_rays(cam, uu, vv)
+    full = np.ascontiguousarray(rays, dtype=np.float32)
+    mask = None if ok.all() else ok.astype(np.float32)
+    # coarse grid aligned with cv2.resize's INTER_LINEAR sampling: dst x <- src (x + 0.5)/S - 0.5
+    cw, ch = -(-W // _COARSE), -(-H // _COARSE)
+    cuu, cvv = np.meshgrid(_COARSE * np.arange(cw) + (_COARSE - 1) / 2.0, _COARSE * np.arange(ch) + (_COARSE - 1) / 2.0)
+    crays, _ = pixel_rays(cam, cuu, cvv)
+    for a in (full, crays):
+        a.setflags(write=False)
+    return full, mask, np.ascontiguousarray(crays, dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _pad_levels(pad: PadConfig) -> list[np.ndarray]:
+    return [np.ascontiguousarray(lv, dtype=np.float32) for lv in mip_pyramid(render_pad_texture(pad))]
+
+
+@functools.lru_cache(maxsize=4)
+def _ground(seed: int, texel_m: float, clutter: int) -> np.ndarray:
+    tile = ground_tile(np.random.default_rng(seed), _GROUND_TILE_TEXELS, texel_m, clutter)
+    g = np.ascontiguousarray(np.tile(tile, (2, 2)))
+    g.setflags(write=False)
+    return g
+
+
 def _as_matrix(R: Rotation | np.ndarray) -> np.ndarray:
     return R.as_matrix() if isinstance(R, Rotation) else np.asarray(R, dtype=np.float64).reshape(3, 3)
 
@@ -100,23 +132,11 @@ class CameraSim:
         W, H = cam.width_px, cam.height_px
         self.shape = (H, W)
 
-        uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-        rays, ok = pixel_rays(cam, uu, vv)
-        self._rays = np.ascontiguousarray(rays, dtype=np.float32)
-        self._valid_mask = None if ok.all() else ok.astype(np.float32)
-        # coarse grid aligned with cv2.resize's INTER_LINEAR sampling: dst x <- src (x + 0.5)/S - 0.5
-        cw, ch = -(-W // _COARSE), -(-H // _COARSE)
-        cu = _COARSE * np.arange(cw) + (_COARSE - 1) / 2.0
-        cvv = _COARSE * np.arange(ch) + (_COARSE - 1) / 2.0
-        cuu, cvv2 = np.meshgrid(cu, cvv)
-        crays, _ = pixel_rays(cam, cuu, cvv2)
-        self._crays = np.ascontiguousarray(crays, dtype=np.float32)
-        self._coarse_hw = (ch, cw)
-
-        self._pad_levels = [np.ascontiguousarray(l, dtype=np.float32) for l in mip_pyramid(render_pad_texture(pad))]
+        self._rays, self._valid_mask, self._crays = _ray_maps(cam)
+        self._pad_levels = _pad_levels(pad)
         self._pad_hw = self._pad_levels[0].shape
-        tile = ground_tile(tex_rng, _GROUND_TILE_TEXELS, cam.sensor.ground_texel_m, cam.sensor.ground_clutter)
-        self._ground = np.ascontiguousarray(np.tile(tile, (2, 2)))
+        ground_seed = int(tex_rng.integers(0, 2**63 - 1))
+        self._ground = _ground(ground_seed, cam.sensor.ground_texel_m, cam.sensor.ground_clutter)
         self._tile_m = _GROUND_TILE_TEXELS * cam.sensor.ground_texel_m
         s = cam.sensor
         self._noise = [

@@ -15,6 +15,7 @@ import math
 
 import cv2
 import numpy as np
+import scipy.fft
 
 from .config import PadConfig, TagConfig
 
@@ -120,14 +121,14 @@ def ground_tile(rng: np.random.Generator, n: int, texel_m: float, n_clutter: int
     Clutter: boxes, roads, blobs and tag-like black squares filled with random
     bit patterns, so the false-detection test has something to be fooled by.
     """
-    white = rng.standard_normal((n, n))
-    fy = np.fft.fftfreq(n)[:, None]
-    fx = np.fft.fftfreq(n)[None, :]
+    white = rng.standard_normal((n, n), dtype=np.float32)
+    fy = np.fft.fftfreq(n).astype(np.float32)[:, None]
+    fx = np.fft.rfftfreq(n).astype(np.float32)[None, :]
     f = np.sqrt(fx * fx + fy * fy)
     f[0, 0] = 1.0
-    spec = np.fft.fft2(white) / (f ** 1.1)
+    spec = scipy.fft.rfft2(white, workers=1) / (f ** 1.1)  # periodic by construction: seamless tile
     spec[0, 0] = 0.0
-    base = np.real(np.fft.ifft2(spec))
+    base = scipy.fft.irfft2(spec, s=(n, n), workers=1)
     base = (base - base.mean()) / (base.std() + 1e-12)
     img = np.clip(110.0 + 28.0 * base, 0, 255).astype(np.uint8)
     px_per_m = 1.0 / texel_m
