@@ -124,4 +124,16 @@ class AttitudeController:
         ty = jy * aly + (jx - jz) * r * p
         tz = jz * alz + (jy - jx) * p * qq
         uz = self.params.thrust_n(self.thrust_norm)  # (4.1)
-        return mix(uz, tx, ty, tz, self.params.arm_m, self.params.torque_ratio_m, self._fmax)
+        arm, tau = self.params.arm_m, self.params.torque_ratio_m
+        f = mix(uz, tx, ty, tz, arm, tau, self._fmax)
+        if not landed:
+            # anti-windup as PX4's mixer saturation flags: an axis the rotors could not
+            # deliver does not integrate (else yaw, the weak axis, winds up and overshoots)
+            f1, f2, f3, f4 = f
+            if abs(arm * (f4 - f2) - tx) > 0.01 * abs(tx) + 1e-6:
+                self._ix -= g.rate_i_rp * erx * dt
+            if abs(arm * (f1 - f3) - ty) > 0.01 * abs(ty) + 1e-6:
+                self._iy -= g.rate_i_rp * ery * dt
+            if abs(tau * (f1 - f2 + f3 - f4) - tz) > 0.01 * abs(tz) + 1e-6:
+                self._iz -= g.rate_i_yaw * erz * dt
+        return f

@@ -17,7 +17,7 @@ attitude:
   rate_p_rp: 18.0
   rate_i_rp: 10.0
   rate_d_rp: 0.3
-  rate_p_yaw: 6.0
-  rate_i_yaw: 2.0
+  rate_p_yaw: 8.0
+  rate_i_yaw: 0.5
   max_rate_rp_dps: 220.0
   max_rate_yaw_dps: 200.0

@@ -16,6 +16,6 @@ attitude:
   rate_i_rp: 20.0
   rate_d_rp: 0.3
   rate_p_yaw: 12.0
-  rate_i_yaw: 4.0
+  rate_i_yaw: 1.0
   max_rate_rp_dps: 600.0
   max_rate_yaw_dps: 400.0
