@@ -1,0 +1,61 @@
+"""scripts/bench_latency.py: the measuring frame (record mode on a known record; a short pipeline run)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from companion.flight_record import FlightRecorder
+from estimation.measurements import FrameMiss, PadObservation, Phase, Setpoint
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "bench_latency.py"
+sys.path.insert(0, str(REPO / "scripts"))
+import bench_latency  # noqa: E402
+
+
+def test_record_mode_latency_is_capture_to_first_following_setpoint(tmp_path):
+    rec = FlightRecorder(tmp_path / "r", t_s=0.0, auto_flush=False)
+    obs = lambda t_cap: PadObservation(t_cap, np.zeros(3), np.eye(3), Rotation.identity())  # noqa: E731
+    sp = lambda t: Setpoint(t, 0, 0, 0, 0.5, Phase.TRACKING)  # noqa: E731
+    # capture 1.000 -> delivered 1.012 -> step recorded 1.020: 20 ms
+    rec.detection(1.012, obs(1.000))
+    rec.setpoint(1.020, 1.02, sp(1.02))
+    # two detections before one step: both used by it (1.060 - 1.030 = 30 ms, 1.060 - 1.045 = 15 ms)
+    rec.detection(1.040, obs(1.030))
+    rec.detection(1.050, FrameMiss(1.040))  # a miss carries no pad: not a latency sample
+    rec.detection(1.055, obs(1.045))
+    rec.setpoint(1.060, 1.06, sp(1.06))
+    rec.setpoint(1.080, 1.08, sp(1.08))  # nothing pending: no sample
+    rec.close()
+    s = bench_latency.from_record(tmp_path / "r")
+    assert s.frames == 4 and s.detections == 3
+    assert np.allclose(s.setpoint_ms, [20.0, 30.0, 15.0])
+    assert np.allclose(s.deliver_ms, [12.0, 10.0, 10.0])
+
+
+def test_cpu_of_a_pid_from_proc():
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<5: pass"])
+    try:
+        pct = bench_latency.sample_pid_cpu(busy.pid, 0.5)
+    finally:
+        busy.kill()
+        busy.wait(timeout=10)
+    assert 20.0 < pct <= 105.0  # a spinning process: most of one core even on a loaded machine
+    assert bench_latency.cpu_seconds_pid(os.getpid()) > 0
+
+
+def test_pipeline_run_ends_with_the_json_contract():
+    r = subprocess.run([sys.executable, str(SCRIPT), "--duration", "1.5", "--frames", "6", "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for k in ("latency_p50_ms", "latency_p99_ms", "cpu_pct_one_core"):
+        assert isinstance(res[k], float) and res[k] > 0, k
+    assert res["latency_p50_ms"] <= res["latency_p99_ms"]
+    assert res["detections"] > 10 and res["resolution"] == "752x480"  # the pad was really detected
+    assert res["latency_p50_ms"] > res["detect_p50_ms"] > 0  # the setpoint comes after the detection
