@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional
 
-from config.loader import CONFIG_DIR, ConfigError, load_config, param, resolve
+from config.loader import CONFIG_DIR, ConfigError, from_dict, load_config, param, resolve, to_dict
 
 Vec3 = tuple[float, float, float]
 
@@ -243,6 +243,27 @@ class Scenario:
     def with_overrides(self, **changes: object) -> "Scenario":
         """A copy with top-level fields replaced (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    def with_settings(self, settings: dict[str, object], source: str = "<overrides>") -> "Scenario":
+        """A copy with dotted keys replaced, fully validated, e.g. for campaign grids::
+
+            sc.with_settings({"target.speed_mps": 5.0, "wind.base_e_mps": [10, 0, 0]})
+
+        Raises ConfigError naming the key, as a bad file would.
+        """
+        data = to_dict(self)
+        for dotted, value in settings.items():
+            node = data
+            parts = dotted.split(".")
+            for i, part in enumerate(parts[:-1]):
+                nxt = node.get(part) if isinstance(node, dict) else None
+                if nxt is None and isinstance(node, dict) and part in node:
+                    nxt = node[part] = {}  # an optional sub-mapping (e.g. gps_glitch) being set
+                if not isinstance(nxt, dict):
+                    raise ConfigError(source, ".".join(parts[: i + 1]), "not a mapping in Scenario")
+                node = nxt
+            node[parts[-1]] = value
+        return from_dict(Scenario, data, source=source)
 
     def substeps(self, rate_hz: float) -> int:
         """Physics substeps per period of a component running at ``rate_hz``."""

@@ -231,3 +231,17 @@ def test_shipped_scenarios_load_and_start_as_documented():
     assert th.scenario.target.motion == "arc"
     for name in ["stationary", "straight", "arc_then_straight", "ship"]:
         World(load_scenario(name), 0).step(0.1)
+
+
+def test_scenario_dotted_overrides_are_validated():
+    sc = load_scenario("thesis")
+    s2 = sc.with_settings({"target.speed_mps": 5.0, "gps_glitch.t_s": 20.0, "vision_dropouts": [[10, 2]]})
+    assert s2.target.speed_mps == 5.0 and s2.gps_glitch.t_s == 20.0 and s2.vision_dropouts == ((10.0, 2.0),)
+    assert s2.gps_glitch.offset_e_m == (20.0, 0.0, 0.0)  # the campaigns' 20 m glitch by default
+    assert sc.target.speed_mps == 1.5  # the original is untouched (frozen)
+    with pytest.raises(ConfigError, match="target.sped: unknown key"):
+        sc.with_settings({"target.sped": 1})
+    with pytest.raises(ConfigError, match="target.speed_mps"):
+        sc.with_settings({"target.speed_mps": -1})
+    with pytest.raises(ConfigError, match="physics_rate_hz"):
+        sc.with_settings({"physics_rate_hz": 300.0})
