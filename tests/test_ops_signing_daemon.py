@@ -1,0 +1,78 @@
+"""Signing at daemon level: with a key, the daemon signs all it sends and ignores commands not signed with it.
+
+Uses the daemon tests' fake PX4 autopilot (tests/test_companion_daemon.py) on loopback UDP.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+
+from companion.adapters.px4 import OFFBOARD
+from companion.daemon import MAV_CMD_USER_2, Daemon
+from companion.mavlink_codec import MavCodec, mavlink
+from test_companion_daemon import FakeAutopilot, FakeCore, fake_camera_factory, make_cfg, ready, wait_for
+
+KEY = bytes(range(100, 132))
+
+
+class RawKeepingAutopilot(FakeAutopilot):
+    def __init__(self, *a, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.raw: list[bytes] = []
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.raw.append(data)
+        super().datagram_received(data, addr)
+
+
+async def _signed_daemon(body) -> None:
+    cfg = make_cfg()
+    cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"))
+    d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory, signing_key=KEY)
+    stop = asyncio.Event()
+    run = asyncio.ensure_future(d.run(stop))
+    while not d.endpoints:
+        await asyncio.sleep(0.01)
+    loop = asyncio.get_running_loop()
+    _, fake = await loop.create_datagram_endpoint(
+        lambda: RawKeepingAutopilot(d.autopilot_link.transport.local_port), local_addr=("127.0.0.1", 0))
+    feed = asyncio.ensure_future(fake.run())
+    try:
+        await body(d, fake)
+    finally:
+        feed.cancel()
+        stop.set()
+        await asyncio.wait_for(run, 5)
+        fake.tr.close()
+
+
+def test_daemon_signs_everything_and_ignores_unsigned_or_wrongly_signed_land() -> None:
+    async def body(d: Daemon, fake: RawKeepingAutopilot) -> None:
+        await wait_for(lambda: ready(d))  # unsigned telemetry is still accepted (autopilots rarely sign it)
+        # 1. unsigned land: no ACK, no landing, no mode change
+        fake.gcs = MavCodec(255, 190)
+        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+        # 2. signed with another key: the same
+        fake.gcs = MavCodec(255, 190, signing_key=bytes(32))
+        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+        await asyncio.sleep(1.0)
+        assert fake.acks() == []
+        assert not d.landing and fake.mode != OFFBOARD and not fake.setpoints
+        assert d.autopilot_link.codec.stats.unsigned_rejected >= 2
+        # 3. signed with the key: accepted and flown
+        fake.gcs = MavCodec(255, 190, signing_key=KEY)
+        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+        await wait_for(lambda: any(a[1] == mavlink.MAV_RESULT_ACCEPTED for a in fake.acks()))
+        assert d.landing and fake.mode == OFFBOARD
+        # an unsigned abort mid-landing is ignored too: the landing goes on
+        fake.gcs = MavCodec(255, 190)
+        fake.gcs_command(MAV_CMD_USER_2)
+        await asyncio.sleep(0.5)
+        assert d.landing and all(a[0] != MAV_CMD_USER_2 for a in fake.acks())
+        # every frame the daemon sent verifies with the key (a keyed codec that refuses unsigned)
+        check = MavCodec(1, 1, signing_key=KEY)
+        frames = sum(len(check.decode_datagram(raw)) for raw in fake.raw)
+        assert frames > 50 and check.stats.unsigned_rejected == 0 and check.stats.bad_data == 0
+
+    asyncio.run(asyncio.wait_for(_signed_daemon(body), 30))
