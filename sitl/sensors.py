@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Union
 
 import numpy as np
+from scipy import signal
 
 from sitl.scenario import BaroConfig, GpsConfig, GpsGlitch, ImuConfig, MagConfig, RangeConfig, TargetGpsConfig
 
@@ -90,20 +91,45 @@ class OUBias:
 
 class Imu:
     """Accelerometer (2.19): specific force + white noise (bias calibrated out, as the thesis says);
-    gyroscope (2.20): rates + white noise + decaying random-walk bias (2.21)."""
+    gyroscope (2.20): rates + white noise + decaying random-walk bias (2.21).
+
+    Noise and bias are drawn in vectorised blocks (the IMU is the fastest sensor);
+    the sequence depends only on the seed, not on how the world is stepped.
+    """
+
+    BLOCK = 512
 
     def __init__(self, cfg: ImuConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
         self.rng = rng
         self.period_s = 1.0 / cfg.rate_hz
         self.gyro_bias = OUBias(np.full(3, cfg.gyro_bias_sigma_radps), cfg.gyro_bias_tau_s, self.period_s, rng)
+        self._buf: list[list[float]] = []
+        self._i = 0
+
+    def _refill(self) -> None:
+        c = self.cfg
+        n = self.BLOCK
+        white = self.rng.standard_normal((n, 9))
+        ob = self.gyro_bias
+        # (2.21) exactly discretised, a block at a time: b_k = a b_{k-1} + q w_k
+        drive = white[:, 6:9] * ob.q
+        zi = (ob.a * ob.b)[None, :]
+        bias = signal.lfilter([1.0], [1.0, -ob.a], drive, axis=0, zi=zi)[0]
+        ob.b = bias[-1].copy()
+        out = np.empty((n, 6))
+        out[:, :3] = c.accel_noise_mps2 * white[:, :3]
+        out[:, 3:] = c.gyro_noise_radps * white[:, 3:6] + bias
+        self._buf = out.tolist()
+        self._i = 0
 
     def sample(self, t_s: float, sf_q: list[float], w_q: list[float]) -> ImuReading:
-        n = self.rng.standard_normal(6)
-        c = self.cfg
-        b = self.gyro_bias.step()
-        acc = np.array(sf_q) + c.accel_noise_mps2 * n[:3]
-        gyr = np.array(w_q) + c.gyro_noise_radps * n[3:] + b
+        if self._i >= len(self._buf):
+            self._refill()
+        e = self._buf[self._i]
+        self._i += 1
+        acc = np.array((sf_q[0] + e[0], sf_q[1] + e[1], sf_q[2] + e[2]))
+        gyr = np.array((w_q[0] + e[3], w_q[1] + e[4], w_q[2] + e[5]))
         return ImuReading(t_s, acc, gyr)
 
 
