@@ -118,9 +118,12 @@ class Autopilot:
         self.mode_source = "boot"
         self.home_e_m: np.ndarray = np.array([float(c) for c in sc.start.p_e_m[:2]] + [0.0]) \
             if hasattr(sc, "start") else np.zeros(3)
-        self.home_set = False
+        self.home_set = airborne  # airborne start: home is the ground below the start point
+        self.nav_est.level_start = airborne
 
         self._sp_times: deque[float] = deque()
+        self._last_sp_t: float | None = None
+        self._prev_sp_t: float | None = None
         self._target: AttitudeTarget | None = None
         self._target_q: Quat | None = None  # external target (w, x, y, z), integrated in rates mode
         self._guided_angle = False  # ArduPilot GUIDED: attitude targets took over position hold
@@ -214,13 +217,21 @@ class Autopilot:
         return self._target.t_s if self._target is not None else None
 
     def setpoint_stream_ok(self) -> bool:
-        """True while setpoints stream at >= ``offboard.min_rate_hz`` (PX4's offboard signal)."""
+        """True while setpoints stream at >= ``offboard.min_rate_hz`` (PX4's offboard signal).
+
+        The last setpoint must be younger than one period (0.5 s at 2 Hz) and
+        the gap before it no longer than one period, unless it is the first of a
+        fresh stream (nothing for 2 s before): MAVSDK sends one setpoint and
+        switches at once, as PX4 allows; the loss failsafe then guards the rest.
+        """
         self._prune_sp()
-        if not self._sp_times:
+        if self._last_sp_t is None:
             return False
-        r = self.params.offboard.min_rate_hz
-        age = self.t_s - self._sp_times[-1]
-        return age <= 1.0 / r + 1e-9 and len(self._sp_times) >= max(1, math.floor(r + 1e-9))
+        period = 1.0 / self.params.offboard.min_rate_hz + 1e-9
+        if self.t_s - self._last_sp_t > period:
+            return False
+        prev = self._prev_sp_t
+        return prev is None or self._last_sp_t - prev <= period or self._last_sp_t - prev > 2.0
 
     def _prune_sp(self) -> None:
         while self._sp_times and self._sp_times[0] <= self.t_s - 1.0:
@@ -327,6 +338,16 @@ class Autopilot:
         self._takeoff_z = float(self.home_e_m[2]) + alt_rel_m
         return Ack(MavResult.ACCEPTED, "takeoff")
 
+    def set_params(self, params: AutopilotParams) -> None:
+        """Replace the parameters at run time (PARAM_SET); the flavour cannot change."""
+        if params.flavour != self.flavour:
+            raise ValueError(f"params are for {params.flavour!r}, autopilot is {self.flavour!r}")
+        self.params = params
+        if params.hold != self.pos_ctl.p:
+            ctl = PositionController(params.hold, self.hover_thrust)
+            ctl.ix, ctl.iy, ctl.iz = self.pos_ctl.ix, self.pos_ctl.iy, self.pos_ctl.iz
+            self.pos_ctl = ctl
+
     # ---------------------------------------------------------------- setpoints
     def on_attitude_target(
         self,
@@ -388,6 +409,8 @@ class Autopilot:
         c.setpoints_ok += 1
         self._sp_times.append(self.t_s)
         self._prune_sp()
+        if self._last_sp_t is None or self.t_s > self._last_sp_t:
+            self._prev_sp_t, self._last_sp_t = self._last_sp_t, self.t_s
         self._target = AttitudeTarget(
             t_s=self.t_s,
             R_e_q=R_e_q if use_att else None,

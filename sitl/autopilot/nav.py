@@ -144,6 +144,7 @@ class NavEstimator:
         self._t_gps: float | None = None
         self._t_baro: float | None = None
         self.rejected = 0  # non-finite readings dropped
+        self.level_start = False  # initialise roll / pitch to level instead of from the accelerometer
 
     # ---------------------------------------------------------------- inputs
     def on_imu(self, t_s: float, accel_q: np.ndarray, gyro_q: np.ndarray) -> None:
@@ -201,8 +202,13 @@ class NavEstimator:
             if self._pending_accel is None:
                 return
             ax, ay, az = self._pending_accel
-            roll = math.atan2(ay, az)
-            pitch = math.atan2(-ax, math.hypot(ay, az))
+            if self.level_start:
+                # the scenario starts in steady flight, level: a filter that has been running
+                # would know it; one accelerometer sample in a gust would not
+                roll = pitch = 0.0
+            else:
+                roll = math.atan2(ay, az)
+                pitch = math.atan2(-ax, math.hypot(ay, az))
             self.q = _from_euler_zyx(y, pitch, roll)
             self.attitude_valid = True
             self._t_mag = t_s
