@@ -66,6 +66,7 @@ API summary
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -86,13 +87,13 @@ class RelativeEstimatorConfig:
     """Tuning of the relative estimator (3.15). Defaults suit the thesis simulation."""
 
     q_accel_xy: float = param(
-        0.5, min=1e-6, max=1e3, unit="m^2/s^3",
+        0.1, min=1e-6, max=1e3, unit="m^2/s^3",
         doc="white relative-acceleration spectral density, horizontal (target manoeuvres, input noise)",
     )
     q_accel_z: float = param(0.2, min=1e-6, max=1e3, unit="m^2/s^3", doc="same, vertical (deck heave)")
     estimate_accel_bias: bool = True
     q_bias: float = param(
-        0.05, min=1e-9, max=1e2, unit="m^2/s^5",
+        0.02, min=1e-9, max=1e2, unit="m^2/s^5",
         doc="random-walk density of the relative-acceleration bias (wind, target turn)",
     )
     init_vel_sigma_mps: float = param(1.0, min=1e-3, max=100.0, unit="m/s", doc="velocity prior sigma at init")
@@ -224,6 +225,16 @@ def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np
     return F, B
 
 
+@lru_cache(maxsize=256)
+def _model(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, B, Q) for one dt; cached because IMU / control periods repeat exactly."""
+    F, B = _transition(dt, cfg)
+    Q = _process_noise(dt, cfg)
+    for a in (F, B, Q):
+        a.setflags(write=False)
+    return F, B, Q
+
+
 def relative_step(
     x: np.ndarray,
     P: np.ndarray,
@@ -233,15 +244,11 @@ def relative_step(
     cfg: RelativeEstimatorConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One prediction step of (3.15): translate with a_r = -a_vehicle (+ b), then rotate by -dpsi."""
-    F, B = _transition(dt, cfg)
-    x, P = kalman.predict(x, P, F, _process_noise(dt, cfg), B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
+    F, B, Q = _model(float(dt), cfg)
+    x, P = kalman.predict(x, P, F, Q, B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
     dpsi = float(yaw_rate_radps) * dt
     if dpsi != 0.0:
-        Rm = _Rz(-dpsi)
-        n = x.shape[0]
-        T = np.zeros((n, n))
-        for k in range(n // 3):
-            T[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = Rm
+        T = np.kron(np.eye(x.shape[0] // 3), _Rz(-dpsi))
         x = T @ x
         P = kalman.symmetrise(T @ P @ T.T)
     return x, P
