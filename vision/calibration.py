@@ -88,8 +88,9 @@ def _build(src: str, name: str, model: str, w: object, h: object, K: np.ndarray,
 def _load_opencv(p: Path, src: str, model: str | None, name: str | None) -> CameraModel:
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as err:
-        raise ConfigError(src, "", f"not a readable OpenCV calibration file ({str(err).strip().splitlines()[-1]})") from None
+    except (cv2.error, SystemError) as err:  # the binding wraps parse errors in SystemError
+        msg = str(getattr(err, "__cause__", None) or err).strip().splitlines()
+        raise ConfigError(src, "", f"not a readable OpenCV calibration file ({msg[-1] if msg else 'parse error'})") from None
     try:
         if not fs.isOpened():
             raise ConfigError(src, "", "not a readable OpenCV calibration file")

@@ -92,15 +92,31 @@ class CameraModel:
     def undistort_points(self, uv: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) -> undistorted normalized image coordinates (x/z, y/z), (N, 2).
 
-        Valid for rays less than 90 deg off-axis (what a pose solve needs)."""
+        Fisheye pixels 90 deg or more off-axis have none: NaN."""
         pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
         if len(pts) == 0:
             return np.zeros((0, 2))
         if self.model == "pinhole":
             out = cv2.undistortPoints(pts, self.K, self.D, None, None, None, _UNDISTORT_CRITERIA)
-        else:
-            out = cv2.fisheye.undistortPoints(pts, self.K, self.D, criteria=_UNDISTORT_CRITERIA)
-        return out.reshape(-1, 2)
+            return out.reshape(-1, 2)
+        # fisheye: invert theta_d(theta) by Newton; rays >= 90 deg off-axis have no normalized coordinates
+        k = self.D
+        xd = (pts[:, 0, 0] - self.cx_px) / self.fx_px
+        yd = (pts[:, 0, 1] - self.cy_px) / self.fy_px
+        rd = np.hypot(xd, yd)
+        th = np.minimum(rd, 1.5)
+        for _ in range(25):
+            t2 = th * th
+            f = th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - rd
+            df = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])))
+            th = th - f / np.where(np.abs(df) > 1e-9, df, 1e-9)
+        t2 = th * th
+        ok = (np.abs(th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - rd) < 1e-9) & (th >= 0) & (th < np.pi / 2 - 1e-6)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(rd > 1e-12, np.tan(th) / np.maximum(rd, 1e-12), 1.0)
+        out = np.stack([xd * s, yd * s], axis=1)
+        out[~ok] = np.nan
+        return out
 
     def pixels_per_normalized_unit(self, xn: float, yn: float) -> float:
         """Local image scale (px per unit of normalized coordinate) at (xn, yn): sqrt|det J|."""

@@ -168,8 +168,10 @@ class PadTracker:
         """(2.26) measurement for one frame, or FrameMiss.  Never raises."""
         self.stats.frames += 1
         try:
-            t = float(getattr(frame, "t_capture_s", float("nan")))
-            fid = int(getattr(frame, "frame_id", 0))
+            if not isinstance(frame, Frame):
+                raise TypeError("not a Frame")
+            t = float(frame.t_capture_s)
+            fid = int(frame.frame_id)
         except (TypeError, ValueError):
             self.stats.dropped_bad_frame += 1
             return FrameMiss(t_capture_s=float("nan"), frame_id=0)

@@ -188,6 +188,16 @@ class CameraSim:
             img = self._motion_blur(img, motion, depth)
         return self._finish(img)
 
+    def render_from_body(
+        self, R_e_q: Rotation, p_e_q_m: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray, *, t_s: float,
+        motion: CameraMotion | None = None,
+    ) -> np.ndarray:
+        """Convenience: camera pose from the body pose and this camera's extrinsic T_C^Q (4.12)."""
+        R_q_c = Rotation.from_matrix(self.cam.R_q_c_matrix)
+        R_e_c = R_e_q * R_q_c
+        p_e_c = np.asarray(p_e_q_m, float) + R_e_q.apply(np.asarray(self.cam.t_q_c_m, float))
+        return self.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_s, motion=motion)
+
     def _render_ground(self, Rec: np.ndarray, p: np.ndarray) -> np.ndarray:
         H, W = self.shape
         res = self.cam.sensor.ground_texel_m

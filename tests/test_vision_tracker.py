@@ -1,0 +1,102 @@
+"""PadTracker on rendered frames: (2.26) measurement, search vs track, bad input never raises."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from estimation.measurements import FrameMiss, PadObservation
+from sitl.camera import CameraSim
+from sitl.camera.geometry import true_p_rel_q0, true_R_q0_m
+from vision import Frame, PadTracker, load_camera, load_pad_layout
+
+
+@pytest.fixture(scope="module")
+def setup():
+    camera, ext = load_camera("ueye752")
+    layout = load_pad_layout("default")
+    sim = CameraSim("ueye752", "default", np.random.default_rng(11))
+    return camera, ext, layout, sim
+
+
+def _tracker(setup, **kw):
+    camera, ext, layout, _ = setup
+    return PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
+
+
+def test_attitude_compensated_measurement(setup):
+    camera, ext, layout, sim = setup
+    trk = _tracker(setup)
+    R_e_q = Rotation.from_euler("z", 120, degrees=True) * Rotation.from_euler("xy", [15, -10], degrees=True)
+    p_e_q = np.array([3.0, -2.0, 6.0])
+    R_e_m = Rotation.from_euler("z", -30, degrees=True)
+    p_e_m = np.array([4.0, -1.2, 0.0])
+    img = sim.render_from_body(R_e_q, p_e_q, R_e_m, p_e_m, t_s=12.5)
+    obs = trk.process(Frame(7, 12.5, img), R_e_q, None)
+    assert isinstance(obs, PadObservation) and obs.frame_id == 7 and obs.t_capture_s == 12.5
+    truth = true_p_rel_q0(R_e_q, p_e_q, p_e_m)
+    h = p_e_q[2]
+    assert np.hypot(*(obs.p_rel_q0_m - truth)[:2]) < 0.01 * h
+    assert abs(obs.p_rel_q0_m[2] - truth[2]) < 0.02 * h
+    assert (obs.R_q0_m.inv() * true_R_q0_m(R_e_q, R_e_m)).magnitude() < np.radians(2.0)
+    assert obs.cov_q0_m2.shape == (3, 3) and np.all(np.linalg.eigvalsh(obs.cov_q0_m2) > 0)
+    # the wrong attitude (5 deg roll off, as if 'latest' instead of at capture) moves P_r by ~h tan 5deg
+    wrong = trk.process(Frame(8, 12.5, img), R_e_q * Rotation.from_euler("x", 5, degrees=True), None)
+    assert np.hypot(*(wrong.p_rel_q0_m - truth)[:2]) > 0.05 * h
+    assert trk.stats.errors == 0
+
+
+def test_track_window_finds_far_tag_search_misses(setup):
+    camera, ext, layout, sim = setup
+    rng = np.random.default_rng(3)
+    found = {"search": 0, "track": 0}
+    for k in range(8):
+        R_e_q = Rotation.from_euler("z", rng.uniform(-3, 3)) * Rotation.from_rotvec([*rng.normal(0, 0.08, 2), 0])
+        p_e_q = np.array([*rng.uniform(-2, 2, 2), 20.0])
+        img = sim.render_from_body(R_e_q, p_e_q, Rotation.identity(), np.zeros(3), t_s=0.0)
+        truth = true_p_rel_q0(R_e_q, p_e_q, np.zeros(3))
+        s = _tracker(setup)
+        s.cfg = s.cfg.__class__(search_on_window_miss=False)
+        found["search"] += isinstance(s.process(Frame(k, 0.0, img), R_e_q, None), PadObservation)
+        assert s.last_mode == "search"
+        t = _tracker(setup)
+        t.cfg = t.cfg.__class__(search_on_window_miss=False)
+        pred = truth + rng.normal(0, 0.3, 3)  # a relative-estimator prediction a few dm off
+        found["track"] += isinstance(t.process(Frame(k, 0.0, img), R_e_q, pred), PadObservation)
+        assert t.last_mode == "track" and t.last_window is not None
+    assert found["track"] >= 7 and found["track"] > found["search"] + 2, found
+
+
+def test_wrong_prediction_falls_back_to_search(setup):
+    camera, ext, layout, sim = setup
+    R_e_q = Rotation.identity()
+    p_e_q = np.array([0.0, 0.0, 4.0])
+    img = sim.render_from_body(R_e_q, p_e_q, Rotation.identity(), np.array([1.0, 0.5, 0.0]), t_s=0.0)
+    trk = _tracker(setup)
+    obs = trk.process(Frame(0, 0.0, img), R_e_q, np.array([-1.2, -0.8, -4.0]))  # window far from the pad
+    assert isinstance(obs, PadObservation) and trk.last_mode == "search"
+    assert trk.stats.track_frames == 1 and trk.stats.search_frames == 1
+
+
+def test_bad_input_dropped_and_counted_never_raises(setup):
+    camera, ext, layout, sim = setup
+    trk = _tracker(setup)
+    good = np.zeros((480, 752), np.uint8)
+    R = Rotation.identity()
+    cases = [
+        Frame(1, 1.0, np.zeros((480, 640), np.uint8)),  # wrong size
+        Frame(2, 1.0, good.astype(np.float32)),  # wrong dtype
+        Frame(3, 1.0, np.zeros((480, 752, 3), np.uint8)),  # colour
+        Frame(4, 1.0, None),  # no image at all
+        "not a frame",
+    ]
+    for c in cases:
+        out = trk.process(c, R, None)  # type: ignore[arg-type]
+        assert isinstance(out, FrameMiss)
+    assert trk.stats.dropped_bad_frame == 5
+    assert isinstance(trk.process(Frame(5, 1.0, good), None, None), FrameMiss)  # no attitude at capture
+    assert trk.stats.dropped_no_attitude == 1
+    assert isinstance(trk.process(Frame(6, float("nan"), good), R, None), FrameMiss)
+    assert trk.stats.dropped_bad_time == 1
+    out = trk.process(Frame(7, 1.0, good), R, np.array([np.nan, 0, -3]))  # NaN prediction -> search
+    assert isinstance(out, FrameMiss) and out.frame_id == 7 and trk.stats.misses == 1
+    assert trk.stats.errors == 0
