@@ -208,7 +208,9 @@ class Daemon:
         if self.cfg.links.gcs:
             specs.append(("gcs", self.cfg.links.gcs))
         for name, url in specs:
-            ep = MavEndpoint(name, url, self._make_codec(), self.on_message, tap=self._tap, clock=self.clock)
+            # Replies go to whoever sends the autopilot's messages (on the GCS link: anyone valid).
+            flt = (lambda m: m.get_srcSystem() == self.ap_sys) if name == "autopilot" else None
+            ep = MavEndpoint(name, url, self._make_codec(), self.on_message, tap=self._tap, clock=self.clock, peer_filter=flt)
             try:
                 await ep.open()
             except OSError as err:
@@ -453,6 +455,7 @@ class Daemon:
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT (50 chars a chunk; longer texts go out as MAVLink 2 chunks with one id)."""
         self.last_statustext = text
+        log.info("statustext %s", text)
         data = text.encode("utf-8", "replace")
         if self.recorder is not None:
             self.recorder.event(self.clock(), "statustext", text=text, severity=severity)
@@ -639,6 +642,10 @@ class Daemon:
         if self.notifier is not None:
             self.notifier.status(st)
         if self.recorder is not None:
+            ts = self.timesync.status()
+            # lets tools put record times (companion clock) beside autopilot / sitl times
+            self.recorder.event(t, "timesync", converged=ts.converged, offset_s=ts.offset_s if ts.samples else None,
+                                drift_ppm=ts.drift_ppm, sigma_s=ts.sigma_s if ts.samples else None)
             self.recorder.tick(t)
 
     def _timesync_tick(self, t: float) -> None:

@@ -155,10 +155,15 @@ class UdpTransport:
             self._tr, _ = await loop.create_datagram_endpoint(lambda: _UdpProto(self), family=2, local_addr=("0.0.0.0", 0))
 
     def _on_datagram(self, data: bytes, addr: object) -> None:
-        if self.url.kind == "udpin":
-            self.peer = addr  # type: ignore[assignment]
         if self._on_bytes is not None:
             self._on_bytes(data, addr)
+
+    def adopt_peer(self, addr: object) -> None:
+        """udpin: reply to ``addr`` from now on.  The endpoint calls this only for a datagram
+        that carried a valid message from the peer it expects, so garbage (or a stranger)
+        sending to our port cannot steal the replies."""
+        if self.url.kind == "udpin" and addr is not None:
+            self.peer = addr  # type: ignore[assignment]
 
     def send(self, data: bytes) -> bool:
         if self._tr is None or self.peer is None or self._tr.is_closing():
@@ -399,8 +404,12 @@ class MavEndpoint:
         *,
         tap: RawTap | None = None,
         clock: Callable[[], float] = time.monotonic,
+        peer_filter: Callable[[MAVLinkMessage], bool] | None = None,
     ) -> None:
+        """``peer_filter(msg)``: on udpin, a datagram with a message passing it makes its sender
+        the reply address (default: any valid message)."""
         self.name = name
+        self.peer_filter = peer_filter
         self.transport = make_transport(url)
         self.codec = codec
         self.on_message = on_message
@@ -413,12 +422,15 @@ class MavEndpoint:
     async def open(self) -> None:
         await self.transport.open(self._on_bytes)
 
-    def _on_bytes(self, data: bytes, _peer: object) -> None:
+    def _on_bytes(self, data: bytes, peer: object) -> None:
         t = self.clock()
         if self.transport.is_stream:
             msgs = self.codec.decode_stream(data)
         else:
             msgs = self.codec.decode_datagram(data)
+            if msgs and isinstance(self.transport, UdpTransport):
+                if self.peer_filter is None or any(self.peer_filter(m) for m in msgs):
+                    self.transport.adopt_peer(peer)
         for m in msgs:
             self.received += 1
             if self.tap is not None:

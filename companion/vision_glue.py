@@ -16,18 +16,24 @@ from typing import Any, Callable
 from .config import CompanionConfig
 
 
-def make_tracker(cfg: CompanionConfig) -> Any:
+def load_camera_model(cfg: CompanionConfig) -> tuple[Any, Any]:
+    """(CameraModel, Extrinsic) from a config/cameras name/path, or an OpenCV / ROS calibration file."""
     import vision
+    from vision.camera_model import THESIS_EXTRINSIC
 
     cal = cfg.camera.calibration
     p = Path(cal)
-    if p.suffix in (".yaml", ".yml") and p.exists() and not _is_camera_config(p):
+    if p.exists() and not _is_camera_config(p):
         from vision.calibration import load_calibration
-        from vision.camera_model import THESIS_EXTRINSIC
 
-        model, extr = load_calibration(p), THESIS_EXTRINSIC
-    else:
-        model, extr = vision.load_camera(cal)
+        return load_calibration(p), THESIS_EXTRINSIC
+    return vision.load_camera(cal)
+
+
+def make_tracker(cfg: CompanionConfig) -> Any:
+    import vision
+
+    model, extr = load_camera_model(cfg)
     layout = vision.load_pad_layout(cfg.camera.pad)
     return vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
 
@@ -39,16 +45,29 @@ def _is_camera_config(p: Path) -> bool:
         data = yaml.safe_load(p.read_text())
     except Exception:  # noqa: BLE001
         return False
-    return isinstance(data, dict) and "fx" in data or "model" in data and "width" in data
+    return isinstance(data, dict) and ("fx_px" in data or "width_px" in data)
 
 
-def open_source(cfg: CompanionConfig, to_local: Callable[[float], float | None]) -> Any:
-    from vision import sources  # type: ignore[attr-defined]
+def open_source(cfg: CompanionConfig, to_local: Callable[[float], float | None], size: tuple[int, int] | None) -> Any:
+    """``sitl://HOST:PORT`` -> the sitl socket (capture times mapped through TIMESYNC); else VideoCapture."""
+    from vision.sources import SitlSocketSource, VideoCaptureSource
 
-    return sources.open_source(cfg.camera.source, to_local=to_local, fixed_delay_s=cfg.camera.fixed_delay_s,
-                               connect_timeout_s=cfg.camera.connect_timeout_s)
+    src = cfg.camera.source.strip()
+    if src.startswith("sitl://"):
+        host, _, port = src[len("sitl://"):].rpartition(":")
+        if not port.isdigit():
+            raise ValueError(f"camera.source {src!r}: expected sitl://HOST:PORT")
+
+        def boot_us_to_local(t_us: int) -> float | None:
+            t = to_local(t_us * 1e-6)
+            return None if t is None else t - cfg.camera.fixed_delay_s
+
+        return SitlSocketSource(host or "127.0.0.1", int(port), boot_us_to_local, expected_size=size,
+                                connect_timeout_s=cfg.camera.connect_timeout_s)
+    return VideoCaptureSource(int(src) if src.isdigit() else src, fixed_delay_s=cfg.camera.fixed_delay_s, expected_size=size)
 
 
 def camera_factory(cfg: CompanionConfig, to_local: Callable[[float], float | None]) -> tuple[Callable[[], Any], Callable[[], Any]]:
     tracker = make_tracker(cfg)  # built now: a bad calibration / pad file is a start-up error
-    return (lambda: open_source(cfg, to_local)), (lambda: tracker)
+    size = (tracker.camera.width_px, tracker.camera.height_px)
+    return (lambda: open_source(cfg, to_local, size)), (lambda: tracker)

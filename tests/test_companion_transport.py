@@ -145,3 +145,27 @@ def test_missing_serial_device_is_a_clear_error() -> None:
             await ep.open()
 
     asyncio.run(run())
+
+
+def test_udpin_reply_address_is_not_stolen_by_garbage_or_strangers() -> None:
+    async def run() -> None:
+        ep = MavEndpoint("ap", "udpin://127.0.0.1:0", MavCodec(1, 191), lambda m, t: None,
+                         peer_filter=lambda m: m.get_srcSystem() == 1)
+        await ep.open()
+        port = ep.transport.local_port
+        ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        ap.bind(("127.0.0.1", 0))
+        bad = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        bad.bind(("127.0.0.1", 0))
+        ap.sendto(MavCodec(1, 1).encode(_hb()), ("127.0.0.1", port))
+        await asyncio.sleep(0.05)
+        assert ep.transport.peer == ap.getsockname()
+        bad.sendto(os.urandom(100), ("127.0.0.1", port))  # garbage
+        bad.sendto(MavCodec(7, 1).encode(_hb()), ("127.0.0.1", port))  # a valid stranger
+        await asyncio.sleep(0.05)
+        assert ep.transport.peer == ap.getsockname()
+        ep.close()
+        ap.close()
+        bad.close()
+
+    asyncio.run(asyncio.wait_for(run(), 5))

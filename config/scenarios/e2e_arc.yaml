@@ -16,6 +16,6 @@ target:
   speed_mps: 0.5
   turn_rate_dps: 2.0
   deck_height_m: 0.3
-  deck_size_m: 1.2
+  deck_size_m: 2.5
   gps: {rate_hz: 10}
 disturbance: {force_sigma_n: 0.1, torque_sigma_nm: 0.002}
