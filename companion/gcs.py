@@ -348,6 +348,10 @@ def main(argv: list[str] | None = None, out: TextIO = sys.stdout) -> int:
             return EXIT_USAGE
     # A GCS hears the autopilot too, which may not sign: accept unsigned incoming, sign outgoing.
     codec = MavCodec(args.sysid, args.compid, signing_key=key, accept_unsigned=lambda _mid: True)
+    if key is not None:
+        from companion.signing import harden_signature_check
+
+        harden_signature_check(codec.mav)
     try:
         link = UdpLink(args.url, codec)
     except (ValueError, OSError) as err:

@@ -147,6 +147,46 @@ def create_key_file(
     return key
 
 
+def harden_signature_check(mav: object) -> None:
+    """Make a pymavlink ``MAVLink`` object verify the signature *before* trusting its timestamp.
+
+    pymavlink's ``check_signature`` (2.4.x) records a stream's timestamp before
+    it compares the signature, so one forged frame (no key needed) carrying a
+    far-future timestamp makes every later, correctly signed frame of that
+    (link, system, component) stream look replayed: a one-packet denial of
+    service against GCS commands.  This replaces the method on ``mav`` with
+    one that checks the HMAC first and only then the timestamp rules (newer
+    than the stream's last; a new stream at most a minute behind our clock).
+    Call it on ``codec.mav`` after enabling signing.
+    """
+    import hashlib as _hashlib
+    import struct as _struct
+
+    signing = mav.signing  # type: ignore[attr-defined]
+
+    def check_signature(msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = signing.secret_key
+        if key is None or len(msgbuf) < 13:
+            return False
+        if _hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False  # forged or damaged: must not touch any stream state
+        link_id = msgbuf[-13]
+        tlow, thigh = _struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+        timestamp = tlow + (thigh << 32)
+        stream_key = (link_id, srcSystem, srcComponent)
+        last = signing.stream_timestamps.get(stream_key)
+        if last is not None:
+            if timestamp <= last:
+                return False  # replayed
+        elif timestamp + 6000 * 1000 < signing.timestamp:
+            return False  # a "new" stream more than a minute old: a recording
+        signing.stream_timestamps[stream_key] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
+
+    mav.check_signature = check_signature  # type: ignore[attr-defined]
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m companion.signing --create FILE [--passphrase P]`` / ``--check FILE``."""
     import argparse

@@ -125,3 +125,35 @@ def test_companion_codec_refuses_unsigned_wrong_key_tampered_and_replayed_comman
     assert companion.decode_datagram(good) == []
     # and a fresh, correctly signed command still gets through afterwards
     assert len(companion.decode_datagram(gcs.encode(_land_cmd()))) == 1
+
+
+def _forged_future_command():
+    attacker = MavCodec(255, 190, signing_key=bytes(32))  # does not know the key
+    attacker.mav.signing.timestamp += 10**12  # ~115 days ahead
+    return attacker.encode(_land_cmd())
+
+
+def test_stock_pymavlink_is_blocked_by_one_forged_future_frame():
+    """Documents the pymavlink weakness harden_signature_check fixes (if this starts failing, pymavlink fixed it)."""
+    companion = MavCodec(1, 191, signing_key=KEY)
+    gcs = MavCodec(255, 190, signing_key=KEY)
+    assert companion.decode_datagram(_forged_future_command()) == []
+    assert companion.decode_datagram(gcs.encode(_land_cmd())) == []  # legit command now refused
+
+
+def test_hardened_check_ignores_forgeries_and_still_refuses_replays():
+    from companion.signing import harden_signature_check
+
+    companion = MavCodec(1, 191, signing_key=KEY)
+    harden_signature_check(companion.mav)
+    gcs = MavCodec(255, 190, signing_key=KEY)
+    assert companion.decode_datagram(_forged_future_command()) == []
+    good = gcs.encode(_land_cmd())
+    assert len(companion.decode_datagram(good)) == 1  # the forgery changed nothing
+    assert companion.decode_datagram(good) == []  # replay still refused
+    assert companion.decode_datagram(MavCodec(255, 190).encode(_land_cmd())) == []  # unsigned still refused
+    assert len(companion.decode_datagram(gcs.encode(_land_cmd()))) == 1
+    # a recording older than a minute, from a stream never seen, is refused
+    old = MavCodec(255, 191, signing_key=KEY)
+    old.mav.signing.timestamp -= 100 * 60 * 100_000  # 100 min ago in 10 us units
+    assert companion.decode_datagram(old.encode(_land_cmd())) == []
