@@ -23,6 +23,7 @@ API::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -42,6 +43,20 @@ class TargetState:
     pad_p_e_m: np.ndarray  # (3,) pad centre
     pad_v_e_mps: np.ndarray  # (3,) pad centre velocity (includes heave / roll / pitch rates)
     R_e_m: np.ndarray  # (3, 3) rotates pad-frame vectors into E
+    q_e_m_wxyz: np.ndarray  # (4,) the same rotation as a unit quaternion (w, x, y, z)
+
+
+def _quat_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll)."""
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    return np.array([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ])
 
 
 def _rot_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -64,6 +79,7 @@ class TargetMotion:
         self._psi0 = math.radians(cfg.heading_deg)
         self._w = math.radians(cfg.turn_rate_dps)
         self._v = cfg.speed_mps
+        self._static: TargetState | None = None
 
     def _planar(self, t: float) -> tuple[float, float, float, float, float]:
         """x, y, heading, vx, vy of the reference point at time t."""
@@ -111,18 +127,23 @@ class TargetMotion:
         return x + zc[0], y + zc[1], self._p0[2] + heave + zc[2]
 
     def state(self, t: float) -> TargetState:
+        if self._static is not None:
+            return self._static if self._static.t_s == t else dataclasses.replace(self._static, t_s=float(t))
         x, y, psi, vx, vy = self._planar(t)
         heave, roll, pitch, dheave, droll, dpitch = self._deck(t)
         R = _rot_zyx(psi, pitch, roll)
         p_ref = np.array([x, y, self._p0[2] + heave])
         v_ref = np.array([vx, vy, dheave])
         pad = p_ref + R[:, 2] * self.cfg.deck_height_m
-        if self.cfg.motion == "ship" or (self.cfg.motion != "stationary" and abs(self._w) > 0):
-            # pad velocity by central difference of the closed form (includes rotation rates)
+        if self.cfg.motion == "ship":
+            # pad velocity by central difference of the closed form (adds the roll / pitch lever arm)
             e = 1e-4
             pa = np.array(self.pad_position(t + e))
             pb = np.array(self.pad_position(max(t - e, 0.0)))
             pad_v = (pa - pb) / (t + e - max(t - e, 0.0))
         else:
-            pad_v = v_ref.copy()
-        return TargetState(float(t), p_ref, v_ref, psi, roll, pitch, pad, pad_v, R)
+            pad_v = v_ref.copy()  # a level deck translates with the reference point
+        st = TargetState(float(t), p_ref, v_ref, psi, roll, pitch, pad, pad_v, R, _quat_zyx(psi, pitch, roll))
+        if self.cfg.motion == "stationary":
+            self._static = st
+        return st

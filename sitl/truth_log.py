@@ -30,18 +30,12 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 _ARRAY_KEYS = ("t", "p", "v", "a", "q", "w", "wind", "tgt_p", "tgt_v", "pad_p", "pad_v", "pad_q", "on_ground")
 
 
 def _r(x: np.ndarray, nd: int = 5) -> list[float]:
     return [round(float(c), nd) for c in x]
-
-
-def _q_wxyz(R: Rotation) -> list[float]:
-    x, y, z, w = R.as_quat()
-    return [round(float(c), 7) for c in (w, x, y, z)]
 
 
 class TruthLog:
@@ -70,9 +64,9 @@ class TruthLog:
         self._write({
             "kind": "truth", "t": round(truth.t_s, 6),
             "p": _r(truth.p_e_m), "v": _r(truth.v_e_mps), "a": _r(truth.a_e_mps2),
-            "q": _q_wxyz(truth.R_e_q), "w": _r(truth.omega_q_radps), "wind": _r(truth.wind_e_mps),
+            "q": _r(truth.q_e_q_wxyz, 7), "w": _r(truth.omega_q_radps), "wind": _r(truth.wind_e_mps),
             "tgt_p": _r(truth.target_p_e_m), "tgt_v": _r(truth.target_v_e_mps),
-            "pad_p": _r(truth.pad_p_e_m), "pad_v": _r(truth.pad_v_e_mps), "pad_q": _q_wxyz(truth.R_e_m),
+            "pad_p": _r(truth.pad_p_e_m), "pad_v": _r(truth.pad_v_e_mps), "pad_q": _r(truth.q_e_m_wxyz, 7),
             "on_ground": bool(truth.on_ground),
         })
         if truth.t_s - self._last_flush >= 1.0:

@@ -26,6 +26,7 @@ Time: ``t_s`` advances in whole physics steps (1 / physics_rate_hz); a
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from dataclasses import dataclass
@@ -42,7 +43,7 @@ from sitl.sensors import Barometer, Gps, Imu, Magnetometer, Rangefinder, SensorR
 from sitl.target import TargetMotion, TargetState
 from sitl.touchdown import TouchdownResult, make_touchdown, surface_below
 from sitl.truth_log import TruthLog
-from sitl.vehicle import RigidBody, VehicleParams, load_vehicle, quat_to_matrix, quat_yaw
+from sitl.vehicle import RigidBody, VehicleParams, load_vehicle, quat_mul, quat_to_matrix, quat_yaw
 from sitl.wind import WindField
 
 HISTORY_S = 2.5
@@ -51,18 +52,22 @@ _AIRBORNE_CLEARANCE_M = 0.05  # feet this far above the surface = airborne (arms
 
 @dataclass(frozen=True, eq=False)
 class TruthState:
-    """Ground truth at ``t_s`` (ENU / FLU, SI).  Never given to the companion."""
+    """Ground truth at ``t_s`` (ENU / FLU, SI).  Never given to the companion.
+
+    ``R_e_q`` and ``R_e_m`` are scipy Rotations built on first access (they
+    are slow to build; the quaternions ``q_e_q_wxyz`` / ``q_e_m_wxyz`` are free).
+    """
 
     t_s: float
     p_e_m: np.ndarray
     v_e_mps: np.ndarray
     a_e_mps2: np.ndarray
-    R_e_q: Rotation
+    q_e_q_wxyz: np.ndarray  # (4,) vehicle attitude, body Q -> E
     omega_q_radps: np.ndarray
     wind_e_mps: np.ndarray
     target_p_e_m: np.ndarray  # target reference point (waterline / wheels)
     target_v_e_mps: np.ndarray
-    R_e_m: Rotation  # deck / pad attitude
+    q_e_m_wxyz: np.ndarray  # (4,) deck / pad attitude, M -> E
     pad_p_e_m: np.ndarray  # pad centre
     pad_v_e_mps: np.ndarray
     on_ground: bool  # feet in contact with the ground or the deck
@@ -70,6 +75,14 @@ class TruthState:
     armed: bool  # motors commanded on
     rotor_thrust_n: np.ndarray  # (4,)
     height_above_surface_m: float  # feet above whatever is below
+
+    @functools.cached_property
+    def R_e_q(self) -> Rotation:
+        return _rotation_from_q(self.q_e_q_wxyz)
+
+    @functools.cached_property
+    def R_e_m(self) -> Rotation:
+        return _rotation_from_q(self.q_e_m_wxyz)
 
 
 def _q_from_rotation(R: Rotation) -> tuple[float, float, float, float]:
@@ -317,10 +330,10 @@ class World:
             foot = ts.pad_p_e_m + R @ np.array([rx, ry, 0.0])
             up = R[:, 2]
             p = foot + up * gear
-            R_eq = Rotation.from_matrix(R) * Rotation.from_euler("z", ryaw)
+            qm = ts.q_e_m_wxyz
             b.p[:] = p.tolist()
             b.v[:] = ts.pad_v_e_mps.tolist()
-            b.q[:] = list(_q_from_rotation(R_eq))
+            b.q[:] = list(quat_mul((qm[0], qm[1], qm[2], qm[3]), (math.cos(0.5 * ryaw), 0.0, 0.0, math.sin(0.5 * ryaw))))
         else:
             b.p[:] = [rx, ry, gear]
             b.v[:] = [0.0, 0.0, 0.0]
@@ -393,15 +406,19 @@ class World:
         if self.contact is not None:
             hs = 0.0
         else:
-            surf, _, _ = self._surface(b.p[0], b.p[1], t)
-            hs = b.p[2] - self.vehicle.gear_height_m - surf
+            z_feet = b.p[2] - self.vehicle.gear_height_m
+            if z_feet > self._deck_top_max:
+                hs = z_feet
+            else:
+                surf, _, _ = surface_below(b.p[0], b.p[1], ts, self._deck_half)
+                hs = z_feet - surf
         return TruthState(
             t_s=t,
             p_e_m=np.array(b.p), v_e_mps=np.array(b.v), a_e_mps2=np.array(b.a),
-            R_e_q=_rotation_from_q(b.q), omega_q_radps=np.array(b.w),
+            q_e_q_wxyz=np.array(b.q), omega_q_radps=np.array(b.w),
             wind_e_mps=np.array(self._wind_now),
             target_p_e_m=ts.p_ref_e_m, target_v_e_mps=ts.v_e_mps,
-            R_e_m=Rotation.from_matrix(ts.R_e_m), pad_p_e_m=ts.pad_p_e_m, pad_v_e_mps=ts.pad_v_e_mps,
+            q_e_m_wxyz=ts.q_e_m_wxyz, pad_p_e_m=ts.pad_p_e_m, pad_v_e_mps=ts.pad_v_e_mps,
             on_ground=self.contact is not None, contact=self.contact, armed=self.ctl.motors_on,
             rotor_thrust_n=np.array(b.f), height_above_surface_m=float(hs),
         )
@@ -448,8 +465,12 @@ class World:
         """
         t = self.t_s if t_s is None else float(t_s)
         p, q = self._pose_at(t)
-        R_e_q = _rotation_from_q(q)
-        return R_e_q * R_q_c, p + R_e_q.apply(np.asarray(p_q_c_m, dtype=float))
+        x, y, z, w = R_q_c.as_quat()
+        q_ec = quat_mul(q, (w, x, y, z))
+        M = quat_to_matrix(q)
+        o = np.asarray(p_q_c_m, dtype=float)
+        p_c = p + np.array(M) @ o
+        return _rotation_from_q(q_ec), p_c
 
     def vehicle_pose(self, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """True (R_e_q, p_e_m) of the vehicle at a recent instant (as camera_pose with identity extrinsic)."""
@@ -461,4 +482,4 @@ class World:
         """(R_e_m, p_e_m) of the pad centre at ``t_s`` (default now); exact at any t >= 0."""
         t = self.t_s if t_s is None else float(t_s)
         ts = self.target.state(t)
-        return Rotation.from_matrix(ts.R_e_m), ts.pad_p_e_m.copy()
+        return _rotation_from_q(ts.q_e_m_wxyz), ts.pad_p_e_m.copy()
