@@ -17,7 +17,6 @@ target:
   deck_height_m: 0.3
   deck_size_m: 1.0
   gps: {rate_hz: 10, bias_sigma_m: [2.0, 2.0, 3.0], bias_tau_s: 120}
-  mag: {rate_hz: 50, bias_sigma_rad: 0.12, noise_rad: 0.02}   # Table 4.2: magnetometer yaw RMS 6.9 deg
 sensors:
   gps: {rate_hz: 10, bias_sigma_m: [2.0, 2.0, 3.0], bias_tau_s: 120}
   mag: {rate_hz: 50, bias_sigma_rad: 0.12, noise_rad: 0.02}   # Table 4.2: magnetometer yaw RMS 6.9 deg
