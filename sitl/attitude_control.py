@@ -41,6 +41,7 @@ class AttitudeController:
         self._max_y = math.radians(g.max_rate_yaw_dps)
         self.q_sp: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
         self.thrust_norm = 0.0
+        self._uz = 0.0
         self.yaw_rate_ff: float | None = None
         self._yaw_sp: float | None = None  # integrated yaw target in yaw-rate mode
         self.motors_on = False
@@ -52,11 +53,13 @@ class AttitudeController:
                    yaw_rate_radps: float | None = None) -> None:
         """New attitude target.  With ``yaw_rate_radps`` the yaw of ``q_sp`` is replaced by a
         yaw target that integrates that rate (roll and pitch of ``q_sp`` are kept)."""
-        n = math.sqrt(sum(c * c for c in q_sp_wxyz))
+        w, x, y, z = q_sp_wxyz
+        n = math.sqrt(w * w + x * x + y * y + z * z)
         if not (n > 0.5 and math.isfinite(n)) or not math.isfinite(thrust_norm):
             return  # refuse garbage; keep the previous target
-        self.q_sp = tuple(c / n for c in q_sp_wxyz)  # type: ignore[assignment]
+        self.q_sp = (w / n, x / n, y / n, z / n)
         self.thrust_norm = min(max(thrust_norm, 0.0), 1.0)
+        self._uz = self.params.thrust_n(self.thrust_norm)  # (4.1), once per command
         if yaw_rate_radps is None or not math.isfinite(yaw_rate_radps):
             self.yaw_rate_ff = None
             self._yaw_sp = None
@@ -67,6 +70,7 @@ class AttitudeController:
     def set_motors_off(self) -> None:
         self.motors_on = False
         self.thrust_norm = 0.0
+        self._uz = 0.0
         self.reset_integrators()
 
     def reset_integrators(self) -> None:
@@ -123,7 +127,7 @@ class AttitudeController:
         tx = jx * alx + (jz - jy) * qq * r
         ty = jy * aly + (jx - jz) * r * p
         tz = jz * alz + (jy - jx) * p * qq
-        uz = self.params.thrust_n(self.thrust_norm)  # (4.1)
+        uz = self._uz
         arm, tau = self.params.arm_m, self.params.torque_ratio_m
         f = mix(uz, tx, ty, tz, arm, tau, self._fmax)
         if not landed:

@@ -10,6 +10,7 @@ API (stable; others code against it)::
     w = World(scenario, seed)                       # or World(load_scenario("thesis"), 1)
     w.t_s, w.scenario, w.vehicle, w.hover_thrust_norm, w.touchdown, w.geo
     w.command_attitude(R_e_q_target, thrust_norm, yaw_rate_radps=None)
+    w.command_attitude_q((w, x, y, z), thrust_norm, yaw_rate_radps=None)   # same, no scipy (fast)
     w.command_motors_off()
     readings = w.step(dt_s)                         # list[SensorReading], time-ordered
     w.truth() -> TruthState
@@ -222,12 +223,29 @@ class World:
 
         Non-finite values are ignored (the previous target stays); thrust is clipped to 0..1.
         """
+        if not isinstance(R_e_q_target, Rotation):
+            raise TypeError(f"command_attitude: R_e_q_target must be a scipy Rotation, got {type(R_e_q_target).__name__}")
         q = _q_from_rotation(R_e_q_target)
         self.ctl.set_target(q, float(thrust_norm), yaw_rate_radps)
+
+    def command_attitude_q(self, q_e_q_wxyz: tuple[float, float, float, float] | list[float],
+                           thrust_norm: float, yaw_rate_radps: float | None = None) -> None:
+        """As :meth:`command_attitude` with a plain quaternion (w, x, y, z), body Q -> E.
+
+        The fast path for drivers that command at every control step (building a
+        scipy Rotation costs tens of microseconds).  Non-unit input is normalised;
+        zero / non-finite input is ignored.
+        """
+        self.ctl.set_target(tuple(float(c) for c in q_e_q_wxyz), float(thrust_norm), yaw_rate_radps)  # type: ignore[arg-type]
 
     def command_motors_off(self) -> None:
         self.ctl.set_motors_off()
         self._fc = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def expired(self) -> bool:
+        """Simulated time has reached the scenario's ``duration_s`` (drivers decide what to do)."""
+        return self.t_s >= self.scenario.duration_s - 1e-9
 
     @property
     def armed(self) -> bool:

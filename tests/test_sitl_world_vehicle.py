@@ -152,3 +152,24 @@ def test_bench_script_runs_and_prints_the_speedup_line():
     assert out.returncode == 0, out.stderr
     last = out.stdout.strip().splitlines()[-1]
     assert last.startswith("speedup: ") and last.endswith("x") and float(last[9:-1]) > 0
+
+
+def test_command_attitude_q_is_the_same_as_command_attitude():
+    sc = Scenario(start=StartConfig(mode="airborne", p_e_m=(0, 0, 20.0)), target=TargetConfig(p0_e_m=(99.0, 0, 0)),
+                  duration_s=2.0)
+    a, b = World(sc, 3), World(sc, 3)
+    R = Rotation.from_euler("ZYX", [30.0, 5.0, -3.0], degrees=True)
+    x, y, z, w_ = R.as_quat()
+    for _ in range(50):
+        a.command_attitude(R, 0.5, yaw_rate_radps=0.2)
+        b.command_attitude_q((2 * w_, 2 * x, 2 * y, 2 * z), 0.5, yaw_rate_radps=0.2)  # non-unit: normalised
+        a.step(0.02)
+        b.step(0.02)
+    assert np.array_equal(a.truth().p_e_m, b.truth().p_e_m)
+    b.command_attitude_q((float("nan"), 0, 0, 0), 0.5)  # ignored
+    assert b.ctl.q_sp == pytest.approx((w_, x, y, z))
+    with pytest.raises(TypeError, match="Rotation"):
+        a.command_attitude([1, 0, 0, 0], 0.5)
+    assert not a.expired
+    a.step(1.0)
+    assert a.expired
