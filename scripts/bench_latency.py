@@ -16,6 +16,14 @@ Two ways to measure (``--mode``):
     ``os.times()`` (user + system) over the measuring window, as % of one
     core: the camera + detection + core, without the MAVLink traffic.
 
+``demo``
+    The real thing: ``python -m sitl`` (rendering the camera, PX4 flavour) and
+    ``python -m companion`` as separate processes on free loopback ports,
+    ``scripts/gcs land``, then the landing.  The companion's CPU is read from
+    /proc/PID/stat between the accepted land command and touchdown (or the
+    timeout); the latencies come from its flight record, as in ``record``.
+    Needs sitl's camera extension (``--camera-port``).
+
 ``record``
     A flight record written by the daemon (``record_dir`` in its config):
     for each detection the record holds its capture time and the first
@@ -251,6 +259,98 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
     return s, cpu_pct, info
 
 
+
+# ------------------------------------------------------------------ demo mode
+def _free_port(kind: int) -> int:
+    import socket
+
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
+             companion_config: str = "bench-px4-ueye752.yaml") -> tuple[Samples, float | None, dict[str, Any]]:
+    import socket
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[1]
+    py = sys.executable
+    help_text = subprocess.run([py, "-m", "sitl", "--help"], cwd=repo, capture_output=True, text=True, timeout=60).stdout
+    if "--camera-port" not in help_text:
+        raise RuntimeError("python -m sitl has no --camera-port (the camera extension is missing): use --mode pipeline")
+    api, gcs, cam = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
+    records = workdir / "records"
+    sitl_cmd = [py, "-m", "sitl", "--flavour", "px4", "--scenario", scenario, "--seed", str(seed),
+                "--api-port", str(api), "--gcs-port", str(gcs), "--api-local-port", "0", "--gcs-local-port", "0",
+                "--camera-port", str(cam), "--no-console"]
+    comp_cmd = [py, "-m", "companion", "--config", str(repo / "config" / companion_config),
+                "--autopilot-url", f"udpin://127.0.0.1:{api}", "--camera", f"sitl://127.0.0.1:{cam}",
+                "--record-dir", str(records)]
+    info: dict[str, Any] = {"scenario": scenario, "seed": seed}
+    procs: list[subprocess.Popen] = []
+    touchdown: list[str] = []
+    try:
+        sitl = subprocess.Popen(sitl_cmd, cwd=repo, stdout=subprocess.PIPE, stderr=open(workdir / "sitl.err", "w"),
+                                stdin=subprocess.DEVNULL, text=True)
+        procs.append(sitl)
+
+        def read_stdout() -> None:
+            for line in sitl.stdout:  # type: ignore[union-attr]
+                if line.startswith("TOUCHDOWN"):
+                    touchdown.append(line.strip())
+
+        threading.Thread(target=read_stdout, daemon=True).start()
+        time.sleep(1.0)
+        comp = subprocess.Popen(comp_cmd, cwd=repo, stdout=subprocess.DEVNULL, stderr=open(workdir / "companion.err", "w"),
+                                stdin=subprocess.DEVNULL)
+        procs.append(comp)
+        t_end = time.monotonic() + 60.0
+        accepted = False
+        while time.monotonic() < t_end and not accepted:  # retried while "timesync not converged" etc.
+            r = subprocess.run([py, str(repo / "scripts" / "gcs"), "--url", f"udpin://127.0.0.1:{gcs}", "--timeout", "5",
+                                "land"], cwd=repo, capture_output=True, text=True, timeout=60)
+            accepted = r.returncode == 0
+            info["gcs"] = r.stdout.strip().splitlines()[-3:]
+            if not accepted:
+                time.sleep(1.0)
+        if not accepted:
+            raise RuntimeError(f"landing not accepted: {info.get('gcs')}")
+        c0, w0 = cpu_seconds_pid(comp.pid), time.monotonic()
+        c1, w1 = c0, w0
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end and not touchdown and comp.poll() is None:
+            time.sleep(0.25)
+            try:
+                c1, w1 = cpu_seconds_pid(comp.pid), time.monotonic()
+            except OSError:
+                break
+        cpu = 100.0 * (c1 - c0) / (w1 - w0) if w1 > w0 else None
+        info["landing_s"] = round(w1 - w0, 2)
+        info["touchdown"] = json.loads(touchdown[0].split(" ", 1)[1]) if touchdown else None
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+    recs = sorted(records.glob("landing-*")) if records.exists() else []
+    s = Samples()
+    for r in recs:
+        part = from_record(r)
+        s.deliver_ms += part.deliver_ms
+        s.setpoint_ms += part.setpoint_ms
+        s.frames += part.frames
+        s.detections += part.detections
+    info["records"] = [str(r) for r in recs]
+    return s, cpu, info
+
 # ------------------------------------------------------------------ record mode
 def from_record(record: str | Path) -> Samples:
     from companion.flight_record import read_events
@@ -307,7 +407,13 @@ def table(s: Samples, cpu_pct: float | None) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench_latency.py", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
-    ap.add_argument("--mode", choices=("pipeline", "record"), default="pipeline")
+    ap.add_argument("--mode", choices=("pipeline", "demo", "record"), default="pipeline")
+    ap.add_argument("--scenario", default="bench_ueye752",
+                    help="sitl scenario (demo mode; default bench_ueye752: 752x480 at 30 Hz, no simulated delay)")
+    ap.add_argument("--companion-config", default="bench-px4-ueye752.yaml",
+                    help="config/ file the companion runs with in demo mode (its camera calibration must match)")
+    ap.add_argument("--timeout", type=float, default=180.0, help="seconds to wait for touchdown (demo mode)")
+    ap.add_argument("--workdir", help="keep the demo's logs and records here (default: a temp dir)")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds measured (pipeline; /proc sampling)")
     ap.add_argument("--camera-hz", type=float, default=30.0)
     ap.add_argument("--control-hz", type=float, default=50.0)
@@ -327,6 +433,18 @@ def main(argv: list[str] | None = None) -> int:
         info.update(more)
         info.update({"resolution": "752x480", "camera_hz": args.camera_hz, "control_hz": args.control_hz,
                      "duration_s": args.duration})
+    elif args.mode == "demo":
+        import tempfile
+
+        wd = Path(args.workdir or tempfile.mkdtemp(prefix="bench-latency-"))
+        wd.mkdir(parents=True, exist_ok=True)
+        try:
+            s, cpu_pct, more = run_demo(args.scenario, args.seed, args.timeout, wd, args.companion_config)
+        except RuntimeError as err:
+            print(f"bench_latency: {err}", file=sys.stderr)
+            return 1
+        info.update(more)
+        info.update({"workdir": str(wd), "companion_config": args.companion_config})
     else:
         if not args.record:
             print("bench_latency: --mode record needs --record DIR", file=sys.stderr)
