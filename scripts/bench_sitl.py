@@ -10,9 +10,10 @@ Rows:
   hold mode on its own navigation estimate (when that package is importable).
 
 The last line is ``speedup: N.Nx`` for the autopilot row when it ran (the
-configuration campaigns use), else for the world row.  Wall time is the best
-of ``--repeat`` runs (the machine is shared; the best run is the honest
-figure for the code's own cost).
+configuration campaigns use), else for the world row: simulated seconds per
+CPU second of this (single-threaded) process, i.e. the speed on one core even
+when other jobs share the machine.  Wall-clock speed-up is shown beside it.
+Each row is the best of ``--repeat`` runs.
 
     python scripts/bench_sitl.py [--scenario thesis] [--seconds 60] [--repeat 3] [--seed 1]
 """
@@ -45,7 +46,7 @@ def run_world(scenario_name: str, seconds: float, seed: int) -> dict:
     R_level = Rotation.from_euler("z", sc.start.yaw_deg, degrees=True)
     z_est, vz_est = None, 0.0
     n_read = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(int(round(seconds / dt))):
         if z_est is None:
             thrust = w.hover_thrust_norm
@@ -60,9 +61,9 @@ def run_world(scenario_name: str, seconds: float, seed: int) -> dict:
             elif isinstance(r, ImuReading):
                 # crude vertical acceleration (level flight): specific force z minus g, leaky
                 vz_est = 0.995 * vz_est + (float(r.accel_q_mps2[2]) - sc.gravity_mps2) / sc.sensors.imu.rate_hz
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     tr = w.truth()
-    return {"wall_s": wall, "readings": n_read, "z_err_m": float(tr.p_e_m[2] - z_sp), "sim_s": w.t_s,
+    return {"wall_s": wall, "cpu_s": cpu, "readings": n_read, "z_err_m": float(tr.p_e_m[2] - z_sp), "sim_s": w.t_s,
             "xy_drift_m": float(np.hypot(*(tr.p_e_m[:2] - np.array(sc.start.p_e_m[:2]))))}
 
 
@@ -78,12 +79,12 @@ def run_autopilot(scenario_name: str, seconds: float, seed: int) -> dict | None:
     z0 = w.truth().p_e_m[2]
     xy0 = w.truth().p_e_m[:2].copy()
     n_read = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(int(round(seconds / 0.02))):
         n_read += len(ap.step(0.02))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     tr = w.truth()
-    return {"wall_s": wall, "readings": n_read, "z_err_m": float(tr.p_e_m[2] - z0), "sim_s": w.t_s,
+    return {"wall_s": wall, "cpu_s": cpu, "readings": n_read, "z_err_m": float(tr.p_e_m[2] - z0), "sim_s": w.t_s,
             "xy_drift_m": float(np.hypot(*(tr.p_e_m[:2] - xy0)))}
 
 
@@ -108,21 +109,23 @@ def main(argv: list[str] | None = None) -> int:
             r = fn(a.scenario, a.seconds, a.seed)
             if r is None:
                 break
-            if best is None or r["wall_s"] < best["wall_s"]:
+            if best is None or r["cpu_s"] < best["cpu_s"]:
                 best = r
         if best is not None:
             rows.append((label, best))
 
     print(f"bench_sitl: scenario {sc.name}, {a.seconds:g} s simulated, physics {sc.physics_rate_hz:g} Hz, "
           f"attitude {sc.attitude_rate_hz:g} Hz, IMU {sc.sensors.imu.rate_hz:g} Hz, best of {a.repeat}, one core")
-    print(f"{'driver':<22} {'sim s':>7} {'wall s':>8} {'speedup':>8} {'us/step':>8} {'readings':>9} "
-          f"{'z err m':>8} {'xy drift m':>10}")
+    print(f"{'driver':<22} {'sim s':>6} {'cpu s':>7} {'wall s':>7} {'x (cpu)':>8} {'x (wall)':>8} {'us/step':>8} "
+          f"{'readings':>9} {'z err m':>8} {'xy drift m':>10}")
     for label, r in rows:
         steps = r["sim_s"] * sc.physics_rate_hz
-        print(f"{label:<22} {r['sim_s']:>7.1f} {r['wall_s']:>8.3f} {r['sim_s'] / r['wall_s']:>7.1f}x "
-              f"{1e6 * r['wall_s'] / steps:>8.1f} {r['readings']:>9d} {r['z_err_m']:>8.3f} {r['xy_drift_m']:>10.2f}")
+        print(f"{label:<22} {r['sim_s']:>6.1f} {r['cpu_s']:>7.3f} {r['wall_s']:>7.3f} {r['sim_s'] / r['cpu_s']:>7.1f}x "
+              f"{r['sim_s'] / r['wall_s']:>7.1f}x {1e6 * r['cpu_s'] / steps:>8.1f} {r['readings']:>9d} "
+              f"{r['z_err_m']:>8.3f} {r['xy_drift_m']:>10.2f}")
+    print("(world + alt hold has no position hold: it drifts with the wind, as it should)")
     head = rows[-1][1]
-    print(f"speedup: {head['sim_s'] / head['wall_s']:.1f}x")
+    print(f"speedup: {head['sim_s'] / head['cpu_s']:.1f}x")
     return 0
 
 
