@@ -229,8 +229,14 @@ def test_shipped_scenarios_load_and_start_as_documented():
     assert 60.0 <= d <= 80.0
     assert th.scenario.wind.base_e_mps == (3.0, -4.0, 0.2) and th.wind.turbulent
     assert th.scenario.target.motion == "arc"
-    for name in ["stationary", "straight", "arc_then_straight", "ship"]:
-        World(load_scenario(name), 0).step(0.1)
+    from sitl.scenario import list_scenarios
+
+    names = list_scenarios()
+    assert {"hover", "thesis", "stationary", "straight", "arc_then_straight", "ship"} <= set(names)
+    for name in names:  # every shipped scenario (campaign ones too) loads, builds and steps
+        w = World(load_scenario(name), 0)
+        w.step(0.1)
+        assert np.all(np.isfinite(w.truth().p_e_m))
 
 
 def test_scenario_dotted_overrides_are_validated():
