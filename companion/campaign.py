@@ -1,0 +1,402 @@
+"""Campaigns: N seeds x a grid of scenarios flown in lockstep, locally or on Dask (issue 6).
+
+Each run is one :func:`companion.harness.fly` call, deterministic for its
+(scenario, seed, options), so the same spec gives the same row wherever it
+runs: a local process pool (``concurrent.futures``) or a Dask distributed
+cluster (``scheduler="tcp://host:port"``, or a ``distributed.Client``).
+Finished rows are appended to ``<out>/runs.jsonl`` as they complete; a
+restarted campaign skips every spec already there (resumable).
+
+API summary
+-----------
+- ``RunSpec(scenario, seed, vision="synthetic", control_hz=50.0, flavour="px4", max_sim_s=None)``;
+  ``spec.key``.
+- ``campaign_scenarios() -> list[str]`` (the "all" set), ``resolve_scenarios("all" | "a,b")``,
+  ``parse_seeds("1-50" | "1,3,5-7") -> list[int]``, ``expand(scenarios, seeds, **opts) -> list[RunSpec]``.
+- ``run_one(spec) -> dict``: one flight -> a JSON-able row (errors become rows with
+  ``outcome="error"``; a campaign never dies on one bad run).
+- ``run_campaign(specs, out_dir, *, workers=None, scheduler=None, progress=True) -> list[dict]``:
+  rows in spec order.
+- ``summarise(rows) -> list[dict]`` (one row per scenario; keys include ``scenario``, ``runs``,
+  ``success_rate``, ``touchdown_error_p50_m``, ``touchdown_error_p95_m``, ``rms_tracking_x_m``,
+  ``rms_tracking_y_m``), ``write_tables(rows, summary, out_dir)``,
+  ``comparable(row)`` (the row without wall-clock fields, for determinism checks).
+The markdown / PNG report is ``companion.campaign_report.write_report``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from config.loader import CONFIG_DIR
+
+#: The issue-6 campaign grid (files in config/scenarios/).
+CAMPAIGN_SCENARIOS = (
+    "thesis",
+    "stationary",
+    "arc_then_straight",
+    "campaign_outdoor_gusts",
+    "campaign_strong_wind",
+    "campaign_speed_1",
+    "campaign_speed_3",
+    "campaign_speed_5",
+    "campaign_speed_10",
+    "campaign_speed_15",
+    "ship",
+    "campaign_latency",
+    "campaign_dropouts",
+    "campaign_gps_glitch",
+)
+
+#: Keys that depend on the machine, not on the seed.
+WALL_CLOCK_KEYS = ("wall_time_s", "worker", "plot_path")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    scenario: str
+    seed: int
+    vision: str = "synthetic"
+    control_hz: float | str = 50.0
+    flavour: str = "px4"
+    max_sim_s: float | None = None
+
+    @property
+    def key(self) -> str:
+        cap = "" if self.max_sim_s is None else f"|max{self.max_sim_s:g}"
+        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}{cap}"
+
+
+def campaign_scenarios() -> list[str]:
+    return list(CAMPAIGN_SCENARIOS)
+
+
+def resolve_scenarios(arg: str) -> list[str]:
+    """``all`` -> the campaign grid; otherwise a comma list of names or paths (checked to exist)."""
+    names = campaign_scenarios() if arg.strip() == "all" else [s.strip() for s in arg.split(",") if s.strip()]
+    if not names:
+        raise ValueError("no scenarios given")
+    missing = [n for n in names if not (Path(n).exists() or (CONFIG_DIR / "scenarios" / f"{n}.yaml").exists())]
+    if missing:
+        raise ValueError(f"unknown scenario(s): {', '.join(missing)} (look in config/scenarios/)")
+    return names
+
+
+def parse_seeds(arg: str) -> list[int]:
+    """``"1-50"``, ``"7"``, ``"1,3,10-12"`` -> sorted unique ints."""
+    out: set[int] = set()
+    for part in str(arg).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part:
+                a, b = part.split("-", 1)
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                out.update(range(lo, hi + 1))
+            else:
+                out.add(int(part))
+        except ValueError:
+            raise ValueError(f"bad seed range {part!r} (expected e.g. 1-50 or 1,3,5-7)") from None
+    if not out:
+        raise ValueError("no seeds given")
+    return sorted(out)
+
+
+def expand(scenarios: Iterable[str], seeds: Iterable[int], **opts: Any) -> list[RunSpec]:
+    return [RunSpec(sc, int(s), **opts) for sc in scenarios for s in seeds]
+
+
+# --------------------------------------------------------------------------- one run
+
+
+def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, ...] = ()) -> dict[str, Any]:
+    """Fly one landing; a JSON-able row.  Never raises (an exception becomes an error row).
+
+    With ``plot_dir`` and the spec's seed in ``plot_seeds`` the harness also
+    draws the flight (3-D approach, relative errors) into ``plot_dir``.
+    """
+    t0 = time.perf_counter()
+    base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}"}
+    try:
+        from companion.harness import fly
+
+        pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
+        res = fly(spec.scenario, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
+                  flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd)  # type: ignore[arg-type]
+        row = res.to_dict()
+        row.update(base)
+        row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently
+        return row
+    except Exception as err:  # noqa: BLE001 - one broken run must not end a 700-run campaign
+        return {
+            **base, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
+            "traceback": traceback.format_exc(limit=5), "wall_time_s": time.perf_counter() - t0,
+        }
+
+
+def comparable(row: dict[str, Any]) -> dict[str, Any]:
+    """The row without machine-dependent fields (determinism: same seed -> same comparable row)."""
+    return {k: v for k, v in row.items() if k not in WALL_CLOCK_KEYS}
+
+
+# --------------------------------------------------------------------------- store
+
+
+class ResultStore:
+    """Append-only JSON-lines file of finished rows, keyed by ``RunSpec.key``."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.rows: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            with self.path.open(encoding="utf-8") as f:
+                for line in f:
+                    line = line.strip()
+                    if not line:
+                        continue
+                    try:
+                        row = json.loads(line)
+                    except json.JSONDecodeError:
+                        continue  # a line cut by a kill: that run is simply redone
+                    if isinstance(row, dict) and "key" in row:
+                        self.rows[row["key"]] = row
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.rows
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows[row["key"]] = row
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # A run killed mid-write leaves a line without its newline: start a fresh line.
+        cut = False
+        if self.path.exists() and self.path.stat().st_size > 0:
+            with self.path.open("rb") as fb:
+                fb.seek(-1, os.SEEK_END)
+                cut = fb.read(1) != b"\n"
+        with self.path.open("a", encoding="utf-8") as f:
+            f.write(("\n" if cut else "") + json.dumps(row, sort_keys=True) + "\n")
+            f.flush()
+
+
+# --------------------------------------------------------------------------- running
+
+
+class _Progress:
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        self.total, self.done, self.enabled = total, done, enabled
+        self.t0 = time.perf_counter()
+        self.fails = 0
+        self._draw()
+
+    def tick(self, row: dict[str, Any]) -> None:
+        self.done += 1
+        self.fails += 0 if row.get("success") else 1
+        self._draw()
+
+    def _draw(self) -> None:
+        if not self.enabled or self.total == 0:
+            return
+        frac = self.done / self.total
+        bar = "#" * int(30 * frac)
+        el = time.perf_counter() - self.t0
+        sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} runs, {self.fails} not landed, {el:6.0f} s")
+        if self.done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _run_local(todo: Sequence[RunSpec], workers: int | None, on_row: Callable[[dict[str, Any]], None],
+               runner: Callable[[RunSpec], dict[str, Any]]) -> None:
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        for spec in todo:
+            on_row(runner(spec))
+        return
+    with cf.ProcessPoolExecutor(max_workers=workers) as ex:
+        futs = [ex.submit(runner, spec) for spec in todo]
+        for fut in cf.as_completed(futs):
+            on_row(fut.result())
+
+
+def _run_dask(todo: Sequence[RunSpec], scheduler: Any, on_row: Callable[[dict[str, Any]], None],
+              runner: Callable[[RunSpec], dict[str, Any]]) -> None:
+    from distributed import Client, as_completed
+
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        # pure=False: never let Dask dedupe or cache a flight; keys are ours for traceability.
+        futs = client.map(runner, list(todo), pure=False, key=[f"precland-run-{s.key}" for s in todo])
+        for fut in as_completed(futs):
+            on_row(fut.result())
+    finally:
+        if own:
+            client.close()
+
+
+def run_campaign(
+    specs: Sequence[RunSpec],
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: Any = None,
+    progress: bool = True,
+    runner: Callable[[RunSpec], dict[str, Any]] = run_one,
+) -> list[dict[str, Any]]:
+    """Fly every spec not already in ``out_dir/runs.jsonl``; return all rows in spec order."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out / "runs.jsonl")
+    seen: set[str] = set()
+    todo = []
+    for s in specs:
+        if s.key not in store and s.key not in seen:
+            todo.append(s)
+            seen.add(s.key)
+    bar = _Progress(len(specs), len(specs) - len(todo), progress)
+
+    def on_row(row: dict[str, Any]) -> None:
+        store.add(row)
+        bar.tick(row)
+
+    if todo:
+        if scheduler is not None:
+            _run_dask(todo, scheduler, on_row, runner)
+        else:
+            _run_local(todo, workers, on_row, runner)
+    return [store.rows[s.key] for s in specs]
+
+
+# --------------------------------------------------------------------------- summary
+
+
+def _f(x: Any) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+    return v if math.isfinite(v) else float("nan")
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    v = [x for x in values if math.isfinite(x)]
+    return float(np.percentile(v, q)) if v else None
+
+
+def _rms_pool(values: list[float]) -> float | None:
+    v = [x for x in values if math.isfinite(x)]
+    return float(np.sqrt(np.mean(np.square(v)))) if v else None
+
+
+def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per scenario (in first-seen order).
+
+    Touchdown statistics are over the runs that touched down; tracking RMS is
+    the root of the mean square over runs of each run's tracking RMS (so a
+    run counts once, whatever its length).
+    """
+    order: list[str] = []
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        sc = r.get("scenario", "?")
+        if sc not in groups:
+            groups[sc] = []
+            order.append(sc)
+        groups[sc].append(r)
+    out = []
+    for sc in order:
+        g = groups[sc]
+        td = [_f(r.get("touchdown_error_m")) for r in g]
+        land_t = []
+        for r in g:
+            t = (r.get("touchdown") or {}).get("t_s") if isinstance(r.get("touchdown"), dict) else None
+            land_t.append(_f(t))
+        rms = [r.get("rms") or {} for r in g]
+        reasons: dict[str, int] = {}
+        outcomes: dict[str, int] = {}
+        for r in g:
+            outcomes[r.get("outcome", "?")] = outcomes.get(r.get("outcome", "?"), 0) + 1
+            if not r.get("success"):
+                why = str(r.get("reason", "?"))
+                reasons[why] = reasons.get(why, 0) + 1
+        lag = [_f(r.get("velocity_lag_s")) for r in g]
+        out.append({
+            "scenario": sc,
+            "runs": len(g),
+            "success_rate": sum(1 for r in g if r.get("success")) / len(g),
+            "touchdown_error_p50_m": _pct(td, 50),
+            "touchdown_error_p95_m": _pct(td, 95),
+            "touchdown_error_max_m": max([x for x in td if math.isfinite(x)], default=None),
+            "touchdown_vh_rel_p50_mps": _pct([_f(r.get("touchdown_vh_rel_mps")) for r in g], 50),
+            "touchdown_vz_p50_mps": _pct([_f(r.get("touchdown_vz_mps")) for r in g], 50),
+            "time_to_land_p50_s": _pct(land_t, 50),
+            "rms_tracking_x_m": _rms_pool([_f(m.get("tracking_x_m")) for m in rms]),
+            "rms_tracking_y_m": _rms_pool([_f(m.get("tracking_y_m")) for m in rms]),
+            "rms_tracking_est_err_x_m": _rms_pool([_f(m.get("tracking_est_err_x_m")) for m in rms]),
+            "rms_tracking_est_err_y_m": _rms_pool([_f(m.get("tracking_est_err_y_m")) for m in rms]),
+            "rms_acquisition_x_m": _rms_pool([_f(m.get("acquisition_x_m")) for m in rms]),
+            "rms_acquisition_y_m": _rms_pool([_f(m.get("acquisition_y_m")) for m in rms]),
+            "rms_rendezvous_along_track_mps": _rms_pool([_f(m.get("rendezvous_along_track_mps")) for m in rms]),
+            "rms_rendezvous_cross_track_m": _rms_pool([_f(m.get("rendezvous_cross_track_m")) for m in rms]),
+            "rms_gps_x_m": _rms_pool([_f(m.get("gps_x_m")) for m in rms]),
+            "rms_gps_y_m": _rms_pool([_f(m.get("gps_y_m")) for m in rms]),
+            "rms_mag_yaw_deg": _rms_pool([_f(m.get("mag_yaw_deg")) for m in rms]),
+            "velocity_lag_p50_s": _pct(lag, 50),
+            "outcomes": outcomes,
+            "failure_reasons": reasons,
+            "wall_time_total_s": float(sum(_f(r.get("wall_time_s")) for r in g if math.isfinite(_f(r.get("wall_time_s"))))),
+        })
+    return out
+
+
+RUN_CSV_COLUMNS = (
+    "scenario", "seed", "vision", "control_hz", "flavour", "success", "outcome", "reason",
+    "touchdown_error_m", "touchdown_vh_rel_mps", "touchdown_vz_mps", "velocity_lag_s",
+    "rms.tracking_x_m", "rms.tracking_y_m", "rms.tracking_est_err_x_m", "rms.tracking_est_err_y_m",
+    "rms.acquisition_x_m", "rms.acquisition_y_m", "touchdown.pad_x_m", "touchdown.pad_y_m", "touchdown.t_s",
+    "sim_time_s", "wall_time_s",
+)
+
+
+def _get(row: dict[str, Any], dotted: str) -> Any:
+    cur: Any = row
+    for part in dotted.split("."):
+        if not isinstance(cur, dict):
+            return None
+        cur = cur.get(part)
+    return cur
+
+
+def write_tables(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out_dir: str | Path) -> None:
+    """runs.json, runs.csv, summary.json, summary.csv (sorted, stable: diffs show real changes)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ordered = sorted(rows, key=lambda r: (str(r.get("scenario")), int(r.get("seed", 0)), str(r.get("key"))))
+    (out / "runs.json").write_text(json.dumps([comparable(r) for r in ordered], indent=1, sort_keys=True) + "\n")
+    with (out / "runs.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(RUN_CSV_COLUMNS)
+        for r in ordered:
+            w.writerow([_get(r, c) for c in RUN_CSV_COLUMNS])
+    (out / "summary.json").write_text(json.dumps(list(summary), indent=1) + "\n")
+    flat_cols = [k for k in summary[0] if not isinstance(summary[0][k], dict)] if summary else []
+    with (out / "summary.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(flat_cols)
+        for s in summary:
+            w.writerow([s.get(c) for c in flat_cols])

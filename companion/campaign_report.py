@@ -1,0 +1,221 @@
+"""Markdown + PNG report of a campaign (issue 6).
+
+``write_report(rows, summary, out_dir, command="...")`` writes ``report.md``
+and the figures beside ``summary.json``:
+
+- ``success_by_scenario.png``: success rate per scenario (with run counts);
+- ``touchdown_scatter.png``: touchdown points in the pad frame M, per scenario;
+- ``success_vs_speed_wind.png``: success rate against target speed and mean wind;
+- ``touchdown_error_box.png``: touchdown error distribution per scenario;
+- per-scenario example flights (3-D approach and relative errors, thesis
+  Figs 4.6 / 4.7 / 4.14) when the campaign was asked to plot a seed
+  (``plots/*.png``, drawn by the lockstep harness).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from companion.harness import THESIS_TABLE_4_2
+
+#: The Table 4.2 rows: (label, summary key, thesis key, unit).
+TABLE_4_2_ROWS = (
+    ("Rendezvous", "Along Track", "rms_rendezvous_along_track_mps", "rendezvous_along_track_mps", "m/s"),
+    ("Rendezvous", "Cross Track", "rms_rendezvous_cross_track_m", "rendezvous_cross_track_m", "m"),
+    ("Target Acquisition", "X-Position", "rms_acquisition_x_m", "acquisition_x_m", "m"),
+    ("Target Acquisition", "Y-Position", "rms_acquisition_y_m", "acquisition_y_m", "m"),
+    ("Target Tracking", "X-Position", "rms_tracking_x_m", "tracking_x_m", "m"),
+    ("Target Tracking", "Y-Position", "rms_tracking_y_m", "tracking_y_m", "m"),
+    ("Quadrotor GPS", "X-Position", "rms_gps_x_m", "gps_x_m", "m"),
+    ("Quadrotor GPS", "Y-Position", "rms_gps_y_m", "gps_y_m", "m"),
+    ("Magnetometer", "Yaw", "rms_mag_yaw_deg", "mag_yaw_deg", "deg"),
+)
+
+
+def _fmt(x: Any, nd: int = 3) -> str:
+    if x is None:
+        return "–"
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if not math.isfinite(v):
+        return "–"
+    return f"{v:.{nd}f}"
+
+
+def _scenario_facts(name: str) -> dict[str, float]:
+    """Target speed and mean wind of a scenario (from its config; for the success plots)."""
+    try:
+        from sitl.scenario import load_scenario
+
+        sc = load_scenario(name)
+        return {
+            "target_speed_mps": float(sc.target.speed_mps),
+            "wind_mps": float(np.linalg.norm(sc.wind.base_e_mps[:2])),
+            "gust_w20_mps": float(sc.wind.w20_mps),
+            "description": sc.description,
+        }
+    except Exception:  # noqa: BLE001 - a report must not die on one odd scenario file
+        return {"target_speed_mps": float("nan"), "wind_mps": float("nan"), "gust_w20_mps": float("nan"),
+                "description": ""}
+
+
+def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out: Path,
+           facts: dict[str, dict[str, float]]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+    names = [s["scenario"] for s in summary]
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    sr = [100.0 * s["success_rate"] for s in summary]
+    bars = ax.bar(range(len(names)), sr, color="tab:green")
+    for b, s in zip(bars, summary):
+        ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, f"{s['runs']}", ha="center", fontsize=7)
+    ax.set_xticks(range(len(names)), names, rotation=40, ha="right", fontsize=8)
+    ax.set_ylabel("success rate [%] (runs above bars)")
+    ax.set_ylim(0, 110)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "success_by_scenario.png", dpi=90)
+    plt.close(fig)
+    made.append("success_by_scenario.png")
+
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    cmap = plt.get_cmap("tab20")
+    for i, sc in enumerate(names):
+        pts = [(r["touchdown"]["pad_x_m"], r["touchdown"]["pad_y_m"], r["touchdown"].get("on_pad"))
+               for r in rows if r.get("scenario") == sc and isinstance(r.get("touchdown"), dict)
+               and r["touchdown"].get("pad_x_m") is not None]
+        if not pts:
+            continue
+        p = np.array([(a, b) for a, b, _ in pts], dtype=float)
+        ax.scatter(p[:, 1], p[:, 0], s=12, color=cmap(i % 20), label=sc)
+    th = np.linspace(0, 2 * np.pi, 100)
+    ax.plot(0.1 * np.cos(th), 0.1 * np.sin(th), "k--", lw=0.8, label="0.10 m goal")
+    ax.plot([-0.5, 0.5, 0.5, -0.5, -0.5], [-0.5, -0.5, 0.5, 0.5, -0.5], "k-", lw=0.8, label="1 m deck")
+    ax.set_xlabel("pad y (left) [m]")
+    ax.set_ylabel("pad x (forward) [m]")
+    ax.set_aspect("equal")
+    ax.invert_xaxis()  # y left: draw as seen from above with x up
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, loc="upper right")
+    ax.set_title("touchdown points in the pad frame")
+    fig.tight_layout()
+    fig.savefig(out / "touchdown_scatter.png", dpi=90)
+    plt.close(fig)
+    made.append("touchdown_scatter.png")
+
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+    for s in summary:
+        f = facts[s["scenario"]]
+        for ax, k, lab in ((axs[0], "target_speed_mps", "target speed [m/s]"), (axs[1], "wind_mps", "mean wind [m/s]")):
+            if math.isfinite(f[k]):
+                ax.scatter(f[k], 100 * s["success_rate"], s=25)
+                ax.annotate(s["scenario"].replace("campaign_", ""), (f[k], 100 * s["success_rate"]), fontsize=6,
+                            xytext=(3, 3), textcoords="offset points")
+                ax.set_xlabel(lab)
+    speed = sorted((facts[s["scenario"]]["target_speed_mps"], 100 * s["success_rate"]) for s in summary
+                   if s["scenario"].startswith("campaign_speed_"))
+    if speed:
+        axs[0].plot(*zip(*speed), "k-", lw=0.8, alpha=0.6, label="speed sweep")
+        axs[0].legend(fontsize=7)
+    for ax in axs:
+        ax.set_ylabel("success rate [%]")
+        ax.set_ylim(-5, 105)
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "success_vs_speed_wind.png", dpi=90)
+    plt.close(fig)
+    made.append("success_vs_speed_wind.png")
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    data = [[float(r["touchdown_error_m"]) for r in rows if r.get("scenario") == sc
+             and r.get("touchdown_error_m") is not None and math.isfinite(float(r["touchdown_error_m"]))]
+            for sc in names]
+    ax.boxplot([d if d else [np.nan] for d in data], showfliers=True)
+    ax.set_xticks(range(1, len(names) + 1), names, rotation=40, ha="right", fontsize=8)
+    ax.axhline(0.10, color="r", ls="--", lw=0.8, label="0.10 m goal")
+    ax.set_ylabel("touchdown error [m]")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "touchdown_error_box.png", dpi=90)
+    plt.close(fig)
+    made.append("touchdown_error_box.png")
+    return made
+
+
+def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out_dir: str | Path,
+                 *, command: str = "", elapsed_s: float | None = None, workers: str = "") -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    facts = {s["scenario"]: _scenario_facts(s["scenario"]) for s in summary}
+    figs = _plots(rows, summary, out, facts) if summary else []
+    visions = sorted({str(r.get("vision")) for r in rows})
+    L: list[str] = []
+    L.append("# precland campaign report\n")
+    if command:
+        L.append(f"Regenerate with:\n\n```\n{command}\n```\n")
+    L.append(f"{len(rows)} lockstep landings over {len(summary)} scenarios; vision: {', '.join(visions)}. "
+             "Every run is deterministic for its seed (`runs.json` holds each run; `summary.json` the rows below).")
+    if elapsed_s is not None:
+        L.append(f" Campaign wall time {elapsed_s:.0f} s ({workers}).")
+    L.append("\n\n## Per scenario\n")
+    L.append("| scenario | runs | success | touchdown err p50 / p95 / max [m] | touchdown v_rel p50 [m/s] "
+             "| time to land p50 [s] | tracking RMS x / y [m] | est. err RMS x / y [m] | vel. lag p50 [s] |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+    for s in summary:
+        L.append(
+            f"| {s['scenario']} | {s['runs']} | {100 * s['success_rate']:.0f} % | "
+            f"{_fmt(s['touchdown_error_p50_m'])} / {_fmt(s['touchdown_error_p95_m'])} / {_fmt(s['touchdown_error_max_m'])} | "
+            f"{_fmt(s['touchdown_vh_rel_p50_mps'], 2)} | {_fmt(s['time_to_land_p50_s'], 1)} | "
+            f"{_fmt(s['rms_tracking_x_m'])} / {_fmt(s['rms_tracking_y_m'])} | "
+            f"{_fmt(s['rms_tracking_est_err_x_m'])} / {_fmt(s['rms_tracking_est_err_y_m'])} | "
+            f"{_fmt(s['velocity_lag_p50_s'], 3)} |"
+        )
+    L.append("\nScenario definitions (config/scenarios/):\n")
+    for s in summary:
+        L.append(f"- **{s['scenario']}**: {facts[s['scenario']].get('description', '')}")
+
+    th = next((s for s in summary if s["scenario"] == "thesis"), None)
+    if th is not None:
+        L.append("\n## Thesis simulation: Table 4.2 layout (RMS over runs)\n")
+        L.append("| stage | quantity | precland | thesis (Ling 2014) |")
+        L.append("|---|---|---|---|")
+        for stage, q, key, tkey, unit in TABLE_4_2_ROWS:
+            L.append(f"| {stage} | {q} ({unit}) | {_fmt(th.get(key), 4)} | {_fmt(THESIS_TABLE_4_2.get(tkey), 4)} |")
+
+    L.append("\n## Why runs did not land\n")
+    any_fail = False
+    for s in summary:
+        if not s["failure_reasons"]:
+            continue
+        any_fail = True
+        L.append(f"**{s['scenario']}** (outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items())) + ")\n")
+        for why, n in sorted(s["failure_reasons"].items(), key=lambda kv: -kv[1])[:8]:
+            L.append(f"- {n} x {why}")
+        L.append("")
+    if not any_fail:
+        L.append("Every run landed on the pad.")
+
+    L.append("\n## Figures\n")
+    for f in figs:
+        L.append(f"![{f}]({f})\n")
+    plots = sorted((out / "plots").glob("*.png")) if (out / "plots").exists() else []
+    if plots:
+        L.append("\n### Example flights (3-D approach and relative errors, cf. thesis Figs 4.6, 4.7, 4.14)\n")
+        for p in plots:
+            L.append(f"![{p.stem}](plots/{p.name})\n")
+    path = out / "report.md"
+    path.write_text("\n".join(L) + "\n", encoding="utf-8")
+    return path

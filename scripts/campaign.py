@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Fly N seeds x a grid of scenarios in lockstep and write tables + a report (issue 6).
+
+    python scripts/campaign.py --scenarios all --seeds 1-50 --out docs/campaign
+    python scripts/campaign.py --scenarios thesis,ship --seeds 1-10 --out /tmp/c --workers 2
+    python scripts/campaign.py ... --scheduler tcp://10.0.0.5:8786      # on a Dask cluster
+    python scripts/campaign.py --out docs/campaign --report-only         # redraw from runs.jsonl
+
+Writes ``<out>/runs.jsonl`` (append-only, makes the campaign resumable: finished
+runs are never flown again), ``runs.json``/``runs.csv``, ``summary.json``/``summary.csv``,
+``report.md`` and PNG figures.  Prints the per-scenario table and the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from companion.campaign import (  # noqa: E402
+    ResultStore,
+    expand,
+    parse_seeds,
+    resolve_scenarios,
+    run_campaign,
+    summarise,
+    write_tables,
+)
+from companion.campaign_report import write_report  # noqa: E402
+
+
+def _table(summary: list[dict]) -> str:
+    def f(x, nd=3):
+        return "-" if x is None else f"{x:.{nd}f}"
+
+    lines = [f"{'scenario':<24} {'runs':>4} {'success':>8} {'td p50':>7} {'td p95':>7} {'trk x':>7} {'trk y':>7}"]
+    for s in summary:
+        lines.append(
+            f"{s['scenario']:<24} {s['runs']:>4} {100 * s['success_rate']:>7.0f}% {f(s['touchdown_error_p50_m']):>7} "
+            f"{f(s['touchdown_error_p95_m']):>7} {f(s['rms_tracking_x_m']):>7} {f(s['rms_tracking_y_m']):>7}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenarios", default="all", help="'all' (the issue-6 grid) or a comma list of names/paths")
+    ap.add_argument("--seeds", default="1-50", help="e.g. 1-50 or 1,3,5-7")
+    ap.add_argument("--out", default="docs/campaign", help="output directory")
+    ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:PORT")
+    ap.add_argument("--vision", default="synthetic", choices=("synthetic", "rendered", "auto"))
+    ap.add_argument("--control-hz", default="50", help="control rate in Hz, or 'thesis' (10/20 Hz)")
+    ap.add_argument("--flavour", default="px4", choices=("px4", "ardupilot"))
+    ap.add_argument("--max-sim-s", type=float, default=None, help="cap each flight's simulated time")
+    ap.add_argument("--plot-seeds", default="1", help="seeds whose flights are plotted into <out>/plots ('' = none)")
+    ap.add_argument("--report-only", action="store_true", help="no flying: rebuild tables and report from runs.jsonl")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+
+    out = Path(a.out)
+    command = "python scripts/campaign.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+    try:
+        scenarios = resolve_scenarios(a.scenarios)
+        seeds = parse_seeds(a.seeds)
+        plot_seeds = tuple(parse_seeds(a.plot_seeds)) if a.plot_seeds.strip() else ()
+        control_hz: float | str = "thesis" if a.control_hz == "thesis" else float(a.control_hz)
+    except ValueError as err:
+        print(f"campaign: {err}", file=sys.stderr)
+        return 2
+    vision = a.vision
+    if vision == "auto":
+        from companion.harness import vision_available
+
+        vision = "rendered" if vision_available() else "synthetic"
+    specs = expand(scenarios, seeds, vision=vision, control_hz=control_hz, flavour=a.flavour, max_sim_s=a.max_sim_s)
+
+    t0 = time.perf_counter()
+    if a.report_only:
+        store = ResultStore(out / "runs.jsonl")
+        rows = [store.rows[s.key] for s in specs if s.key in store]
+        where = "report only"
+    else:
+        import functools
+
+        from companion.campaign import run_one
+
+        runner = functools.partial(run_one, plot_dir=str(out / "plots"), plot_seeds=plot_seeds)
+        if a.scheduler:
+            where = f"Dask scheduler {a.scheduler}"
+        else:
+            where = f"{a.workers or os.cpu_count()} local processes"
+        rows = run_campaign(specs, out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
+                            runner=runner)
+    elapsed = time.perf_counter() - t0
+    summary = summarise(rows)
+    write_tables(rows, summary, out)
+    write_report(rows, summary, out, command=command, elapsed_s=None if a.report_only else elapsed, workers=where)
+    print(_table(summary))
+    flown = sum(1 for r in rows)
+    print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")
+    print(json.dumps({"runs": flown, "scenarios": len(summary), "wall_time_s": round(elapsed, 1)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

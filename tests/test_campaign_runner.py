@@ -1,0 +1,125 @@
+"""Campaign tooling: local processes and Dask give identical rows; resumable; tables and CLI."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from companion.campaign import (
+    RunSpec,
+    ResultStore,
+    comparable,
+    expand,
+    parse_seeds,
+    resolve_scenarios,
+    run_campaign,
+    summarise,
+    write_tables,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = expand(["stationary"], [1, 2], max_sim_s=6.0)
+
+
+@pytest.mark.timeout(300)
+def test_two_seed_campaign_identical_on_local_processes_and_dask(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = run_campaign(SPECS, tmp_path / "local", workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster:
+        with distributed.Client(cluster) as client:
+            dask_rows = run_campaign(SPECS, tmp_path / "dask", scheduler=client, progress=False)
+    assert [r["key"] for r in local] == [s.key for s in SPECS]
+    assert all(r.get("outcome") != "error" for r in local), [r.get("reason") for r in local]
+    assert [comparable(r) for r in local] == [comparable(r) for r in dask_rows]
+    # The two seeds really are different flights (the comparison is not vacuous).
+    assert comparable(local[0])["rms"] != comparable(local[1])["rms"]
+
+
+def _boom(spec):
+    raise AssertionError(f"{spec.key} was flown again")
+
+
+def _fake(spec):
+    return {"key": spec.key, "scenario": spec.scenario, "seed": spec.seed, "success": spec.seed % 2 == 1,
+            "outcome": "landed_on_pad" if spec.seed % 2 else "aborted", "reason": "x" if spec.seed % 2 else "lost",
+            "touchdown_error_m": 0.01 * spec.seed, "rms": {"tracking_x_m": 0.1, "tracking_y_m": 0.2},
+            "touchdown": {"pad_x_m": 0.0, "pad_y_m": 0.01, "t_s": 30.0 + spec.seed}, "wall_time_s": 1.0}
+
+
+def test_resumable_finished_runs_are_not_flown_again(tmp_path):
+    specs = expand(["a"], [1, 2, 3])
+    rows1 = run_campaign(specs[:2], tmp_path, workers=1, progress=False, runner=_fake)
+    # A line cut by a kill is ignored and that run redone.
+    with (tmp_path / "runs.jsonl").open("a") as f:
+        f.write('{"key": "a|3|synth')
+    rows2 = run_campaign(specs, tmp_path, workers=1, progress=False, runner=lambda s: _fake(s) if s.seed == 3 else _boom(s))
+    assert rows2[:2] == rows1
+    assert rows2[2]["seed"] == 3
+    assert run_campaign(specs, tmp_path, workers=1, progress=False, runner=_boom) == rows2
+    assert len(ResultStore(tmp_path / "runs.jsonl").rows) == 3
+
+
+def test_summary_statistics_and_tables(tmp_path):
+    rows = [_fake(s) for s in expand(["a", "b"], range(1, 11))]
+    summ = summarise(rows)
+    assert [s["scenario"] for s in summ] == ["a", "b"]
+    a = summ[0]
+    assert a["runs"] == 10 and a["success_rate"] == pytest.approx(0.5)
+    assert a["touchdown_error_p50_m"] == pytest.approx(0.055)
+    assert a["touchdown_error_p95_m"] == pytest.approx(0.0955)
+    assert a["rms_tracking_y_m"] == pytest.approx(0.2)
+    assert a["failure_reasons"] == {"lost": 5}
+    write_tables(rows, summ, tmp_path)
+    data = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("scenario", "runs", "success_rate", "touchdown_error_p50_m", "touchdown_error_p95_m",
+                "rms_tracking_x_m", "rms_tracking_y_m"):
+        assert key in data[0]
+    assert (tmp_path / "runs.csv").read_text().count("\n") == 21
+
+
+def test_seed_and_scenario_parsing():
+    assert parse_seeds("1-3,7,5-6") == [1, 2, 3, 5, 6, 7]
+    with pytest.raises(ValueError):
+        parse_seeds("5-1")
+    with pytest.raises(ValueError):
+        parse_seeds("x")
+    assert "thesis" in resolve_scenarios("all") and "campaign_gps_glitch" in resolve_scenarios("all")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        resolve_scenarios("thesis,nope")
+
+
+def test_every_campaign_scenario_loads():
+    from sitl.scenario import load_scenario
+
+    for name in resolve_scenarios("all"):
+        assert load_scenario(name).duration_s > 0
+
+
+def test_run_one_turns_an_exception_into_an_error_row():
+    from companion.campaign import run_one
+
+    row = run_one(RunSpec("stationary", 1, vision="bogus"))
+    assert row["outcome"] == "error" and "vision" in row["reason"] and row["success"] is False
+
+
+@pytest.mark.timeout(300)
+def test_cli_writes_summary_and_report(tmp_path):
+    out = tmp_path / "c"
+    cmd = [sys.executable, str(ROOT / "scripts" / "campaign.py"), "--scenarios", "stationary", "--seeds", "1",
+           "--out", str(out), "--max-sim-s", "4", "--workers", "1", "--no-progress"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout.strip().splitlines()[-1])["runs"] == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary[0]["scenario"] == "stationary" and summary[0]["runs"] == 1
+    report = (out / "report.md").read_text()
+    assert "| stationary | 1 |" in report and "success_by_scenario.png" in report
+    assert (out / "plots").exists() and list((out / "plots").glob("*.png"))
+    # Second invocation: resumable, nothing flown.
+    p2 = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert p2.returncode == 0
+    bad = subprocess.run(cmd[:2] + ["--seeds", "9-1", "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "bad seed range" in bad.stderr
