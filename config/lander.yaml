@@ -49,7 +49,7 @@ tracking:
   integrator_limit_mps2: 3.0
   descent_rate_mps: 0.4
   descent_error_m: 0.3
-  blind_height_m: 0.35
+  blind_height_m: 0.8
   final_descent_rate_mps: 0.4
   touchdown_height_m: 0.08
   final_timeout_s: 6.0
@@ -78,11 +78,15 @@ start:
   stale_attitude_s: 0.5
   stale_nav_s: 1.5
   stale_target_s: 3.0
+wind:
+  enabled: true
+  tau_s: 3.0
+  max_wind_mps: 25.0
 relative:
-  q_accel_xy: 0.5
+  q_accel_xy: 0.1
   q_accel_z: 0.2
   estimate_accel_bias: true
-  q_bias: 0.05
+  q_bias: 0.02
   init_vel_sigma_mps: 1.0
   init_bias_sigma_mps2: 0.5
   history_s: 0.5

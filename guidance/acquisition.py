@@ -108,6 +108,7 @@ class AcquisitionController:
         p_s_e: np.ndarray,
         v_s_e: np.ndarray,
         offset_e: np.ndarray,
+        wind_e: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(3.11)-(3.13): desired E acceleration (before R̄_psi of 3.14) and the error e_E."""
         p_ref = np.asarray(p_s_e, dtype=float)[:2] + offset_e
@@ -115,5 +116,6 @@ class AcquisitionController:
         e = p_ref - np.asarray(p_q_e, dtype=float)[:2]  # (3.11)
         de = v_ref - np.asarray(v_q_e, dtype=float)[:2]
         u = self.pid.update(dt_s, e, de)  # (3.12)-(3.13)
-        u_f = drag_feedforward(v_ref, self.drag_coeff_e, self.mass_kg)  # (3.3) at the target's velocity
+        v_air = v_ref if wind_e is None else v_ref - np.asarray(wind_e, dtype=float)[:2]
+        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3) at the target's velocity
         return u + u_f, e

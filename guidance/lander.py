@@ -22,13 +22,13 @@ holds, then hands back (``Setpoint.active`` False).
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
+
+from estimation.attitude_history import AttitudeHistory
 
 from estimation.measurements import (
     AttitudeSample,
@@ -57,40 +57,9 @@ from guidance.rendezvous import RendezvousController
 from guidance.state_machine import ACTIVE, StateMachine
 from guidance.switching import rotate_integrator
 from guidance.tracking import DescentRamp, TrackingController
+from guidance.wind import WindEstimator
 
 P = Phase
-
-
-class _AttitudeBuffer:
-    """Attitude samples by time; slerp between neighbours (used until/unless estimation.attitude_history)."""
-
-    def __init__(self, horizon_s: float = 3.0) -> None:
-        self.horizon_s = horizon_s
-        self.t: deque[float] = deque()
-        self.q: deque[np.ndarray] = deque()
-        self.misses = 0
-
-    def add(self, s: AttitudeSample) -> None:
-        if self.t and s.t_s <= self.t[-1]:
-            return  # out of order / duplicate: keep the buffer monotonic
-        self.t.append(float(s.t_s))
-        self.q.append(s.R_e_q.as_quat())
-        while self.t and self.t[0] < s.t_s - self.horizon_s:
-            self.t.popleft()
-            self.q.popleft()
-
-    def at(self, t_s: float) -> Rotation | None:
-        if not self.t or t_s < self.t[0] - 1e-9 or t_s > self.t[-1] + 0.05:
-            self.misses += 1
-            return None
-        if t_s >= self.t[-1]:
-            return Rotation.from_quat(self.q[-1])
-        ts = list(self.t)
-        i = bisect_left(ts, t_s)
-        if i == 0:
-            return Rotation.from_quat(self.q[0])
-        sl = Slerp([ts[i - 1], ts[i]], Rotation.from_quat([self.q[i - 1], self.q[i]]))
-        return sl([t_s])[0]
 
 
 @dataclass
@@ -118,7 +87,7 @@ class Lander:
         self.autopilot = autopilot
         v = self.cfg.vehicle
         self._drag = np.asarray(v.drag_coeff_q, dtype=float)
-        self._att = _AttitudeBuffer()
+        self._att = AttitudeHistory(capacity=512, max_hold_s=0.1)
         self._last_att: AttitudeSample | None = None
         self._veh = _Inertial()
         self._tgt = _Inertial()
@@ -127,6 +96,7 @@ class Lander:
         self._last_imu: ImuSample | None = None
         self.rel = RelativeEstimator(self.cfg.relative)
         self._sm = StateMachine()
+        self._wind = WindEstimator(v.mass_kg, self._drag, self.cfg.wind.tau_s, self.cfg.wind.max_wind_mps)
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
         self._reset_controllers()
         self._t_last_step: float | None = None
@@ -158,6 +128,8 @@ class Lander:
         a_q0 = vehicle_accel_q0_from_imu(R, acc)
         psi_dot = yaw_rate_from_body_rates(R, gyr)
         self.rel.propagate(s.t_s, a_q0, psi_dot)
+        if self._veh.t_s is not None:
+            self._wind.update(s.t_s, R, acc, self._veh.at(s.t_s)[1])
         if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
             self._hover.update(s.t_s - self._last_imu.t_s, self._last_cmd_thrust, float(acc[2]))
         self._last_imu = s
@@ -334,6 +306,8 @@ class Lander:
                 "rel_accepted": float(self.rel.n_accepted),
                 "rel_rejected": float(self.rel.n_rejected),
                 "retries": float(self._retries),
+                "wind_x_mps": float(self._wind.wind_e[0]),
+                "wind_y_mps": float(self._wind.wind_e[1]),
             }
         )
         if rel is not None:
@@ -363,7 +337,7 @@ class Lander:
             sol = self._solve(p_q, p_s, v_s)
             self._rdv.solution = sol
             self._rdv.p0_e = p_q[:2].copy()
-        u_e = self._rdv.update(dt, p_q, v_q)
+        u_e = self._rdv.update(dt, p_q, v_q, self._wind_e())
         self._status.update({"dist_to_target_m": dist, "time_to_go_s": ttg, "e_along_track_mps": self._rdv.last_e_at_rate,
                              "e_cross_track_m": self._rdv.last_e_ct, "heading_deg": math.degrees(self._rdv.solution.heading_rad)})
         u_q0 = rot2(psi) @ u_e  # (3.10)
@@ -381,7 +355,7 @@ class Lander:
         height = p_q[2] - p_s[2]
         ref_dist = float(np.hypot(*(p_s[:2] + self._search_offset - p_q[:2])))
         self._search_offset = self._acq.search_offset(dt, ref_dist, height)
-        u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, self._search_offset)
+        u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, self._search_offset, self._wind_e())
         self._status.update({"dist_to_target_m": dist, "e_acq_x_m": float(e[0]), "e_acq_y_m": float(e[1]),
                              "searching": float(self._acq.searching)})
         u_q0 = rot2(psi) @ u_e  # (3.14)
@@ -399,17 +373,21 @@ class Lander:
         err = float(np.hypot(rel.p_rel_q0_m[0], rel.p_rel_q0_m[1]))
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph in (P.TRACKING, P.DESCENT):
-            low = h < tr.lost_low_height_m
-            if low:
+            # Lost: back to acquisition.  Below the re-acquisition height climb there first (the
+            # footprint is too small to find the pad again from low); a loss below
+            # ``lost_low_height_m`` (the thesis's outdoor failure) counts against the retry limit.
+            if h < tr.lost_low_height_m:
                 self._retries += 1
                 if self._retries > tr.max_retries:
-                    self._enter_abort(t_s, f"pad lost at {h:.1f} m {self._retries - 1} times (retry limit {tr.max_retries})")
+                    self._enter_abort(t_s, f"pad lost low ({h:.1f} m) {self._retries} times (retry limit {tr.max_retries})")
                     return self._step_abort(t_s, dt, psi, p_q, v_q)
-                self._enter_acquisition(
-                    t_s, f"pad lost low at {h:.1f} m: climbing to {tr.reacquire_height_m:.1f} m to re-acquire (retry {self._retries}/{tr.max_retries})",
-                    climb=True, h_now=h)
+                why = (f"pad lost low at {h:.1f} m: climbing to {tr.reacquire_height_m:.1f} m to re-acquire "
+                       f"(retry {self._retries}/{tr.max_retries})")
             else:
-                self._enter_acquisition(t_s, f"pad lost at {h:.1f} m for > {tr.loss_timeout_s:.1f} s", climb=False)
+                why = f"pad lost at {h:.1f} m for > {tr.loss_timeout_s:.1f} s"
+                if h < tr.reacquire_height_m:
+                    why += f": climbing to {tr.reacquire_height_m:.1f} m"
+            self._enter_acquisition(t_s, why, climb=True, h_now=h)
             return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
 
         if ph == P.TRACKING and err < tr.descent_error_m:
@@ -438,7 +416,7 @@ class Lander:
         if ph == P.TRACKING:
             self._dh_cmd = 0.0
 
-        u_q0 = self._trk.update(dt, rel.p_rel_q0_m, rel.v_rel_q0_mps, v_s, psi)  # (3.16)-(3.18)
+        u_q0 = self._trk.update(dt, rel.p_rel_q0_m, rel.v_rel_q0_mps, v_s, psi, self._wind_e())  # (3.16)-(3.18)
         a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh)
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
@@ -528,6 +506,9 @@ class Lander:
         self._abort_p_e = np.zeros(3)
         self._abort_reached_s: float | None = None
         self._touch_s: float | None = None
+
+    def _wind_e(self) -> np.ndarray | None:
+        return self._wind.wind_e if (self.cfg.wind.enabled and self._wind.n > 0) else None
 
     def _inertial_integral_effort(self) -> np.ndarray:
         if self._sm.phase == P.RENDEZVOUS:

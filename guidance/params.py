@@ -86,7 +86,7 @@ class TrackingParams:
     integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
     descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="height-command ramp rate of the descent")
     descent_error_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="ramp the descent only while |horizontal error| is below")
-    blind_height_m: float = param(0.35, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
+    blind_height_m: float = param(0.8, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
     final_descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="descent rate in FINAL")
     touchdown_height_m: float = param(0.08, min=0.0, max=1.0, unit="m", doc="predicted height above the pad that counts as touched down")
     final_timeout_s: float = param(6.0, min=0.1, max=60.0, unit="s", doc="FINAL longer than this without touchdown -> re-acquire")
@@ -122,6 +122,19 @@ class AbortParams:
 
 
 @dataclass(frozen=True)
+class WindParams:
+    """Wind estimate from the accelerometer for the drag feed-forward (guidance/wind.py).
+
+    The thesis used the ground speed in (3.3) for want of a wind estimate;
+    ``enabled: false`` reproduces that.
+    """
+
+    enabled: bool = True
+    tau_s: float = param(3.0, min=0.05, max=120.0, unit="s", doc="low-pass time constant of the wind estimate")
+    max_wind_mps: float = param(25.0, min=1.0, max=100.0, unit="m/s", doc="reject estimates above this")
+
+
+@dataclass(frozen=True)
 class StartParams:
     stale_attitude_s: float = param(0.5, min=0.01, max=10.0, unit="s", doc="attitude older than this -> cannot start / abort")
     stale_nav_s: float = param(1.5, min=0.01, max=30.0, unit="s", doc="vehicle nav older than this -> cannot start / abort")
@@ -137,6 +150,7 @@ class LanderConfig:
     height: HeightParams = field(default_factory=HeightParams)
     abort: AbortParams = field(default_factory=AbortParams)
     start: StartParams = field(default_factory=StartParams)
+    wind: WindParams = field(default_factory=WindParams)
     relative: RelativeEstimatorConfig = field(default_factory=RelativeEstimatorConfig)
 
 

@@ -177,7 +177,7 @@ class RendezvousController:
         e_ct_rate = -float(v @ n)
         return e_at_rate, e_ct, e_ct_rate
 
-    def update(self, dt_s: float, p_q_e: np.ndarray, v_q_e: np.ndarray) -> np.ndarray:
+    def update(self, dt_s: float, p_q_e: np.ndarray, v_q_e: np.ndarray, wind_e: np.ndarray | None = None) -> np.ndarray:
         """(3.8)-(3.10) up to the rotation by psi: desired horizontal acceleration in E."""
         if self.solution is None:
             return np.zeros(2)
@@ -188,7 +188,8 @@ class RendezvousController:
         self.i_ct = _clamp_int(self.i_ct + e_ct * dt_s, pr.k_ct_i, pr.integrator_limit_mps2)
         u_at = pr.k_at_d * e_at_rate + pr.k_at_i * self.i_at  # (3.8)
         u_ct = pr.k_ct_p * e_ct + pr.k_ct_d * e_ct_rate + pr.k_ct_i * self.i_ct  # (3.9)
-        u_f = drag_feedforward(self.solution.v_m_e_mps, self.drag_coeff_e, self.mass_kg)  # (3.3)
+        v_air = self.solution.v_m_e_mps if wind_e is None else self.solution.v_m_e_mps - np.asarray(wind_e, dtype=float)[:2]
+        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3), airspeed when the wind is known
         return u_at * self._h() + u_ct * self._n() + u_f  # (3.10) before R̄_psi
 
     def integrator_accel_e(self) -> np.ndarray:

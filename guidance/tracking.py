@@ -28,13 +28,17 @@ class TrackingController:
         self.pid = Pid2(p.k_r_p, p.k_r_i, p.k_r_d, p.integrator_limit_mps2)
 
     def update(
-        self, dt_s: float, p_rel_q0: np.ndarray, v_rel_q0: np.ndarray, v_s_e: np.ndarray | None, psi_rad: float
+        self, dt_s: float, p_rel_q0: np.ndarray, v_rel_q0: np.ndarray, v_s_e: np.ndarray | None, psi_rad: float,
+        wind_e: np.ndarray | None = None,
     ) -> np.ndarray:
         """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle)."""
         u_fb = self.pid.update(dt_s, p_rel_q0[:2], v_rel_q0[:2])  # (3.16)-(3.17), not rotated
         if v_s_e is None:
             return u_fb
-        u_f = drag_feedforward(np.asarray(v_s_e, dtype=float)[:2], self.drag_coeff_e, self.mass_kg)
+        v_air = np.asarray(v_s_e, dtype=float)[:2]
+        if wind_e is not None:
+            v_air = v_air - np.asarray(wind_e, dtype=float)[:2]
+        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)
         return u_fb + rot2(psi_rad) @ u_f  # (3.18)
 
 

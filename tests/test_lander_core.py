@@ -82,9 +82,10 @@ def test_pad_lost_low_climbs_and_retries_then_aborts():
     cfg = LanderConfig()
     w = PointMassWorld(seed=5, p=np.array([-2.0, 0.0, 4.0]))
     L = Lander(cfg)
-    # Blind the camera whenever the vehicle is below 1.5 m: every descent loses the pad low.
+    # Blind the camera whenever the vehicle is below 2.5 m: every descent loses the pad low
+    # (above the blind-final height, so the loss is a real one).
     orig = w._capture
-    w._capture = lambda t: orig(t) if w.p[2] - w.pt[2] > 1.5 else None
+    w._capture = lambda t: orig(t) if w.p[2] - w.pt[2] > 2.5 else None
     w.fly(L, t_end=200.0)
     reasons = [tr[3] for tr in L.transitions]
     assert any("lost low" in r and "retry 1/3" in r for r in reasons)

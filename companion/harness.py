@@ -1,0 +1,552 @@
+"""The lockstep harness: one landing of a scenario, sitl World + Autopilot + the Lander, in simulated time.
+
+A driver like the daemon, minus the sockets: it turns the simulated
+autopilot's outputs into the measurement samples a MAVLink link would carry
+(attitude 50 Hz, IMU 50 Hz (HIGHRES_IMU), local position 30 Hz, baro, rangefinder, the
+target's GPS at its rate), feeds camera frames (rendered by sitl.camera and
+processed by vision.PadTracker, or synthetic measurements from truth with the
+thesis's noise model (2.27)) after a capture-to-delivery delay, and hands the
+Lander's setpoints to the autopilot's offboard input (OFFBOARD for PX4,
+GUIDED_NOGPS for ArduPilot) as the daemon would.  Deterministic for a seed.
+
+Ground truth is read ONLY to render frames / make synthetic measurements
+and to score the run (Table 4.2 layout, touchdown, velocity lag).
+
+    res = fly("thesis", seed=1, control_hz=50, vision="synthetic")
+    res.success, res.touchdown_error_m, res.rms["tracking_x_m"], res.to_dict()
+
+``control_hz`` is a rate in Hz, or "thesis" for 10 Hz in the inertial stages
+and 20 Hz in the relative stages (thesis 4.3.1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from estimation.measurements import (AttitudeSample, BaroSample, FrameMiss, ImuSample, PadObservation, Phase,
+                                     RangeSample, TargetGpsSample, VehicleNavSample)
+from guidance.lander import Lander
+from guidance.params import LanderConfig, load_lander_config
+from sitl.autopilot import Autopilot, default_params
+from sitl.scenario import Scenario, load_scenario
+from sitl.world import World
+
+INERTIAL_PHASES = (Phase.RENDEZVOUS, Phase.ACQUISITION, Phase.ABORT)
+RELATIVE_PHASES = (Phase.TRACKING, Phase.DESCENT, Phase.FINAL)
+
+#: The thesis's Table 4.2 (RMS errors in simulation) for printing beside ours.
+THESIS_TABLE_4_2 = {
+    "rendezvous_along_track_mps": 1.1521,
+    "rendezvous_cross_track_m": 1.1845,
+    "acquisition_x_m": 1.1734,
+    "acquisition_y_m": 2.9955,
+    "tracking_x_m": 0.3382,
+    "tracking_y_m": 0.7320,
+    "gps_x_m": 2.4769,
+    "gps_y_m": 2.0442,
+    "mag_yaw_deg": 6.8675,
+}
+
+
+@dataclass(frozen=True)
+class LinkRates:
+    """Rates of the streams a MAVLink link would give the companion (Hz)."""
+
+    attitude_hz: float = 50.0
+    imu_hz: float = 50.0
+    nav_hz: float = 30.0
+    baro_hz: float = 20.0
+    range_hz: float = 20.0
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """The record of one lockstep landing (JSON-able via :meth:`to_dict`)."""
+
+    scenario: str
+    seed: int
+    flavour: str
+    control_hz: str
+    vision: str
+    success: bool
+    outcome: str  # landed_on_pad | landed_off_pad | aborted | timeout
+    reason: str
+    phases: tuple[tuple[float, str, str, str], ...]
+    phase_durations_s: dict[str, float]
+    rms: dict[str, float]
+    touchdown: dict[str, Any] | None
+    touchdown_error_m: float
+    touchdown_vh_rel_mps: float
+    touchdown_vz_mps: float
+    velocity_lag_s: float
+    sim_time_s: float
+    wall_time_s: float
+    frames: int
+    detections: int
+    plot_path: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["phases"] = [list(p) for p in self.phases]
+        return _jsonable(d)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def lander_config_for(scenario: Scenario, base: LanderConfig | None = None) -> LanderConfig:
+    """The Lander's vehicle model from the scenario's vehicle *configuration* (mass, drag, thrust map).
+
+    This is what a user writes in the companion's config for their airframe;
+    it is not ground truth (the simulated vehicle also has disturbances,
+    motor lag, wind the core does not know).
+    """
+    from sitl.vehicle import load_vehicle
+
+    cfg = base or load_lander_config()
+    veh = load_vehicle(scenario.vehicle)
+    vm = dataclasses.replace(
+        cfg.vehicle,
+        mass_kg=float(veh.mass_kg),
+        drag_coeff_q=tuple(float(c) for c in veh.drag_trans),
+        thrust_map_a=float(veh.thrust_map_n[0]),
+        thrust_map_b=float(veh.thrust_map_n[1]),
+        thrust_map_c=float(veh.thrust_map_n[2]),
+        thrust_map="quadratic",
+    )
+    return dataclasses.replace(cfg, vehicle=vm)
+
+
+class _Vision:
+    """Camera frames -> PadObservation / FrameMiss, rendered+PadTracker or synthetic (2.27)."""
+
+    def __init__(self, mode: str, scenario: Scenario, world: World, rng: np.random.Generator) -> None:
+        from sitl.camera import load_camera_config, load_pad_config
+
+        self.mode = mode
+        self.world = world
+        self.rng = rng
+        self.cam = load_camera_config(scenario.camera)
+        self.pad = load_pad_config(scenario.pad)
+        self.R_q_c = Rotation.from_matrix(self.cam.R_q_c_matrix)
+        self.p_q_c = np.asarray(self.cam.t_q_c_m, dtype=float)
+        self.dropouts = tuple(scenario.vision_dropouts)
+        self.noise_m = 0.03  # thesis 4.3.1: 3 cm
+        self.frame_id = 0
+        # Tag corners in M (4 per tag) for the thesis sim's rule "the four corners of the target in view",
+        # applied per tag: a multi-tag pad is seen when any one of its tags is whole in the image.
+        pts = []
+        for tg in self.pad.tags:
+            h = tg.size_m / 2
+            c, s = math.cos(math.radians(tg.yaw_deg)), math.sin(math.radians(tg.yaw_deg))
+            for dx, dy in ((-h, -h), (h, -h), (h, h), (-h, h)):
+                pts.append([tg.x_m + c * dx - s * dy, tg.y_m + s * dx + c * dy, 0.0])
+        self.corners_m = np.array(pts)
+        if mode == "rendered":
+            from sitl.camera import CameraSim
+            import vision
+
+            self.sim = CameraSim(self.cam, self.pad, world.rng("harness_render"), vision_dropouts=self.dropouts)
+            cam_model, extr = vision.load_camera(scenario.camera)
+            layout = vision.load_pad_layout(scenario.pad)
+            self.tracker = vision.PadTracker(cam_model, layout, None, extr.R_q_c, extr.p_q_c_m)
+
+    def in_dropout(self, t: float) -> bool:
+        return any(t0 <= t < t0 + d for t0, d in self.dropouts)
+
+    def capture(self, t_cap: float) -> Any:
+        """Everything the camera records at t_cap (an image, or the synthetic truth snapshot)."""
+        self.frame_id += 1
+        R_e_c, p_e_c = self.world.camera_pose(self.R_q_c, self.p_q_c, t_cap)
+        R_e_m, p_e_m = self.world.pad_pose(t_cap)
+        if self.mode == "rendered":
+            img = self.sim.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
+            return ("img", self.frame_id, t_cap, img)
+        R_e_q, p_cg = self.world.vehicle_pose(t_cap)
+        visible = not self.in_dropout(t_cap) and self._pad_in_view(R_e_c, p_e_c, R_e_m, p_e_m)
+        return ("syn", self.frame_id, t_cap, (visible, R_e_q, p_cg, R_e_m, p_e_m))
+
+    def _pad_in_view(self, R_e_c: Rotation, p_e_c: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray) -> bool:
+        from sitl.camera import project_points
+
+        pts_e = R_e_m.apply(self.corners_m) + p_e_m
+        pts_c = R_e_c.inv().apply(pts_e - p_e_c)
+        front = pts_c[:, 2] > 0.05
+        uv = np.full((len(pts_c), 2), np.nan)
+        if np.any(front):
+            uv[front] = project_points(self.cam, pts_c[front])
+        inside = (np.isfinite(uv).all(axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] <= self.cam.width_px - 1)
+                  & (uv[:, 1] >= 0) & (uv[:, 1] <= self.cam.height_px - 1))
+        return bool(np.any(inside.reshape(-1, 4).all(axis=1)))
+
+    def process(self, item: Any, lander: Lander) -> PadObservation | FrameMiss:
+        kind, fid, t_cap, data = item
+        R_est = lander.attitude_at(t_cap)
+        if kind == "img":
+            import vision
+
+            frame = vision.Frame(fid, t_cap, data)
+            return self.tracker.process(frame, R_est, lander.predict_p_rel_q0(t_cap))
+        visible, R_e_q, p_cg, R_e_m, p_e_m = data
+        if not visible or R_est is None:
+            return FrameMiss(t_cap, fid)
+        # The thesis simulation's measurement (4.3.1, 2.27): the TRUE relative position in the body-planar
+        # frame Q0 (the vehicle's actual heading) plus 3 cm Gaussian noise, when the whole pad is in view.
+        # (Rendered frames instead go through the real chain, with the autopilot's attitude error.)
+        yaw = R_e_q.as_euler("ZYX")[0]
+        R_q0_e = Rotation.from_euler("z", -yaw)
+        p_r = R_q0_e.apply(p_e_m - p_cg) + self.rng.normal(0.0, self.noise_m, 3)
+        R_q0_m = R_q0_e * R_e_m
+        return PadObservation(t_cap, p_r, np.eye(3) * self.noise_m**2, R_q0_m, len(self.pad.tags), fid)
+
+
+def vision_available() -> bool:
+    """True when vision.PadTracker exists (rendered frames can be processed)."""
+    try:
+        import vision
+
+        return hasattr(vision, "PadTracker") and hasattr(vision, "Frame")
+    except Exception:  # noqa: BLE001 - any import problem means "not available"
+        return False
+
+
+def fly(
+    scenario: str | Path | Scenario,
+    seed: int,
+    *,
+    control_hz: float | Literal["thesis"] = 50.0,
+    vision: Literal["rendered", "synthetic", "auto"] = "synthetic",
+    plot_dir: str | Path | None = None,
+    flavour: Literal["px4", "ardupilot"] = "px4",
+    lander_cfg: LanderConfig | None = None,
+    ardupilot_thrust: Literal["thrust", "climb_rate"] = "thrust",
+    max_sim_s: float | None = None,
+    link: LinkRates = LinkRates(),
+    pad: str | None = None,
+    _debug: dict | None = None,
+) -> FlightResult:
+    """Fly one landing in lockstep and score it (see module docstring)."""
+    wall0 = time.perf_counter()
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if pad is not None:
+        sc = sc.with_overrides(pad=pad)
+    if vision == "auto":
+        vision = "rendered" if vision_available() else "synthetic"
+    if vision not in ("rendered", "synthetic"):
+        raise ValueError(f"vision must be 'rendered' or 'synthetic', got {vision!r}")
+    if control_hz != "thesis" and not (isinstance(control_hz, (int, float)) and 2.0 <= float(control_hz) <= 200.0):
+        raise ValueError(f"control_hz must be in [2, 200] Hz or 'thesis', got {control_hz!r}")
+    world = World(sc, seed)
+    ap_params = default_params(flavour)
+    if flavour == "ardupilot" and ardupilot_thrust == "thrust":
+        ap_params = dataclasses.replace(ap_params, guided=dataclasses.replace(ap_params.guided, options=ap_params.guided.options | 8))
+    ap = Autopilot(world, flavour, ap_params)
+    cfg = lander_config_for(sc, lander_cfg)
+    if flavour == "ardupilot":
+        g = ap_params.guided  # the climb-rate scale the autopilot applies (WPNAV_SPEED_UP / _DN)
+        cfg = dataclasses.replace(cfg, height=dataclasses.replace(cfg.height, max_climb_rate_mps=g.speed_up_mps,
+                                                                    max_descent_rate_mps=g.speed_down_mps))
+    lander = Lander(cfg, flavour)
+    cam = _Vision(vision, sc, world, world.rng("harness_camera"))
+    rec = _Recorder(world, lander)
+
+    base_dt = 0.01
+    t_end = min(sc.duration_s, max_sim_s) if max_sim_s else sc.duration_s
+    next_t = {"att": 0.0, "imu": 0.0, "nav": 0.0, "baro": 0.0, "range": 0.0, "cam": 0.5, "ctl": 0.0}
+    pending: list[tuple[float, int, Any]] = []  # (deliver_at, seq, item)
+    seq = 0
+    started = False
+    start_tries_after = 1.0
+    commanding = False
+    offboard_mode = "OFFBOARD" if flavour == "px4" else "GUIDED_NOGPS"
+    hold_mode = "hold"
+    end_reason = ""
+    t_touch: float | None = None
+    cam_period = 1.0 / sc.camera_rate_hz
+    ctl_rate = lambda ph: (20.0 if ph in RELATIVE_PHASES else 10.0) if control_hz == "thesis" else float(control_hz)  # noqa: E731
+
+    while world.t_s < t_end:
+        readings = ap.step(base_dt)
+        t = world.t_s
+        for r in readings:
+            k = type(r).__name__
+            if k == "ImuReading" and r.t_s >= next_t["imu"] - 1e-9:
+                next_t["imu"] = r.t_s + 1.0 / link.imu_hz
+                lander.on_imu(ImuSample(r.t_s, np.asarray(r.accel_q_mps2), np.asarray(r.gyro_q_radps)))
+            elif k == "TargetGpsReading":
+                lander.on_target_gps(TargetGpsSample(r.t_s, np.asarray(r.p_e_m), np.asarray(r.v_e_mps)))
+            elif k == "BaroReading" and r.t_s >= next_t["baro"] - 1e-9:
+                next_t["baro"] = r.t_s + 1.0 / link.baro_hz
+                lander.on_baro(BaroSample(r.t_s, float(r.alt_m)))
+            elif k == "RangeReading" and r.t_s >= next_t["range"] - 1e-9:
+                next_t["range"] = r.t_s + 1.0 / link.range_hz
+                rc = sc.sensors.range
+                lander.on_range(RangeSample(r.t_s, r.distance_m, getattr(rc, "min_m", 0.2), getattr(rc, "max_m", 7.0)))
+            rec.on_reading(r)
+        nav = ap.nav
+        if t >= next_t["att"] - 1e-9:
+            next_t["att"] = t + 1.0 / link.attitude_hz
+            if nav.attitude_valid:
+                lander.on_attitude(AttitudeSample(t, nav.R_e_q, np.asarray(nav.rates_q_radps)))
+        if t >= next_t["nav"] - 1e-9:
+            next_t["nav"] = t + 1.0 / link.nav_hz
+            if nav.position_valid:
+                lander.on_nav(VehicleNavSample(t, np.asarray(nav.p_e_m), np.asarray(nav.v_e_mps)))
+        if t >= next_t["cam"] - 1e-9:
+            next_t["cam"] += cam_period
+            item = cam.capture(t)
+            delay = max(0.0, sc.camera_delay_s + cam.rng.normal(0.0, sc.camera_delay_jitter_s))
+            seq += 1
+            heapq.heappush(pending, (t + delay, seq, item))
+        while pending and pending[0][0] <= t + 1e-9:
+            _, _, item = heapq.heappop(pending)
+            lander.on_frame_detections(cam.process(item, lander))
+        if t >= next_t["ctl"] - 1e-9:
+            next_t["ctl"] = t + 1.0 / ctl_rate(lander.phase)
+            if not started and t >= start_tries_after:
+                ok, why = lander.start(t)
+                started = ok
+                if not ok:
+                    start_tries_after = t + 0.5
+                    if t > 15.0:
+                        end_reason = f"could not start: {why}"
+                        break
+            sp = lander.step(t)
+            if sp.active:
+                thrust = sp.thrust_norm
+                if flavour == "ardupilot" and ardupilot_thrust == "climb_rate":
+                    thrust = lander._hctl.climb_rate_to_thrust(sp.climb_rate_mps) if sp.phase != Phase.LANDED else 0.0
+                ap.on_attitude_target(sp.R_e_q_target, float(thrust))
+                if ap.mode.name != offboard_mode and ap.setpoint_stream_ok() and not commanding:
+                    if ap.request_mode(offboard_mode).result.name == "ACCEPTED":
+                        commanding = True
+                elif commanding and ap.mode.name != offboard_mode:
+                    lander.abort(t, f"autopilot left {offboard_mode} ({ap.mode.name})")
+            elif commanding:
+                ap.request_mode(hold_mode)  # hand back: the autopilot holds on its own
+                commanding = False
+            rec.on_control(t, sp)
+            if started and lander.phase == Phase.IDLE:
+                end_reason = end_reason or f"handed back: {lander.transitions[-1][3]}"
+                break
+        if world.touchdown is not None and t_touch is None:
+            t_touch = t
+        if t_touch is not None and t - t_touch > 0.3:
+            break
+
+    wall = time.perf_counter() - wall0
+    if _debug is not None:
+        _debug.update(recorder=rec, lander=lander, world=world, autopilot=ap)
+    res = rec.result(sc, seed, flavour, control_hz, vision, end_reason, wall)
+    if plot_dir is not None:
+        path = Path(plot_dir) / f"{sc.name}_seed{seed}_{flavour}_{control_hz}.png"
+        rec.plot(path, res)
+        res = dataclasses.replace(res, plot_path=str(path))
+    return res
+
+
+class _Recorder:
+    """Truth + estimates per control step, for scoring only."""
+
+    def __init__(self, world: World, lander: Lander) -> None:
+        self.world = world
+        self.lander = lander
+        self.rows: list[tuple] = []
+        self.gps_err: list[np.ndarray] = []
+        self.mag_err: list[float] = []
+
+    def on_reading(self, r: Any) -> None:
+        k = type(r).__name__
+        try:
+            if k == "GpsReading":
+                _, p = self.world.vehicle_pose(r.t_s)
+                self.gps_err.append(np.asarray(r.p_e_m)[:2] - p[:2])
+            elif k == "MagReading":
+                R, _ = self.world.vehicle_pose(r.t_s)
+                yaw = R.as_euler("ZYX")[0]
+                self.mag_err.append(math.remainder(float(r.yaw_enu_rad) - yaw, 2 * math.pi))
+        except ValueError:
+            pass
+
+    def on_control(self, t: float, sp) -> None:
+        tr = self.world.truth()
+        yaw = tr.R_e_q.as_euler("ZYX")[0]
+        Rz = Rotation.from_euler("z", -yaw)
+        rel_e = tr.pad_p_e_m - tr.p_e_m
+        rel_q0 = Rz.apply(rel_e)
+        vrel_q0 = Rz.apply(tr.pad_v_e_mps - tr.v_e_mps)
+        st = self.lander.status()
+        est = self.lander.rel.state if self.lander.rel.initialised else None
+        est_p = est.p_rel_q0_m if est is not None else np.full(3, np.nan)
+        est_v = est.v_rel_q0_mps if est is not None else np.full(3, np.nan)
+        # Relative position from the two GPS estimates (what the inertial stages fly on).
+        p_q, _ = self.lander._veh.at(t)
+        p_s, _ = self.lander._tgt.at(t)
+        gps_rel = (p_s - p_q)[:2]
+        heading = math.radians(st.get("heading_deg", float("nan")))
+        self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,
+                          est_p, est_v, gps_rel, heading, st.get("e_cross_track_m", float("nan"))))
+
+    def result(self, sc: Scenario, seed: int, flavour: str, control_hz, vision: str, end_reason: str, wall: float) -> FlightResult:
+        L = self.lander
+        rows = self.rows
+        t = np.array([r[0] for r in rows]) if rows else np.zeros(0)
+        ph = [r[1] for r in rows]
+        def sel(phases):
+            return np.array([p in phases for p in ph], dtype=bool) if rows else np.zeros(0, bool)
+        def rms(x):
+            x = np.asarray(x, dtype=float)
+            x = x[np.isfinite(x)]
+            return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+        rms_d: dict[str, float] = {}
+        m = sel((Phase.RENDEZVOUS,))
+        if m.any():
+            v = np.array([r[3][:2] for r in rows])[m]
+            hd = np.array([r[11] for r in rows])[m]
+            h = np.stack([np.cos(hd), np.sin(hd)], axis=1)
+            rms_d["rendezvous_along_track_mps"] = rms(L.cfg.rendezvous.v_m_mps - np.sum(v * h, axis=1))
+            rms_d["rendezvous_cross_track_m"] = rms(np.array([r[12] for r in rows])[m])
+        else:
+            rms_d["rendezvous_along_track_mps"] = rms_d["rendezvous_cross_track_m"] = float("nan")
+        m = sel((Phase.ACQUISITION,))
+        rel_e = np.array([r[5][:2] for r in rows]) if rows else np.zeros((0, 2))
+        rms_d["acquisition_x_m"] = rms(rel_e[m, 0]) if m.any() else float("nan")
+        rms_d["acquisition_y_m"] = rms(rel_e[m, 1]) if m.any() else float("nan")
+        m = sel(RELATIVE_PHASES)
+        rel_q0 = np.array([r[6] for r in rows]) if rows else np.zeros((0, 3))
+        est_p = np.array([r[8] for r in rows]) if rows else np.zeros((0, 3))
+        rms_d["tracking_x_m"] = rms(rel_q0[m, 0]) if m.any() else float("nan")
+        rms_d["tracking_y_m"] = rms(rel_q0[m, 1]) if m.any() else float("nan")
+        rms_d["tracking_est_err_x_m"] = rms(est_p[m, 0] - rel_q0[m, 0]) if m.any() else float("nan")
+        rms_d["tracking_est_err_y_m"] = rms(est_p[m, 1] - rel_q0[m, 1]) if m.any() else float("nan")
+        ge = np.array(self.gps_err) if self.gps_err else np.zeros((0, 2))
+        rms_d["gps_x_m"] = rms(ge[:, 0]) if len(ge) else float("nan")
+        rms_d["gps_y_m"] = rms(ge[:, 1]) if len(ge) else float("nan")
+        rms_d["mag_yaw_deg"] = math.degrees(rms(self.mag_err)) if self.mag_err else float("nan")
+
+        lag = self._velocity_lag(t, ph, rows)
+        trs = tuple((float(a), b.value, c.value, d) for a, b, c, d in L.transitions)
+        durations: dict[str, float] = {}
+        t_last = float(t[-1]) if len(t) else 0.0
+        for i, tr in enumerate(trs):
+            t1 = trs[i + 1][0] if i + 1 < len(trs) else t_last
+            durations[tr[2]] = durations.get(tr[2], 0.0) + (t1 - tr[0])
+        td = self.world.touchdown
+        aborted = any(tr[2] == Phase.ABORT.value for tr in trs)
+        if td is not None:
+            outcome = "landed_on_pad" if td.on_pad else "landed_off_pad"
+            reason = f"touchdown on the {td.surface}, {td.error_m:.3f} m from the pad centre"
+            if aborted:
+                reason += " (after an abort)"
+        elif aborted:
+            outcome = "aborted"
+            reason = next(tr[3] for tr in trs if tr[2] == Phase.ABORT.value)
+        else:
+            outcome = "timeout"
+            reason = end_reason or f"no touchdown within {t_last:.0f} s (phase {L.phase.value})"
+        success = td is not None and td.on_pad and not aborted
+        tdd = dataclasses.asdict(td) if td is not None else None
+        return FlightResult(
+            scenario=sc.name, seed=int(seed), flavour=flavour, control_hz=str(control_hz), vision=vision,
+            success=bool(success), outcome=outcome, reason=reason, phases=trs, phase_durations_s=durations,
+            rms=rms_d, touchdown=tdd,
+            touchdown_error_m=float(td.error_m) if td else float("nan"),
+            touchdown_vh_rel_mps=float(td.vh_rel_mps) if td else float("nan"),
+            touchdown_vz_mps=float(td.vz_mps) if td else float("nan"),
+            velocity_lag_s=lag, sim_time_s=float(self.world.t_s), wall_time_s=float(wall),
+            frames=int(L._frames), detections=int(L._detections),
+        )
+
+    @staticmethod
+    def _velocity_lag(t: np.ndarray, ph: list, rows: list) -> float:
+        """Lag of the estimated relative velocity behind the truth (cross-correlation peak), s."""
+        if len(t) < 20:
+            return float("nan")
+        m = np.array([p in (Phase.TRACKING, Phase.DESCENT) for p in ph])
+        est_v = np.array([r[9][:2] for r in rows])
+        true_v = np.array([r[7][:2] for r in rows])
+        ok = m & np.all(np.isfinite(est_v), axis=1)
+        if ok.sum() < 20:
+            return float("nan")
+        ts, ev = t[ok], est_v[ok]
+        # Only contiguous tracking: use the longest run of consecutive samples.
+        idx = np.flatnonzero(ok)
+        breaks = np.flatnonzero(np.diff(idx) > 1)
+        starts = np.r_[0, breaks + 1]
+        ends = np.r_[breaks + 1, len(idx)]
+        k = int(np.argmax(ends - starts))
+        sl = slice(starts[k], ends[k])
+        ts, ev = ts[sl], ev[sl]
+        if len(ts) < 20:
+            return float("nan")
+        lags = np.arange(-0.3, 1.0 + 1e-9, 0.005)
+        best, best_c = float("nan"), -np.inf
+        ev0 = ev - ev.mean(axis=0)
+        for lag in lags:
+            tv = np.stack([np.interp(ts - lag, t, true_v[:, i]) for i in range(2)], axis=1)
+            tv0 = tv - tv.mean(axis=0)
+            den = math.sqrt(float(np.sum(ev0 * ev0)) * float(np.sum(tv0 * tv0)))
+            if den <= 0:
+                continue
+            c = float(np.sum(ev0 * tv0)) / den
+            if c > best_c:
+                best, best_c = float(lag), c
+        return best
+
+    def plot(self, path: Path, res: FlightResult) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = self.rows
+        if not rows:
+            return
+        t = np.array([r[0] for r in rows])
+        pq = np.array([r[2] for r in rows])
+        pp = np.array([r[4] for r in rows])
+        rel_e = np.array([r[5] for r in rows])
+        gps_rel = np.array([r[10] for r in rows])
+        fig = plt.figure(figsize=(13, 8))
+        ax = fig.add_subplot(2, 2, (1, 3), projection="3d")
+        ax.plot(pq[:, 0], pq[:, 1], pq[:, 2], label="quadrotor")
+        ax.plot(pp[:, 0], pp[:, 1], pp[:, 2], label="pad")
+        ax.set_xlabel("East [m]"); ax.set_ylabel("North [m]"); ax.set_zlabel("Up [m]")
+        ax.set_title(f"{res.scenario} seed {res.seed}: {res.outcome} ({res.touchdown_error_m:.3f} m)")
+        ax.legend()
+        for i, name in enumerate(("x (East)", "y (North)")):
+            a = fig.add_subplot(2, 2, 2 * (i + 1))
+            a.plot(t, rel_e[:, i], label="actual relative error")
+            a.plot(t, gps_rel[:, i], label="relative error from GPS", alpha=0.7)
+            for tr in res.phases:
+                a.axvline(tr[0], color="k", lw=0.6, ls="--")
+                a.text(tr[0], a.get_ylim()[1], tr[2][:4], fontsize=7, rotation=90, va="top")
+            a.set_ylabel(f"{name} [m]")
+            a.grid(True, alpha=0.3)
+            if i == 0:
+                a.legend(fontsize=8)
+        fig.axes[-1].set_xlabel("time [s]")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)

@@ -1,0 +1,10 @@
+# Gains tuned for the 50 Hz loop; everything not listed keeps config/lander.yaml (thesis Table 4.1).
+# The relative estimate carries little lag here (IMU acceleration as the model input, delayed
+# fusion at capture time), so the tracking loop can be ~5x stiffer than the thesis's 20 Hz one;
+# the wind estimate is filtered less so the drag feed-forward follows the gusts.
+tracking:
+  k_r_p: 3.0
+  k_r_i: 1.0
+  k_r_d: 3.2
+wind:
+  tau_s: 0.5
