@@ -145,6 +145,7 @@ class BaroConfig:
     noise_m: float = param(0.1, min=0.0, max=10.0, unit="m")
     bias_sigma_m: float = param(0.5, min=0.0, max=50.0, unit="m")
     bias_tau_s: float = param(300.0, min=1.0, max=1e6, unit="s")
+    airspeed_error_coeff: float = param(0.0, min=0.0, max=2.0, doc="static-port error: -k v_air^2 / 2g")
 
 
 @dataclass(frozen=True)

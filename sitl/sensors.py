@@ -121,7 +121,15 @@ class Imu:
         out[:, :3] = c.accel_noise_mps2 * white[:, :3]
         out[:, 3:] = c.gyro_noise_radps * white[:, 3:6] + bias
         self._buf = out.tolist()
+        self._bias_blk = bias
         self._i = 0
+
+    @property
+    def bias_now(self) -> np.ndarray:
+        """Gyro bias (2.21) in the last reading (the truth a filter's bias estimate should find)."""
+        if self._i == 0:
+            return self.gyro_bias.b.copy() if not self._buf else self._bias_blk[0].copy()
+        return self._bias_blk[self._i - 1].copy()
 
     def sample(self, t_s: float, sf_q: list[float], w_q: list[float]) -> ImuReading:
         if self._i >= len(self._buf):
@@ -142,6 +150,10 @@ class Magnetometer:
         self.period_s = 1.0 / cfg.rate_hz
         self.bias = OUBias(cfg.bias_sigma_rad, cfg.bias_tau_s, self.period_s, rng)
 
+    @property
+    def bias_now(self) -> float:
+        return float(self.bias.b[0])
+
     def sample(self, t_s: float, yaw_rad: float) -> MagReading:
         b = float(self.bias.step()[0])
         y = yaw_rad + b + self.cfg.noise_rad * float(self.rng.standard_normal())
@@ -160,6 +172,11 @@ class Gps:
         self.glitch = glitch
         self.period_s = 1.0 / cfg.rate_hz
         self.bias = OUBias(np.array(cfg.bias_sigma_m, dtype=float), cfg.bias_tau_s, self.period_s, rng)
+
+    @property
+    def bias_now(self) -> np.ndarray:
+        """Position bias (2.23) of the last reading (without a glitch offset)."""
+        return self.bias.b.copy()
 
     def _measure(self, t_s: float, p_e_m: np.ndarray, v_e_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.rng.standard_normal(6)
@@ -196,8 +213,17 @@ class Barometer:
         self.period_s = 1.0 / cfg.rate_hz
         self.bias = OUBias(cfg.bias_sigma_m, cfg.bias_tau_s, self.period_s, rng)
 
-    def sample(self, t_s: float, z_e_m: float) -> BaroReading:
+    @property
+    def bias_now(self) -> float:
+        return float(self.bias.b[0])
+
+    def sample(self, t_s: float, z_e_m: float, airspeed_mps: float = 0.0) -> BaroReading:
+        """``airspeed_mps`` adds the static-port error: the dynamic pressure of the relative
+        wind reads as altitude, -k v^2 / (2 g) (the gust sensitivity the thesis notes for 2.24)."""
         alt = z_e_m + float(self.bias.step()[0]) + self.cfg.noise_m * float(self.rng.standard_normal())
+        k = self.cfg.airspeed_error_coeff
+        if k:
+            alt -= k * airspeed_mps * airspeed_mps / (2.0 * 9.80665)
         amsl = self.origin_alt_m + alt
         return BaroReading(t_s, alt, isa_pressure_pa(amsl), isa_temperature_c(amsl))
 

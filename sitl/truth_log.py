@@ -8,7 +8,8 @@ File format (one JSON object per line):
 * first line ``{"kind": "header", "scenario": {...}, "seed": N, "rate_hz": R}``;
 * ``{"kind": "truth", "t": .., "p": [..], "v": [..], "a": [..], "q": [w,x,y,z], "w": [..],
   "wind": [..], "tgt_p": [..], "tgt_v": [..], "pad_p": [..], "pad_v": [..], "pad_q": [w,x,y,z],
-  "on_ground": bool}`` at ``rate_hz``;
+  "on_ground": bool, "b_gps": [..], "b_tgps": [..], "b_baro": .., "b_mag": .., "b_gyro": [..]}``
+  at ``rate_hz`` (the b_* are the sensor biases behind the latest readings);
 * ``{"kind": "touchdown", ...TouchdownResult fields}`` once, if it happens;
 * ``{"kind": "event", "t": .., "text": ".."}`` for anything else worth noting.
 
@@ -31,7 +32,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-_ARRAY_KEYS = ("t", "p", "v", "a", "q", "w", "wind", "tgt_p", "tgt_v", "pad_p", "pad_v", "pad_q", "on_ground")
+_ARRAY_KEYS = ("t", "p", "v", "a", "q", "w", "wind", "tgt_p", "tgt_v", "pad_p", "pad_v", "pad_q", "on_ground",
+               "b_gps", "b_tgps", "b_baro", "b_mag", "b_gyro")
 
 
 def _r(x: np.ndarray, nd: int = 5) -> list[float]:
@@ -68,6 +70,9 @@ class TruthLog:
             "tgt_p": _r(truth.target_p_e_m), "tgt_v": _r(truth.target_v_e_mps),
             "pad_p": _r(truth.pad_p_e_m), "pad_v": _r(truth.pad_v_e_mps), "pad_q": _r(truth.q_e_m_wxyz, 7),
             "on_ground": bool(truth.on_ground),
+            "b_gps": _r(truth.biases["gps_e_m"], 4), "b_tgps": _r(truth.biases["target_gps_e_m"], 4),
+            "b_baro": round(truth.biases["baro_m"], 4), "b_mag": round(truth.biases["mag_rad"], 6),
+            "b_gyro": _r(truth.biases["gyro_q_radps"], 7),
         })
         if truth.t_s - self._last_flush >= 1.0:
             self._f.flush()
@@ -109,7 +114,7 @@ def read_truth_log(path: str | Path) -> dict[str, Any]:
                 out["events"].append(obj)
             elif kind == "truth":
                 for k in _ARRAY_KEYS:
-                    rows[k].append(obj[k])
+                    rows[k].append(obj.get(k, np.nan))
     for k, v in rows.items():
         out[k] = np.array(v, dtype=bool if k == "on_ground" else float)
     return out

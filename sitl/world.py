@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +76,8 @@ class TruthState:
     armed: bool  # motors commanded on
     rotor_thrust_n: np.ndarray  # (4,)
     height_above_surface_m: float  # feet above whatever is below
+    # sensor biases behind the latest readings: gps_e_m, target_gps_e_m, baro_m, mag_rad, gyro_q_radps
+    biases: dict = field(default_factory=dict)
 
     @functools.cached_property
     def R_e_q(self) -> Rotation:
@@ -136,6 +138,7 @@ class World:
         self._n_mag = sc.substeps(s.mag.rate_hz)
         self._n_gps = sc.substeps(s.gps.rate_hz)
         self._n_baro = sc.substeps(s.baro.rate_hz)
+        self._baro_airspeed = s.baro.airspeed_error_coeff > 0.0
         self._n_range = sc.substeps(s.range.rate_hz)
         self._n_tgps = sc.substeps(sc.target.gps.rate_hz)
 
@@ -301,7 +304,11 @@ class World:
         if k % self._n_mag == 0:
             out.append(self.mag.sample(t, quat_yaw(b.q)))
         if k % self._n_baro == 0:
-            out.append(self.baro.sample(t, b.p[2]))
+            if self._baro_airspeed:
+                ae, an, au = wind[0] - b.v[0], wind[1] - b.v[1], wind[2] - b.v[2]
+                out.append(self.baro.sample(t, b.p[2], math.sqrt(ae * ae + an * an + au * au)))
+            else:
+                out.append(self.baro.sample(t, b.p[2]))
         if k % self._n_range == 0:
             out.append(self.rangefinder.sample(t, self._range_truth(t)))
         if k % self._n_gps == 0:
@@ -439,6 +446,10 @@ class World:
             q_e_m_wxyz=ts.q_e_m_wxyz, pad_p_e_m=ts.pad_p_e_m, pad_v_e_mps=ts.pad_v_e_mps,
             on_ground=self.contact is not None, contact=self.contact, armed=self.ctl.motors_on,
             rotor_thrust_n=np.array(b.f), height_above_surface_m=float(hs),
+            biases={
+                "gps_e_m": self.gps.bias_now, "target_gps_e_m": self.target_gps.bias_now,
+                "baro_m": self.baro.bias_now, "mag_rad": self.mag.bias_now, "gyro_q_radps": self.imu.bias_now,
+            },
         )
 
     def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:

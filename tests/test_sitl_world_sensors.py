@@ -203,3 +203,30 @@ def test_target_gps_reports_the_pad_with_its_own_bias():
     e = np.array(errs)
     assert 0.05 < np.linalg.norm(e.mean(axis=0)) < 12.0  # biased (2.23), but within a GPS's reach
     assert e.std(axis=0)[:2].max() < 1.0  # the bias walks slowly: 10 s of readings stay together
+
+
+def test_truth_reports_the_biases_behind_the_readings():
+    sens = SensorsConfig(
+        imu=ImuConfig(accel_noise_mps2=0.0, gyro_noise_radps=0.0, gyro_bias_sigma_radps=0.01),
+        gps=GpsConfig(noise_m=0.0, vel_noise_mps=0.0), baro=BaroConfig(noise_m=0.0),
+        mag=MagConfig(noise_rad=0.0),
+    )
+    sc = Scenario(wind=WindConfig(), target=TargetConfig(p0_e_m=(50.0, 0.0, 0.0)), sensors=sens)
+    w = World(sc, 6)  # on the ground, at rest: truth is known exactly
+    rs = w.step(0.2)
+    tr = w.truth()
+    gps = [r for r in rs if isinstance(r, GpsReading)][-1]
+    imu = [r for r in rs if isinstance(r, ImuReading)][-1]
+    baro = [r for r in rs if isinstance(r, BaroReading)][-1]
+    mag = [r for r in rs if isinstance(r, MagReading)][-1]
+    assert gps.p_e_m - tr.p_e_m == pytest.approx(tr.biases["gps_e_m"], abs=1e-12)
+    assert imu.gyro_q_radps == pytest.approx(tr.biases["gyro_q_radps"], abs=1e-12)
+    assert baro.alt_m - tr.p_e_m[2] == pytest.approx(tr.biases["baro_m"], abs=1e-12)
+    assert math.remainder(mag.yaw_enu_rad - math.radians(90.0) - tr.biases["mag_rad"], 2 * math.pi) == pytest.approx(0, abs=1e-9)
+
+
+def test_baro_static_port_error_grows_with_airspeed():
+    cfg = BaroConfig(noise_m=0.0, bias_sigma_m=0.0, airspeed_error_coeff=0.5)
+    b = Barometer(cfg, 0.0, np.random.default_rng(0))
+    assert b.sample(0.0, 10.0, 0.0).alt_m == pytest.approx(10.0)
+    assert b.sample(0.0, 10.0, 8.0).alt_m == pytest.approx(10.0 - 0.5 * 64.0 / (2 * G))
