@@ -39,14 +39,23 @@ def test_record_mode_latency_is_capture_to_first_following_setpoint(tmp_path):
 
 
 def test_cpu_of_a_pid_from_proc():
-    busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<5: pass"])
+    # /proc/PID/stat of this very process agrees with os.times() (same kernel counters, 10 ms ticks)
+    t_end = __import__("time").process_time() + 0.3
+    while __import__("time").process_time() < t_end:
+        pass
+    t = os.times()
+    assert abs(bench_latency.cpu_seconds_pid(os.getpid()) - (t.user + t.system)) < 0.05
+    # a sleeping process uses ~nothing; a spinning one uses some (how much depends on the machine's load)
+    idle = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(10)"])
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<10: pass"])
     try:
-        pct = bench_latency.sample_pid_cpu(busy.pid, 0.5)
+        __import__("time").sleep(0.5)  # past the interpreters' start-up
+        assert bench_latency.sample_pid_cpu(idle.pid, 0.5) < 5.0
+        assert bench_latency.sample_pid_cpu(busy.pid, 0.5) > 2.0
     finally:
-        busy.kill()
-        busy.wait(timeout=10)
-    assert 20.0 < pct <= 105.0  # a spinning process: most of one core even on a loaded machine
-    assert bench_latency.cpu_seconds_pid(os.getpid()) > 0
+        for p in (idle, busy):
+            p.kill()
+            p.wait(timeout=10)
 
 
 def test_pipeline_run_ends_with_the_json_contract():
