@@ -200,7 +200,7 @@ def test_data_is_on_disk_within_the_flush_interval_after_sigkill(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", WRITER, str(tmp_path / "r")], stdout=subprocess.PIPE, text=True)
     try:
         n = int(proc.stdout.readline())
-        time.sleep(0.6)  # > flush interval after the last write
+        time.sleep(1.0)  # the contract: a crash loses at most 1 s (flush interval 0.5 s)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:

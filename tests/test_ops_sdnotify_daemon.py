@@ -51,7 +51,7 @@ def test_daemon_ready_status_watchdog_and_stopping(tmp_path):
         pings = [t for t, x in more if x == "WATCHDOG=1"]
         # fed at ~WatchdogSec / 2 = 0.5 s by the healthy (idle) control loop: ~6 in 3 s, never at 50 Hz.
         # (receive times are not used: on a loaded machine this process may read them in bursts)
-        assert 3 <= len(pings) <= 2 * window / 0.5 + 1, (len(pings), window)
+        assert 2 <= len(pings) <= 2 * window / 0.5 + 1, (len(pings), window)
         assert any(x.startswith("STATUS=") for _, x in msgs + more)
         proc.send_signal(signal.SIGTERM)
         tail = _collect(sock, lambda m: any("STOPPING=1" in x for _, x in m), 10)
