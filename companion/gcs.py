@@ -154,6 +154,7 @@ class GcsClient:
         self._last_hb_s = -math.inf
         self.seen: dict[tuple[int, int], MAVLinkMessage] = {}
         self.named_values: dict[str, float] = {}
+        self._chunks: dict[tuple[tuple[int, int], int], str] = {}
 
     def _print(self, text: str) -> None:
         print(text, file=self.out, flush=True)
@@ -186,11 +187,21 @@ class GcsClient:
                 self.named_values[name.rstrip("\0")] = float(m.value)
         return msgs
 
-    def _statustext(self, m: MAVLinkMessage) -> str:
+    def _statustext(self, m: MAVLinkMessage) -> str | None:
+        """The printable line for a STATUSTEXT, or None while a chunked (MAVLink 2 ``id``) text is incomplete."""
         text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+        text = text.rstrip(chr(0))
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        text_id = int(getattr(m, "id", 0) or 0)
+        if text_id:
+            key = (src, text_id)
+            self._chunks[key] = self._chunks.get(key, "") + text
+            if len(text) >= 50:  # a full 50-char chunk: more may follow
+                return None
+            text = self._chunks.pop(key)
         sev = mavlink.enums["MAV_SEVERITY"].get(int(m.severity))
         sev_name = sev.name.replace("MAV_SEVERITY_", "") if sev is not None else str(m.severity)
-        return f"[{m.get_srcSystem()}:{m.get_srcComponent()} {sev_name}] {text.rstrip(chr(0))}"
+        return f"[{src[0]}:{src[1]} {sev_name}] {text}"
 
     def wait_vehicle(self, timeout_s: float) -> bool:
         """Until a heartbeat from the target system (any component) or the companion is seen."""
@@ -227,8 +238,9 @@ class GcsClient:
                     t = m.get_type()
                     if t == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
                         line = self._statustext(m)
-                        outcome.texts.append(line)
-                        self._print(line)
+                        if line is not None:
+                            outcome.texts.append(line)
+                            self._print(line)
                     elif t == "COMMAND_ACK" and m.command == command and self._from_target(m):
                         outcome.result = int(m.result)
                         outcome.progress = int(getattr(m, "progress", 0))
@@ -254,8 +266,9 @@ class GcsClient:
             for m in self.pump(min(0.05, max(0.0, end - self.clock()))):
                 if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
                     line = self._statustext(m)
-                    outcome.texts.append(line)
-                    self._print(line)
+                    if line is not None:
+                        outcome.texts.append(line)
+                        self._print(line)
 
     def _from_target(self, m: MAVLinkMessage) -> bool:
         return m.get_srcSystem() == self.target_system and m.get_srcComponent() == self.target_component
@@ -268,7 +281,9 @@ class GcsClient:
             while self.clock() < end:
                 for m in self.pump(min(0.2, max(0.0, end - self.clock()))):
                     if m.get_type() == "STATUSTEXT":
-                        self._print(self._statustext(m))
+                        line = self._statustext(m)
+                        if line is not None:
+                            self._print(line)
                 now = self.clock()
                 if self.named_values and now - last_nv_print >= 1.0:
                     last_nv_print = now

@@ -74,7 +74,10 @@ class FakeVehicle(threading.Thread):
                 if m.confirmation < self.answer_on_try:
                     continue  # lost ACK: the GCS must resend with confirmation + 1
                 if self.result == mavlink.MAV_RESULT_DENIED:
-                    self._send(self.companion, mavlink.MAVLink_statustext_message(4, f"land denied: {self.reason}".encode()))
+                    text = f"land denied: {self.reason}".encode()
+                    # MAVLink 2 chunking: 50-byte pieces sharing an id, the last one shorter
+                    for k in range(0, len(text) + 1, 50):
+                        self._send(self.companion, mavlink.MAVLink_statustext_message(4, text[k:k + 50], 7, k // 50))
                 self._send(self.companion, mavlink.MAVLink_command_ack_message(m.command, self.result, 0, 0, 255, 190))
 
     def close(self):
@@ -139,6 +142,15 @@ def test_denied_exits_nonzero_and_prints_the_reason(vehicle_factory):
     rc = gcs_main(["--url", f"udpin://127.0.0.1:{port}", "land"], out=out)
     assert rc == 1
     assert "DENIED" in out.text and "no camera" in out.text
+
+
+def test_long_chunked_denial_reason_is_printed_whole(vehicle_factory):
+    port = _free_udp_port()
+    reason = "timesync not converged (12 samples, sigma 3.1 ms > 2.0 ms); wait a few seconds and retry"
+    vehicle_factory(gcs_port=port, result=mavlink.MAV_RESULT_DENIED, reason=reason)
+    out = _Out()
+    assert gcs_main(["--url", f"udpin://127.0.0.1:{port}", "land"], out=out) == 1
+    assert f"land denied: {reason}" in out.text
 
 
 def test_no_vehicle_and_no_ack_time_out(vehicle_factory):
