@@ -195,9 +195,7 @@ def _fake_world(**kw):
 
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_arm_takeoff_hold_land_disarm(flavour):
-    # on the stand-in world (point mass): the real World's ground contact is tested by its owner
-    w = _fake_world(airborne=False)
-    ap = Autopilot(w, flavour)
+    w, ap = make(flavour, scenario=load_scenario("hover"))
     ap.step(1.0)
     assert not ap.armed and ap.landed_state == LANDED_ON_GROUND
     assert ap.takeoff(5.0).result == MavResult.DENIED  # disarmed

@@ -100,3 +100,16 @@ def test_bad_input_dropped_and_counted_never_raises(setup):
     out = trk.process(Frame(7, 1.0, good), R, np.array([np.nan, 0, -3]))  # NaN prediction -> search
     assert isinstance(out, FrameMiss) and out.frame_id == 7 and trk.stats.misses == 1
     assert trk.stats.errors == 0
+
+
+def test_window_plan_shrinks_far_and_targets_centre_tag_near(setup):
+    camera, ext, layout, sim = setup
+    trk = _tracker(setup)
+    far_size, far_dec = trk._plan(np.array([0.0, 0.0, 20.0]))
+    mid_size, _ = trk._plan(np.array([0.0, 0.0, 8.0]))
+    near_size, near_dec = trk._plan(np.array([0.0, 0.0, 1.0]))
+    assert far_size[0] < 200 and far_dec == 1.0  # big tag ~19 px: full resolution in a small window
+    medium_reach_px = (0.30 + 0.71 * 0.30) * camera.fx_px / 1.0
+    assert near_size[0] / 2 < medium_reach_px  # only the 0.10 m centre tag is targeted at 1 m
+    _, close_dec = trk._plan(np.array([0.0, 0.0, 0.4]))
+    assert close_dec > 1.0  # a 100 px tag does not need full resolution

@@ -36,13 +36,15 @@ def test_no_prediction_behind_camera_or_nan_is_full_frame():
     assert compute_window(CAM, np.array([50.0, 0.0, 1.0]), FIXED) is None  # far outside the image
 
 
-def test_adaptive_window_shrinks_with_range_but_not_below_minimum():
-    cfg = WindowConfig(adaptive=True, margin=2.0, min_size_px=96)
-    far = compute_window(CAM, np.array([0.0, 0.0, 20.0]), cfg, pad_extent_m=2.6)
-    mid = compute_window(CAM, np.array([0.0, 0.0, 8.0]), cfg, pad_extent_m=2.6)
-    assert far.x1 - far.x0 < mid.x1 - mid.x0 <= 377
-    tiny = compute_window(CAM, np.array([0.0, 0.0, 200.0]), cfg, pad_extent_m=2.6)
-    assert tiny.x1 - tiny.x0 >= 96
+def test_requested_size_is_capped_and_floored():
+    cfg = WindowConfig(min_size_px=96)
+    p = np.array([0.0, 0.0, 10.0])
+    w = compute_window(CAM, p, cfg, size_px=(150.0, 150.0))
+    assert 150 <= w.x1 - w.x0 <= 151 and 150 <= w.y1 - w.y0 <= 151
+    w = compute_window(CAM, p, cfg, size_px=(10.0, 10.0))
+    assert w.x1 - w.x0 >= 96
+    w = compute_window(CAM, p, cfg, size_px=(5000.0, 5000.0))
+    assert w.x1 - w.x0 <= 377 and w.y1 - w.y0 <= 241
 
 
 def test_prediction_rotated_into_camera_by_attitude_4_2():

@@ -96,7 +96,6 @@ class PadTracker:
         self.detector = TagDetector(cfg.detector)
         self.stats = TrackerStats()
         self._miss_streak = 0
-        self._extent_m = pad_layout.extent_m()
         # diagnostics of the last processed frame (benchmarks, logs)
         self.last_pose: CameraPadPose | None = None
         self.last_window: Window | None = None
@@ -109,10 +108,10 @@ class PadTracker:
         self, image: np.ndarray, R_e_q: Rotation | None = None, predicted_p_c_m: np.ndarray | None = None
     ) -> CameraPadPose | None:
         """Detection + pose in C only (no attitude compensation)."""
-        win = None
+        win, dec = None, self.cfg.detector.track_decimate
         if predicted_p_c_m is not None and self._miss_streak < max(1, self.cfg.window_max_misses):
-            win = compute_window(self.camera, predicted_p_c_m, self.cfg.window,
-                                 self._extent_m if self.cfg.window.adaptive else 0.0)
+            size, dec = self._plan(predicted_p_c_m)
+            win = compute_window(self.camera, predicted_p_c_m, self.cfg.window, size)
             if win is None:
                 self.stats.window_fallbacks += 1
         up_c = None
@@ -120,7 +119,6 @@ class PadTracker:
             up_c = (R_e_q.as_matrix() @ self.R_q_c).T @ np.array([0.0, 0.0, 1.0])
         if win is not None:
             self.stats.track_frames += 1
-            dec = self._track_decimation(predicted_p_c_m, win)  # type: ignore[arg-type]
             self.last_mode, self.last_window, self.last_decimate = "track", win, dec
             dets = self.detector.detect(image, win.roi, dec)
             pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
@@ -141,25 +139,38 @@ class PadTracker:
         self.last_pose = pose
         self._miss_streak = 0 if pose is not None else self._miss_streak + 1
 
-    def _track_decimation(self, p_c: np.ndarray, win: Window) -> float:
+    def _plan(self, p_c: np.ndarray) -> tuple[tuple[float, float] | None, float]:
+        """Window size and decimation for a predicted pad centre ``p_c`` in C.
+
+        Target: the useful tag (>= ``useful_tag_px``) reaching least far from the pad centre in
+        the image; the window covers it plus ``n_sigma`` prediction sigmas.  Decimation: the
+        coarsest that leaves the largest tag wholly inside the window ``auto_px_per_decimate``
+        pixels per decimation step.
+        """
+        wc = self.cfg.window
         d = self.cfg.detector.track_decimate
-        if not self.cfg.track_decimate_auto:
-            return d
         p = np.asarray(p_c, float)
         rng_m = float(np.linalg.norm(p))
         if p[2] <= 1e-3 or rng_m <= 1e-3:
-            return d
+            return None, d
         scale = self.camera.pixels_per_normalized_unit(p[0] / p[2], p[1] / p[2]) / rng_m  # px per metre
-        half = 0.5 * min(win.x1 - win.x0, win.y1 - win.y0)
-        best_px = 0.0
-        for t in self.layout.tags:
-            reach = (math.hypot(t.x_m, t.y_m) + 0.71 * t.size_m) * scale
-            if reach <= half:  # wholly inside the window whatever the pad's yaw
-                best_px = max(best_px, t.size_m * scale)
+        sigma_px = (wc.sigma_m + wc.sigma_frac * rng_m) * scale
+        reach = [((math.hypot(t.x_m, t.y_m) + 0.71 * t.size_m) * scale, t.size_m * scale) for t in self.layout.tags]
+        useful = [r for r, px in reach if px >= wc.useful_tag_px]
+        size: tuple[float, float] | None = None
+        if wc.adaptive and useful:
+            half = min(useful) + wc.n_sigma * sigma_px
+            size = (2.0 * half, 2.0 * half)
+        half_w = 0.5 * min(size[0] if size else wc.width_px, wc.width_px)
+        half_h = 0.5 * min(size[1] if size else wc.height_px, wc.height_px)
+        if not self.cfg.track_decimate_auto:
+            return size, d
+        inside = [px for r, px in reach if r <= min(half_w, half_h)]
+        best_px = max(inside, default=0.0)
         for cand in reversed(_DECIMATIONS):
             if cand >= d and best_px / cand >= self.cfg.auto_px_per_decimate:
-                return cand
-        return d
+                return size, cand
+        return size, d
 
     # -- the landing core's measurement -----------------------------------------------------
     def process(

@@ -2,9 +2,12 @@
 
 (4.10)-(4.11): w_UL = P_image - half, w_BR = P_image + half, clamped to the
 image; if clamping shrinks either side below ``min_fraction`` (85 % in the
-thesis) the whole frame is processed instead.  Optionally the window shrinks
-with range, to ``margin`` times the pad's predicted image size (never below
-``min_size_px``): at 20 m a 376x240 window is mostly clutter.
+thesis) the whole frame is processed instead.  The caller may ask for a
+smaller window (``size_px``; never below ``min_size_px``, never above the
+configured size): the tracker sizes it to the tags worth finding at the
+predicted range plus the prediction's uncertainty, because at 20 m a
+376x240 window is mostly clutter and near touchdown only the small centre
+tag matters.
 """
 
 from __future__ import annotations
@@ -25,8 +28,11 @@ class WindowConfig:
     height_px: int = param(240, min=16, max=8192, unit="px")
     min_fraction: float = param(0.85, min=0.0, max=1.0, doc="clamped side below this fraction -> full frame")
     adaptive: bool = True
-    margin: float = param(2.0, min=1.0, max=20.0, doc="adaptive window = margin x predicted pad image size")
     min_size_px: int = param(96, min=16, max=4096, unit="px")
+    useful_tag_px: float = param(14.0, min=6.0, max=500.0, unit="px", doc="tags smaller than this are not targeted")
+    sigma_m: float = param(0.05, min=0.0, max=10.0, unit="m", doc="assumed prediction error, fixed part")
+    sigma_frac: float = param(0.02, min=0.0, max=1.0, doc="assumed prediction error per metre of range")
+    n_sigma: float = param(2.5, min=0.0, max=10.0, doc="window half-size margin in prediction sigmas")
 
 
 @dataclass(frozen=True)
@@ -42,7 +48,7 @@ class Window:
 
 
 def compute_window(
-    camera: CameraModel, p_c_m: np.ndarray | None, cfg: WindowConfig, pad_extent_m: float = 0.0
+    camera: CameraModel, p_c_m: np.ndarray | None, cfg: WindowConfig, size_px: tuple[float, float] | None = None
 ) -> Window | None:
     """The window for a predicted pad centre ``p_c_m`` in C, or None (= process the full frame)."""
     if p_c_m is None:
@@ -54,12 +60,9 @@ def compute_window(
     if not np.all(np.isfinite(uv)):
         return None
     w, h = float(cfg.width_px), float(cfg.height_px)
-    if cfg.adaptive and pad_extent_m > 0.0:
-        rng_m = float(np.linalg.norm(p))
-        scale = camera.pixels_per_normalized_unit(*(p[:2] / p[2])) if p[2] > 1e-3 else camera.fx_px
-        size = cfg.margin * pad_extent_m * scale / max(rng_m, 1e-3)
-        side = max(float(cfg.min_size_px), size)
-        w, h = min(w, side), min(h, side)
+    if size_px is not None:
+        w = min(w, max(float(cfg.min_size_px), float(size_px[0])))
+        h = min(h, max(float(cfg.min_size_px), float(size_px[1])))
     ideal_x0, ideal_y0 = uv[0] - w / 2.0, uv[1] - h / 2.0  # (4.10)
     ideal_x1, ideal_y1 = uv[0] + w / 2.0, uv[1] + h / 2.0  # (4.11)
     x0 = max(0, int(math.floor(ideal_x0)))
