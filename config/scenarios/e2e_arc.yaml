@@ -11,7 +11,7 @@ start: {mode: airborne, p_e_m: [0, 0, 6], yaw_deg: 90}
 wind: {base_e_mps: [1.5, -2.0, 0.1], w20_mps: 3.0, altitude_m: 6}
 target:
   motion: arc
-  p0_e_m: [1.0, 0.5, 0]
+  p0_e_m: [0.6, 0.3, 0]
   heading_deg: 90
   speed_mps: 0.5
   turn_rate_dps: 2.0
