@@ -63,13 +63,17 @@ class VehicleParams:
     motor_tau_s: float = param(0.05, min=0.001, max=1.0, unit="s", doc="first-order motor time constant")
     drag_trans: Vec3 = (0.10, 0.10, 0.15)  # mu^t, N/(m/s)^2 per body axis (2.13)
     drag_rot: Vec3 = (0.003, 0.003, 0.003)  # mu^r, N m/(rad/s)^2 (2.14)
+    # Rotor (induced) drag, linear in body-axis airspeed, N/(m/s).  The thesis omits it (2.2.1,
+    # "Omitted Dynamics") so the default is 0: calm air then gives almost no aerodynamic
+    # damping at low speed, the strict case for a tracking controller.
+    drag_linear: Vec3 = (0.0, 0.0, 0.0)
     gear_height_m: float = param(0.12, min=0.0, max=2.0, unit="m", doc="CG height above the feet")
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
 
     def __post_init__(self) -> None:
         if min(self.inertia_kgm2) <= 0:
             raise ValueError(f"inertia_kgm2 must be positive, got {list(self.inertia_kgm2)}")
-        if min(self.drag_trans) < 0 or min(self.drag_rot) < 0:
+        if min(self.drag_trans) < 0 or min(self.drag_rot) < 0 or min(self.drag_linear) < 0:
             raise ValueError("drag coefficients must be >= 0")
         if self.thrust_n(1.0) <= 0:
             raise ValueError("thrust_map_n gives no thrust at full command")
@@ -177,7 +181,7 @@ class RigidBody:
 
     __slots__ = (
         "params", "g", "p", "v", "q", "w", "f", "a", "sf_q",
-        "_m", "_jx", "_jy", "_jz", "_arm", "_tau", "_mut", "_mur", "_motor_tau",
+        "_m", "_jx", "_jy", "_jz", "_arm", "_tau", "_mut", "_mur", "_mul", "_motor_tau",
     )
 
     def __init__(self, params: VehicleParams, g: float) -> None:
@@ -196,6 +200,7 @@ class RigidBody:
         self._tau = params.torque_ratio_m
         self._mut = params.drag_trans
         self._mur = params.drag_rot
+        self._mul = params.drag_linear
         self._motor_tau = params.motor_tau_s
 
     def motor_alpha(self, h: float) -> float:
@@ -242,9 +247,10 @@ class RigidBody:
         by = r01 * ae + r11 * an + r21 * au
         bz = r02 * ae + r12 * an + r22 * au
         mut = self._mut
-        dx = mut[0] * bx * abs(bx)
-        dy = mut[1] * by * abs(by)
-        dz = mut[2] * bz * abs(bz) + uz  # thrust is along body z (2.9)
+        mul = self._mul
+        dx = (mut[0] * abs(bx) + mul[0]) * bx
+        dy = (mut[1] * abs(by) + mul[1]) * by
+        dz = (mut[2] * abs(bz) + mul[2]) * bz + uz  # thrust is along body z (2.9)
         m = self._m
         # specific force in body axes (thrust + drag + disturbance), for the IMU (2.19)
         fxe = r00 * dx + r01 * dy + r02 * dz + dfx

@@ -145,3 +145,13 @@ def test_step_size_does_not_change_the_world():
     n2 = sum(len(w2.step(0.004)) for _ in range(500))
     assert n1 == n2
     assert np.array_equal(w1.truth().p_e_m, w2.truth().p_e_m)
+
+
+def test_optional_linear_rotor_drag_sets_a_linear_terminal_velocity():
+    import dataclasses
+
+    veh = dataclasses.replace(load_vehicle("pelican"), drag_trans=(0.0, 0.0, 0.0), drag_linear=(0.4, 0.4, 0.5))
+    w = World(calm(start=StartConfig(mode="airborne", p_e_m=(0, 0, 3000.0))), seed=4, vehicle=veh)
+    w.command_motors_off()
+    w.step(30.0)
+    assert w.truth().v_e_mps[2] == pytest.approx(-veh.mass_kg * G / 0.5, rel=0.01)
