@@ -104,6 +104,12 @@ def test_offboard_denied_without_stream_then_accepted_with_one():
     assert ap.setpoint_stream_ok()
     assert ap.request_mode("OFFBOARD")
     assert ap.mode.name == "OFFBOARD"
+    # a stream that pauses and resumes (MAVSDK offboard.stop() ... set_attitude(); start()) counts again
+    assert ap.pilot_mode("loiter")
+    ap.step(0.8)
+    assert not ap.setpoint_stream_ok()
+    ap.on_attitude_target(level(), w.hover_thrust_norm)
+    assert ap.setpoint_stream_ok() and ap.request_mode("OFFBOARD")
 
 
 @pytest.mark.parametrize("action,expect", [("hold", "AUTO.LOITER"), ("land", "AUTO.LAND")])

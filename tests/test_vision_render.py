@@ -110,3 +110,19 @@ def test_delay_sampling_and_config_errors(tmp_path):
     for name in ("default", "single020", "single030"):
         assert load_pad_config(name).tags
     assert load_pad_config("single020").tags[0].size_m == pytest.approx(0.20)
+
+
+def test_from_scenario_reads_camera_pad_delay_and_dropouts():
+    from types import SimpleNamespace
+
+    sc = SimpleNamespace(camera="thesis65", pad="single020", camera_delay_s=0.07, camera_delay_jitter_s=0.0,
+                         camera_rate_hz=15.0, vision_dropouts=((2.0, 1.0),))
+    sim = CameraSim.from_scenario(sc, np.random.default_rng(0))
+    assert sim.cam.name == "thesis65" and sim.pad.name == "single020" and sim.rate_hz == 15.0
+    assert sim.sample_delay_s() == pytest.approx(0.07) and sim.in_dropout(2.5) and not sim.in_dropout(3.1)
+    try:
+        from sitl.scenario import Scenario  # the real one, when the world engineer's module is present
+    except ImportError:
+        return
+    sim = CameraSim.from_scenario(Scenario(), np.random.default_rng(0))
+    assert sim.shape[0] > 0

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 from estimation.measurements import FrameMiss, PadObservation
 from sitl.camera import CameraSim
 from sitl.camera.geometry import true_p_rel_q0, true_R_q0_m
-from vision import Frame, PadTracker, load_camera, load_pad_layout
+from vision import Frame, PadTracker, TrackerConfig, load_camera, load_pad_layout
 
 
 @pytest.fixture(scope="module")
@@ -45,25 +45,28 @@ def test_attitude_compensated_measurement(setup):
     assert trk.stats.errors == 0
 
 
-def test_track_window_finds_far_tag_search_misses(setup):
-    camera, ext, layout, sim = setup
+def test_track_window_finds_small_far_tag_search_misses():
+    """Issue 4: full-frame search at decimation 2 misses small tags; the window at decimation 1
+    recovers them (a 0.30 m tag at 12 m is ~11 px with ueye752)."""
+    camera, ext = load_camera("ueye752")
+    layout = load_pad_layout("single030")
+    sim = CameraSim("ueye752", "single030", np.random.default_rng(11))
     rng = np.random.default_rng(3)
     found = {"search": 0, "track": 0}
+    cfg = TrackerConfig(search_on_window_miss=False)
     for k in range(8):
         R_e_q = Rotation.from_euler("z", rng.uniform(-3, 3)) * Rotation.from_rotvec([*rng.normal(0, 0.08, 2), 0])
-        p_e_q = np.array([*rng.uniform(-2, 2, 2), 20.0])
+        p_e_q = np.array([*rng.uniform(-1, 1, 2), 12.0])
         img = sim.render_from_body(R_e_q, p_e_q, Rotation.identity(), np.zeros(3), t_s=0.0)
         truth = true_p_rel_q0(R_e_q, p_e_q, np.zeros(3))
-        s = _tracker(setup)
-        s.cfg = s.cfg.__class__(search_on_window_miss=False)
+        s = PadTracker(camera, layout, cfg, ext.R_q_c, ext.p_q_c_m)
         found["search"] += isinstance(s.process(Frame(k, 0.0, img), R_e_q, None), PadObservation)
-        assert s.last_mode == "search"
-        t = _tracker(setup)
-        t.cfg = t.cfg.__class__(search_on_window_miss=False)
-        pred = truth + rng.normal(0, 0.3, 3)  # a relative-estimator prediction a few dm off
+        assert s.last_mode == "search" and s.last_decimate == 2.0
+        t = PadTracker(camera, layout, cfg, ext.R_q_c, ext.p_q_c_m)
+        pred = truth + rng.normal(0, 0.15, 3)  # a relative-estimator prediction ~ a dm off
         found["track"] += isinstance(t.process(Frame(k, 0.0, img), R_e_q, pred), PadObservation)
-        assert t.last_mode == "track" and t.last_window is not None
-    assert found["track"] >= 7 and found["track"] > found["search"] + 2, found
+        assert t.last_mode == "track" and t.last_window is not None and t.last_decimate == 1.0
+    assert found["track"] >= 7 and found["search"] <= 2, found
 
 
 def test_wrong_prediction_falls_back_to_search(setup):

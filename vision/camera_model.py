@@ -126,6 +126,20 @@ class CameraModel:
         J = np.stack([(uv[1] - uv[0]) / e, (uv[2] - uv[0]) / e], axis=1)
         return float(np.sqrt(abs(np.linalg.det(J))))
 
+    def pixels_per_normalized_unit_many(self, xy: np.ndarray) -> np.ndarray:
+        """Vectorized :meth:`pixels_per_normalized_unit` for (N, 2) normalized points."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        e = 1e-5
+        n = len(xy)
+        pts = np.ones((3 * n, 3))
+        pts[:n, :2] = xy
+        pts[n:2 * n, :2] = xy + [e, 0.0]
+        pts[2 * n:, :2] = xy + [0.0, e]
+        uv = self.project(pts)
+        a = (uv[n:2 * n] - uv[:n]) / e
+        b = (uv[2 * n:] - uv[:n]) / e
+        return np.sqrt(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+
     def in_image(self, uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         return (

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from apriltag import apriltag  # the only AprilTag binding: two in one process clash
 
@@ -36,6 +37,11 @@ class DetectorConfig:
     refine_edges: bool = True
     max_hamming: int = param(1, min=0, max=3, doc="corrected bits accepted; more = more false positives")
     min_margin: float = param(20.0, min=0.0, max=255.0, doc="reject decodes with a smaller decision margin")
+    prefilter_sigma_px: float = param(
+        0.8, min=0.0, max=3.0, unit="px",
+        doc="Gaussian pre-blur before a decimated search: sensor noise on flat areas otherwise makes the "
+            "segmentation slow; tags it could hide are below what decimation finds anyway (0 = off)",
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,9 +73,12 @@ class TagDetector:
         return inst
 
     def detect(
-        self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None
+        self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None,
+        prefilter: bool = False,
     ) -> list[TagDetection]:
-        """Detect in ``image`` (uint8 HxW) or its window ``roi`` = (x0, y0, x1, y1), end-exclusive."""
+        """Detect in ``image`` (uint8 HxW) or its window ``roi`` = (x0, y0, x1, y1), end-exclusive.
+
+        ``prefilter``: blur by ``prefilter_sigma_px`` first (symmetric, so corners stay unbiased)."""
         dec = self.cfg.search_decimate if decimate is None else decimate
         x0 = y0 = 0
         sub = image
@@ -78,6 +87,8 @@ class TagDetector:
             sub = image[y0:y1, x0:x1]
         if sub.size == 0:
             return []
+        if prefilter and self.cfg.prefilter_sigma_px > 0.0:
+            sub = cv2.GaussianBlur(sub, (0, 0), self.cfg.prefilter_sigma_px)
         raw = self._instance(dec).detect(sub)
         out: list[TagDetection] = []
         for d in raw:

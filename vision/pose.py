@@ -126,7 +126,7 @@ def _covariance(camera: CameraModel, obj: np.ndarray, norm: np.ndarray, rvec: np
     _, J = cv2.projectPoints(obj, rvec, tvec, _I3, None)
     J6 = J[:, :6]
     # per-corner normalized-coordinate noise: pixel noise over the local image scale
-    scale = np.array([camera.pixels_per_normalized_unit(x, y) for x, y in norm])
+    scale = camera.pixels_per_normalized_unit_many(norm)
     sig_n = sigma_px / np.repeat(scale, 2)
     Jw = J6 / sig_n[:, None]
     try:

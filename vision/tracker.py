@@ -129,7 +129,7 @@ class PadTracker:
         self.stats.search_frames += 1
         dec = self.cfg.detector.search_decimate
         self.last_mode, self.last_window, self.last_decimate = "search", None, dec
-        dets = self.detector.detect(image, None, dec)
+        dets = self.detector.detect(image, None, dec, prefilter=dec > 1.0)
         self.last_detections = dets
         pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
         self._count(pose)

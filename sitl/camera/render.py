@@ -145,6 +145,19 @@ class CameraSim:
         ]
         self.frames_rendered = 0
 
+    @classmethod
+    def from_scenario(cls, scenario: object, rng: np.random.Generator, **kw: object) -> "CameraSim":
+        """Build from a ``sitl.scenario.Scenario``: its camera / pad names, camera rate and delay, and
+        ``vision_dropouts`` (read with getattr, so older scenarios without a field still work)."""
+        args = dict(
+            vision_dropouts=tuple(getattr(scenario, "vision_dropouts", ()) or ()),
+            delay_s=getattr(scenario, "camera_delay_s", None),
+            delay_jitter_s=getattr(scenario, "camera_delay_jitter_s", None),
+            rate_hz=getattr(scenario, "camera_rate_hz", None),
+        )
+        args.update(kw)
+        return cls(getattr(scenario, "camera", "thesis65"), getattr(scenario, "pad", "default"), rng, **args)  # type: ignore[arg-type]
+
     # -- timing -------------------------------------------------------------------------------
     @property
     def period_s(self) -> float:
