@@ -619,7 +619,8 @@ class MavlinkFace:
         """Bad-input counters for the status line and tests."""
         bad = sum(ls.codec.stats.bad_data for ls in self.links.values())
         unknown = sum(ls.unknown for ls in self.links.values())
-        return {"bad_frames": bad, "unknown_msgs": unknown,
+        rx = sum(ls.codec.stats.datagrams for ls in self.links.values())
+        return {"rx_datagrams": rx, "bad_frames": bad, "unknown_msgs": unknown,
                 "bad_setpoints": self.ap.counters.setpoints_rejected}
 
     def status_line(self) -> str:
@@ -630,7 +631,7 @@ class MavlinkFace:
                          for ls in self.links.values())
         return (f"t={ap.t_s:7.1f}s {ap.flavour} mode={ap.mode.name} {'ARMED' if ap.armed else 'disarmed'} "
                 f"{'landed' if ap.landed else 'air'} alt={float(n.p_e_m[2] - ap.home_e_m[2]):6.2f}m "
-                f"sp={ap.setpoint_rate_hz():4.1f}Hz bad(frames={c['bad_frames']} sp={c['bad_setpoints']} "
+                f"sp={ap.setpoint_rate_hz():4.1f}Hz rx={c['rx_datagrams']} bad(frames={c['bad_frames']} sp={c['bad_setpoints']} "
                 f"unknown={c['unknown_msgs']}) peers={peers}")
 
     def console_command(self, line: str) -> str:

@@ -19,6 +19,7 @@ import asyncio
 import json
 import math
 import signal
+import socket
 import sys
 import time
 from dataclasses import dataclass
@@ -49,6 +50,12 @@ class _LinkProtocol(asyncio.DatagramProtocol):
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
+        sock = transport.get_extra_info("socket")
+        if sock is not None:  # room for bursts (a GCS's parameter download, a fuzzer)
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            except OSError:
+                pass
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         self.rx += 1

@@ -122,8 +122,7 @@ class Autopilot:
         self.nav_est.level_start = airborne
 
         self._sp_times: deque[float] = deque()
-        self._last_sp_t: float | None = None
-        self._prev_sp_t: float | None = None
+        self._recent_sp: deque[float] = deque(maxlen=4)  # distinct times of the last accepted setpoints
         self._target: AttitudeTarget | None = None
         self._target_q: Quat | None = None  # external target (w, x, y, z), integrated in rates mode
         self._guided_angle = False  # ArduPilot GUIDED: attitude targets took over position hold
@@ -219,19 +218,20 @@ class Autopilot:
     def setpoint_stream_ok(self) -> bool:
         """True while setpoints stream at >= ``offboard.min_rate_hz`` (PX4's offboard signal).
 
-        The last setpoint must be younger than one period (0.5 s at 2 Hz) and
-        the gap before it no longer than one period, unless it is the first of a
-        fresh stream (nothing for 2 s before): MAVSDK sends one setpoint and
-        switches at once, as PX4 allows; the loss failsafe then guards the rest.
+        The last setpoint must be younger than one period (0.5 s at 2 Hz) and the
+        stream's recent rate (median of its last three intervals within 3 s) at least
+        the minimum.  A single fresh setpoint counts, as on PX4: MAVSDK sends one and
+        switches at once; the loss failsafe guards the rest.
         """
-        self._prune_sp()
-        if self._last_sp_t is None:
+        if not self._recent_sp:
             return False
-        period = 1.0 / self.params.offboard.min_rate_hz + 1e-9
-        if self.t_s - self._last_sp_t > period:
+        period = 1.05 / self.params.offboard.min_rate_hz
+        last = self._recent_sp[-1]
+        if self.t_s - last > period:
             return False
-        prev = self._prev_sp_t
-        return prev is None or self._last_sp_t - prev <= period or self._last_sp_t - prev > 2.0
+        ts = [t for t in self._recent_sp if t >= last - 3.0]
+        gaps = sorted(b - a for a, b in zip(ts, ts[1:]))
+        return not gaps or gaps[len(gaps) // 2] <= period
 
     def _prune_sp(self) -> None:
         while self._sp_times and self._sp_times[0] <= self.t_s - 1.0:
@@ -409,8 +409,8 @@ class Autopilot:
         c.setpoints_ok += 1
         self._sp_times.append(self.t_s)
         self._prune_sp()
-        if self._last_sp_t is None or self.t_s > self._last_sp_t:
-            self._prev_sp_t, self._last_sp_t = self._last_sp_t, self.t_s
+        if not self._recent_sp or self.t_s > self._recent_sp[-1]:
+            self._recent_sp.append(self.t_s)
         self._target = AttitudeTarget(
             t_s=self.t_s,
             R_e_q=R_e_q if use_att else None,
@@ -639,6 +639,10 @@ class Autopilot:
             if q_true is not None:
                 w, x, y, z = self.nav_est.q
                 q_t = _qnorm(_qmul(q_true, _qmul((w, -x, -y, -z), q_t)))
+        fast = getattr(self.world, "command_attitude_q", None)
+        if fast is not None:  # sitl.world.World: plain quaternion, no scipy on the hot path
+            fast(q_t, float(self._cmd_thrust), self._cmd_yaw_rate)
+            return
         w, x, y, z = q_t
         self.world.command_attitude(Rotation.from_quat([x, y, z, w]), float(self._cmd_thrust), self._cmd_yaw_rate)
 
