@@ -419,10 +419,15 @@ class World:
 
     def _store_history(self) -> None:
         b = self.body
-        i = self._hist_n % self._hist.shape[0]
+        n = self._hist.shape[0]
+        t = self.t_s
+        if self._hist_n and self._hist[(self._hist_n - 1) % n, 0] == t:
+            i = (self._hist_n - 1) % n  # same instant (set_initial_state): replace, keep the grid uniform
+        else:
+            i = self._hist_n % n
+            self._hist_n += 1
         q = b.q
-        self._hist[i] = (self.t_s, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3])
-        self._hist_n += 1
+        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3])
 
     def truth(self) -> TruthState:
         b = self.body

@@ -251,3 +251,21 @@ def test_scenario_dotted_overrides_are_validated():
         sc.with_settings({"target.speed_mps": -1})
     with pytest.raises(ConfigError, match="physics_rate_hz"):
         sc.with_settings({"physics_rate_hz": 300.0})
+
+
+def test_history_stays_uniform_after_repositioning():
+    w = _world(TargetConfig(p0_e_m=(100.0, 0.0, 0.0)), p0=(0.0, 0.0, 10.0))
+    seen = {}
+    for _ in range(10):
+        w.command_attitude(Rotation.identity(), w.hover_thrust_norm * 1.1)
+        w.step(0.01)
+        seen[round(w.t_s, 6)] = w.truth().p_e_m
+    w.set_initial_state(np.array([5.0, 5.0, 20.0]), motors_on=True)  # a teleport at the same instant
+    for _ in range(10):
+        w.command_attitude(Rotation.identity(), w.hover_thrust_norm * 1.1)
+        w.step(0.01)
+    for t in (0.05, 0.08):
+        _, p = w.vehicle_pose(t)
+        assert p == pytest.approx(seen[t], abs=1e-12)
+    _, p = w.vehicle_pose(0.1)
+    assert p == pytest.approx([5.0, 5.0, 20.0])
