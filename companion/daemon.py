@@ -35,6 +35,7 @@ import asyncio
 import logging
 import math
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -770,6 +771,9 @@ class Daemon:
     # =================================================================== run
     async def run(self, stop: asyncio.Event | None = None) -> None:
         self._loop = asyncio.get_running_loop()
+        # The camera thread runs Python between the GIL-free detector calls; a 5 ms default switch
+        # interval would let it hold the loop off for whole control periods.
+        sys.setswitchinterval(0.001)
         stop = stop or asyncio.Event()
         await self.open_links()
         self._start_camera()

@@ -133,6 +133,15 @@ class Proc:
             t.join(1.0)
         return self.p.returncode
 
+    def cpu_s(self) -> float | None:
+        """CPU seconds (user + system, all threads) used so far, from /proc (Linux)."""
+        try:
+            with open(f"/proc/{self.p.pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError):
+            return None
+
     def tail(self, n: int = 30) -> str:
         return "\n".join([f"[{self.name} stderr] {ln}" for ln in self.stderr[-n:]] + [f"[{self.name} stdout] {ln}" for ln in self.stdout[-n:]])
 
