@@ -117,8 +117,13 @@ def parse_seeds(arg: str) -> list[int]:
     return sorted(out)
 
 
-def expand(scenarios: Iterable[str], seeds: Iterable[int], **opts: Any) -> list[RunSpec]:
-    return [RunSpec(sc, int(s), **opts) for sc in scenarios for s in seeds]
+def expand(scenarios: Iterable[str], seeds: Iterable[int], *, seed_major: bool = False, **opts: Any) -> list[RunSpec]:
+    """The grid as specs.  ``seed_major`` orders seed 1 of every scenario first, then seed 2, ...
+    so a campaign stopped early still covers every scenario evenly."""
+    scs, sds = list(scenarios), [int(s) for s in seeds]
+    if seed_major:
+        return [RunSpec(sc, s, **opts) for s in sds for sc in scs]
+    return [RunSpec(sc, s, **opts) for sc in scs for s in sds]
 
 
 # --------------------------------------------------------------------------- one run
@@ -178,6 +183,11 @@ class ResultStore:
 
     def __contains__(self, key: str) -> bool:
         return key in self.rows
+
+    def finished(self, key: str) -> bool:
+        """A run that produced a result; an ``error`` row (a crash, a config edited mid-run) is retried."""
+        row = self.rows.get(key)
+        return row is not None and row.get("outcome") != "error"
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows[row["key"]] = row
@@ -265,7 +275,7 @@ def run_campaign(
     seen: set[str] = set()
     todo = []
     for s in specs:
-        if s.key not in store and s.key not in seen:
+        if not store.finished(s.key) and s.key not in seen:
             todo.append(s)
             seen.add(s.key)
     bar = _Progress(len(specs), len(specs) - len(todo), progress)

@@ -156,7 +156,8 @@ def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], ou
 
 
 def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out_dir: str | Path,
-                 *, command: str = "", elapsed_s: float | None = None, workers: str = "") -> Path:
+                 *, command: str = "", elapsed_s: float | None = None, workers: str = "",
+                 code_version: str = "") -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     facts = {s["scenario"]: _scenario_facts(s["scenario"]) for s in summary}
@@ -168,8 +169,13 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
         L.append(f"Regenerate with:\n\n```\n{command}\n```\n")
     L.append(f"{len(rows)} lockstep landings over {len(summary)} scenarios; vision: {', '.join(visions)}. "
              "Every run is deterministic for its seed (`runs.json` holds each run; `summary.json` the rows below).")
+    if code_version:
+        L.append(f" Code: commit {code_version}.")
     if elapsed_s is not None:
         L.append(f" Campaign wall time {elapsed_s:.0f} s ({workers}).")
+    errors = [r for r in rows if r.get("outcome") == "error"]
+    if errors:
+        L.append(f" {len(errors)} runs crashed (outcome `error`, counted as failures; see runs.json).")
     L.append("\n\n## Per scenario\n")
     L.append("| scenario | runs | success | touchdown err p50 / p95 / max [m] | touchdown v_rel p50 [m/s] "
              "| time to land p50 [s] | tracking RMS x / y [m] | est. err RMS x / y [m] | vel. lag p50 [s] |")

@@ -48,6 +48,21 @@ def _table(summary: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _code_version() -> str:
+    """The git commit the flown code came from (and whether the tree had local edits)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{rev}{' (with uncommitted edits)' if dirty else ''}" if rev else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenarios", default="all", help="'all' (the issue-6 grid) or a comma list of names/paths")
@@ -79,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         from companion.harness import vision_available
 
         vision = "rendered" if vision_available() else "synthetic"
-    specs = expand(scenarios, seeds, vision=vision, control_hz=control_hz, flavour=a.flavour, max_sim_s=a.max_sim_s)
+    specs = expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz, flavour=a.flavour,
+                   max_sim_s=a.max_sim_s)
 
     t0 = time.perf_counter()
     if a.report_only:
@@ -99,9 +115,11 @@ def main(argv: list[str] | None = None) -> int:
         rows = run_campaign(specs, out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                             runner=runner)
     elapsed = time.perf_counter() - t0
-    summary = summarise(rows)
+    rows = [r for r in rows if r.get("outcome") != "error"] + [r for r in rows if r.get("outcome") == "error"]
+    summary = summarise(sorted(rows, key=lambda r: scenarios.index(r["scenario"]) if r.get("scenario") in scenarios else 0))
     write_tables(rows, summary, out)
-    write_report(rows, summary, out, command=command, elapsed_s=None if a.report_only else elapsed, workers=where)
+    write_report(rows, summary, out, command=command, elapsed_s=None if a.report_only else elapsed, workers=where,
+                 code_version=_code_version())
     print(_table(summary))
     flown = sum(1 for r in rows)
     print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")

@@ -62,6 +62,21 @@ def test_resumable_finished_runs_are_not_flown_again(tmp_path):
     assert len(ResultStore(tmp_path / "runs.jsonl").rows) == 3
 
 
+def test_error_rows_are_retried_on_resume(tmp_path):
+    specs = expand(["a"], [1, 2])
+    first = run_campaign(specs, tmp_path, workers=1, progress=False,
+                         runner=lambda s: {"key": s.key, "scenario": "a", "seed": s.seed, "outcome": "error",
+                                           "success": False, "reason": "ConfigError"})
+    assert all(r["outcome"] == "error" for r in first)
+    again = run_campaign(specs, tmp_path, workers=1, progress=False, runner=_fake)
+    assert [r["outcome"] for r in again] == ["landed_on_pad", "aborted"]
+
+
+def test_seed_major_order_covers_scenarios_evenly():
+    specs = expand(["a", "b"], [1, 2], seed_major=True)
+    assert [(s.scenario, s.seed) for s in specs] == [("a", 1), ("b", 1), ("a", 2), ("b", 2)]
+
+
 def test_summary_statistics_and_tables(tmp_path):
     rows = [_fake(s) for s in expand(["a", "b"], range(1, 11))]
     summ = summarise(rows)
