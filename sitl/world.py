@@ -182,12 +182,16 @@ class World:
         attitude (an airborne start); ``False`` stops them; None leaves them.
         """
         b = self.body
-        p = [float(c) for c in p_e_m]
+        p = [float(c) for c in np.asarray(p_e_m, dtype=float).reshape(3)]
+        v = [0.0, 0.0, 0.0] if v_e_mps is None else [float(c) for c in np.asarray(v_e_mps, dtype=float).reshape(3)]
+        w = [0.0, 0.0, 0.0] if omega_q_radps is None else [float(c) for c in np.asarray(omega_q_radps, dtype=float).reshape(3)]
+        if not all(math.isfinite(c) for c in p + v + w):
+            raise ValueError(f"set_initial_state: non-finite state p={p} v={v} omega={w}")
         b.p[:] = p
-        b.v[:] = [0.0, 0.0, 0.0] if v_e_mps is None else [float(c) for c in v_e_mps]
+        b.v[:] = v
         q = (1.0, 0.0, 0.0, 0.0) if R_e_q is None else _q_from_rotation(R_e_q)
         b.q[:] = list(q)
-        b.w[:] = [0.0, 0.0, 0.0] if omega_q_radps is None else [float(c) for c in omega_q_radps]
+        b.w[:] = w
         if motors_on is True:
             self.ctl.set_target(q, self.hover_thrust_norm)
             f = self.vehicle.thrust_n(self.hover_thrust_norm) / 4.0
@@ -211,6 +215,7 @@ class World:
 
     def start_truth_log(self, path: str | Path, rate_hz: float = 50.0) -> TruthLog:
         """Write ground truth to ``path`` (JSON lines) from now on; see sitl/truth_log.py."""
+        self.close()
         self.truth_log = TruthLog(path, rate_hz, header={"scenario": to_dict(self.scenario), "seed": self.seed,
                                                          "vehicle": to_dict(self.vehicle)})
         self.truth_log.record(self.truth())
@@ -239,7 +244,10 @@ class World:
         scipy Rotation costs tens of microseconds).  Non-unit input is normalised;
         zero / non-finite input is ignored.
         """
-        self.ctl.set_target(tuple(float(c) for c in q_e_q_wxyz), float(thrust_norm), yaw_rate_radps)  # type: ignore[arg-type]
+        q = tuple(float(c) for c in q_e_q_wxyz)
+        if len(q) != 4:
+            raise ValueError(f"command_attitude_q: expected a quaternion (w, x, y, z), got {len(q)} values")
+        self.ctl.set_target(q, float(thrust_norm), yaw_rate_radps)  # type: ignore[arg-type]
 
     def command_motors_off(self) -> None:
         self.ctl.set_motors_off()

@@ -173,3 +173,12 @@ def test_command_attitude_q_is_the_same_as_command_attitude():
     assert not a.expired
     a.step(1.0)
     assert a.expired
+
+
+def test_bad_initial_state_and_quaternion_are_refused_clearly():
+    w = World(Scenario(target=TargetConfig(p0_e_m=(99.0, 0, 0))), 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        w.set_initial_state(np.array([0.0, float("nan"), 1.0]))
+    with pytest.raises(ValueError, match="quaternion"):
+        w.command_attitude_q((1.0, 0.0, 0.0), 0.5)
+    assert np.all(np.isfinite(w.truth().p_e_m))
