@@ -21,10 +21,12 @@ The camera runs in a thread (:mod:`companion.camera_worker`).  The landing
 core (``guidance.lander.Lander``) is sans-IO: the daemon hands it samples with
 their own times and asks for setpoints; it never sees a socket.
 
-Landing protocol towards the GCS: checks fail -> COMMAND_ACK DENIED and the
-reason in STATUSTEXT; checks pass -> IN_PROGRESS (progress 0) at once, then
-ACCEPTED when the autopilot shows the offboard mode (FAILED, with the reason,
-if it refuses).  Abort -> ACCEPTED; the core climbs / holds, then hands back
+Landing protocol towards the GCS (MAVLink's long-running command): checks
+fail -> COMMAND_ACK DENIED and the reason in STATUSTEXT; checks pass ->
+IN_PROGRESS (progress 0) at once, IN_PROGRESS again when the autopilot shows
+the offboard mode and at every phase change (progress from the phase), and a
+final ACCEPTED on touchdown, CANCELLED after a GCS abort or FAILED (autopilot
+refused the mode, pilot took over, stale inputs ...; reason in STATUSTEXT).  Abort -> ACCEPTED; the core climbs / holds, then hands back
 to the autopilot's hold mode.  A mode change away from ours (the pilot took
 over) stops the setpoint stream before the next control tick.
 """
@@ -55,6 +57,7 @@ log = logging.getLogger("precland.daemon")
 MAV_CMD_USER_1 = 31010
 MAV_CMD_USER_2 = 31011
 PRECISION_LAND_REQUIRED = 2  # PRECISION_LAND_MODE_REQUIRED, NAV_LAND param2
+MAV_RESULT_CANCELLED = getattr(mavlink, "MAV_RESULT_CANCELLED", 6)  # common.xml; missing from older pymavlink
 
 # Streams we ask for: config field -> message id / name.
 STREAMS = {
@@ -175,7 +178,10 @@ class Daemon:
         self.yaw_enu_rad = 0.0
         self.landing = False
         self.phase = "IDLE"
-        self._pending_ack: tuple[int, int, int] | None = None  # (sys, comp, command) awaiting ACCEPTED
+        # (sys, comp, command) of the land command: IN_PROGRESS while landing, final result at the end
+        self._pending_ack: tuple[int, int, int] | None = None
+        self._engaged_announced = False
+        self._gcs_aborted = False
         self.streams_ok: dict[str, bool] = {}
         self._streams_requested_s: float | None = None
         self._stream_rechecks = 0
@@ -524,6 +530,12 @@ class Daemon:
         self.statustext("precland: landing started", mavlink.MAV_SEVERITY_NOTICE)
         log.info("landing started (command %d from %s)", cmd, src)
 
+    def _progress(self) -> None:
+        """COMMAND_ACK IN_PROGRESS for the land command, progress from the phase (a GCS shows a bar)."""
+        if self._pending_ack is not None:
+            s, c, cmd = self._pending_ack
+            self._ack((s, c), cmd, mavlink.MAV_RESULT_IN_PROGRESS, _PHASE_PROGRESS.get(self.phase, 0))
+
     def _record_thrust_mode(self, t: float) -> None:
         """The record says how SET_ATTITUDE_TARGET.thrust is meant (replay compares the wire thrust)."""
         mode = self.adapter.thrust_mode if self.adapter is not None else None
@@ -538,11 +550,17 @@ class Daemon:
             return
         with self.core_lock:
             self.core.abort(t, reason)
+        self._gcs_aborted = True
         self.statustext(f"precland: abort ({reason})", mavlink.MAV_SEVERITY_WARNING)
         log.warning("abort: %s", reason)
 
-    def _end_landing(self, t: float, reason: str, *, to_hold: bool, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
-        """Stop commanding now; hand the vehicle to the autopilot's hold mode if asked."""
+    def _end_landing(self, t: float, reason: str, *, to_hold: bool, severity: int = mavlink.MAV_SEVERITY_NOTICE,
+                     landed: bool = False) -> None:
+        """Stop commanding now; hand the vehicle to the autopilot's hold mode if asked.
+
+        The land command gets its final COMMAND_ACK: ACCEPTED on touchdown, CANCELLED after a
+        GCS abort, FAILED otherwise (the reason is in the STATUSTEXT sent with it).
+        """
         self.landing = False
         self._t_landed = None
         self.t_stop_commanding_s = t
@@ -550,8 +568,12 @@ class Daemon:
             self.adapter.release(t, to_hold=to_hold)
         if self._pending_ack is not None:
             s, c, cmd = self._pending_ack
-            self._ack((s, c), cmd, mavlink.MAV_RESULT_FAILED)
+            result = (mavlink.MAV_RESULT_ACCEPTED if landed else
+                      MAV_RESULT_CANCELLED if self._gcs_aborted else mavlink.MAV_RESULT_FAILED)
+            self._ack((s, c), cmd, result, 100 if landed else 0)
             self._pending_ack = None
+        self._engaged_announced = False
+        self._gcs_aborted = False
         self.statustext(f"precland: {reason}", severity)
         log.info("landing ended: %s", reason)
         if self.recorder is not None:
@@ -684,10 +706,9 @@ class Daemon:
                 self.core.abort(t, ad.reason)
             self._end_landing(t, ad.reason, to_hold=True, severity=mavlink.MAV_SEVERITY_ERROR)
             return True
-        if ad.state == AdapterState.ENGAGED and self._pending_ack is not None:
-            s, c, cmd = self._pending_ack
-            self._ack((s, c), cmd, mavlink.MAV_RESULT_ACCEPTED, 100)
-            self._pending_ack = None
+        if ad.state == AdapterState.ENGAGED and not self._engaged_announced:
+            self._engaged_announced = True
+            self._progress()
             self.statustext(f"precland: {ad.reason}")
         if not ad.commanding:
             return True
@@ -699,13 +720,15 @@ class Daemon:
         if phase != self.phase:
             self.statustext(f"precland: {phase}{f' - {sp.reason}' if sp.reason else ''}")
             self.phase = phase
+            if self._engaged_announced:
+                self._progress()
         if phase == "LANDED":
             # Touched down: motors idle for a moment (the core says thrust 0), then disarm and let go.
             if self._t_landed is None:
                 self._t_landed = t
             if t - self._t_landed >= self.landed_hold_s or not ad.armed:
                 self.send(self._cmd(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0))
-                self._end_landing(t, f"landed{f' ({sp.reason})' if sp.reason else ''}", to_hold=False)
+                self._end_landing(t, f"landed{f' ({sp.reason})' if sp.reason else ''}", to_hold=False, landed=True)
                 return True
         if not sp.active:
             self._end_landing(t, f"handed back: {sp.reason or phase}", to_hold=True)

@@ -18,7 +18,7 @@ import pytest
 
 from companion.adapters.px4 import AUTO_LOITER, OFFBOARD
 from companion.config import CompanionConfig, LinksConfig, StreamsConfig
-from companion.daemon import MAV_CMD_USER_1, MAV_CMD_USER_2, Daemon
+from companion.daemon import MAV_CMD_USER_1, MAV_CMD_USER_2, MAV_RESULT_CANCELLED, Daemon
 from companion.frames import GeoRef
 from companion.mavlink_codec import MavCodec, mavlink
 from estimation.measurements import FrameMiss, Phase, Setpoint
@@ -246,9 +246,11 @@ def test_start_streams_first_then_offboard_then_accepted() -> None:
         await wait_for(lambda: ready(d))
         assert d.flavour == "px4"
         fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
-        await wait_for(lambda: any(a[1] == mavlink.MAV_RESULT_ACCEPTED for a in fake.acks()))
+        await wait_for(lambda: len(fake.acks()) >= 2)
         acks = fake.acks()
         assert acks[0] == (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_IN_PROGRESS, 0)
+        # once the autopilot shows OFFBOARD: IN_PROGRESS with the phase's progress (TRACKING 60 %)
+        assert acks[1] == (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_IN_PROGRESS, 60)
         assert fake.mode == OFFBOARD
         # The OFFBOARD request came only after setpoints had streamed for the warm-up.
         t_mode = fake.mode_cmds[0][0]
@@ -292,6 +294,7 @@ def test_pilot_mode_change_stops_commanding_within_one_period() -> None:
         assert core.phase == Phase.ABORT and "POSCTL" in core.abort_reason
         assert any("pilot has control" in t for t in fake.texts())
         assert not d.landing
+        assert fake.acks()[-1] == (MAV_CMD_USER_1, mavlink.MAV_RESULT_FAILED, 0)
 
     run(_scenario(make_cfg(), body))
 
@@ -310,6 +313,7 @@ def test_gcs_abort_then_hand_back_to_hold() -> None:
         assert len(fake.setpoints) > n  # still commanding: the core climbs / holds first
         await wait_for(lambda: fake.mode == AUTO_LOITER)  # ... then hands back to hold
         assert not d.landing and d.core is not core  # a fresh core for the next landing
+        await wait_for(lambda: (MAV_CMD_USER_1, MAV_RESULT_CANCELLED, 0) in fake.acks())
         n = len(fake.setpoints)
         await asyncio.sleep(0.2)
         assert len(fake.setpoints) <= n + 1
