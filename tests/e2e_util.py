@@ -1,0 +1,71 @@
+"""Helpers for tests/test_e2e_*.py: one loopback world of separate processes (see companion.procs)."""
+
+from __future__ import annotations
+
+import re
+import time
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from companion import procs
+
+SCENARIO = "e2e_arc"
+LAND_TIMEOUT_S = 90.0
+
+
+@contextmanager
+def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool = True, sitl_stdin: bool = False) -> Iterator[tuple[procs.Ports, procs.Proc, procs.Proc]]:
+    ports = procs.Ports()
+    rec = tmp_path / "records"
+    with ExitStack() as st:
+        sitl = st.enter_context(procs.Proc("sitl", procs.sitl_argv(flavour, SCENARIO, seed, ports, truth_log=str(tmp_path / "truth.jsonl")),
+                                           stdin=sitl_stdin))
+        comp = st.enter_context(procs.Proc("companion", procs.companion_argv(
+            f"config/sitl-{flavour}.yaml", ports, record_dir=str(rec), camera=None if camera else "none")))
+        try:
+            yield ports, sitl, comp
+        except BaseException:
+            print(sitl.tail(40))
+            print(comp.tail(60))
+            raise
+
+
+def land(ports: procs.Ports, comp: procs.Proc, tries: int = 8) -> None:
+    """`scripts/gcs land` until accepted (right after start-up the target GPS / frames may not be in)."""
+    assert procs.companion_ready(comp, 30.0), "companion never got TIMESYNC + camera frames"
+    for _ in range(tries):
+        r = procs.run_gcs("land", ports)
+        if r.returncode == 0:
+            return
+        time.sleep(1.5)
+    raise AssertionError(f"landing not accepted: {r.stdout} {r.stderr}")
+
+
+def wait_phase(comp: procs.Proc, phase: str, timeout_s: float) -> bool:
+    return comp.wait_line(lambda s: f"statustext precland: {phase}" in s, timeout_s) is not None
+
+
+def sitl_mode(sitl: procs.Proc) -> str:
+    for ln in reversed(sitl.stderr):
+        m = re.search(r" mode=(\S+) ", ln)
+        if m:
+            return m.group(1)
+    return ""
+
+
+def sitl_alt(sitl: procs.Proc) -> float:
+    for ln in reversed(sitl.stderr):
+        m = re.search(r" alt=\s*(-?[\d.]+)m", ln)
+        if m:
+            return float(m.group(1))
+    return float("nan")
+
+
+def assert_landed_on_pad(td: dict | None) -> None:
+    assert td is not None, "no TOUCHDOWN"
+    assert td["on_pad"], td
+    assert td["error_m"] < 0.5, td
+    assert abs(td["vz_mps"]) < 1.5 and td["tilt_deg"] < 20.0, td
+
+
