@@ -155,3 +155,25 @@ def test_optional_linear_rotor_drag_sets_a_linear_terminal_velocity():
     w.command_motors_off()
     w.step(30.0)
     assert w.truth().v_e_mps[2] == pytest.approx(-veh.mass_kg * G / 0.5, rel=0.01)
+
+
+def test_identical_truth_in_a_fresh_process_with_another_hash_seed():
+    """Campaigns run seeds on other processes / machines: nothing may depend on hash order or state."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from sitl.scenario import load_scenario; from sitl.world import World; "
+        "from scipy.spatial.transform import Rotation as R; w = World(load_scenario('thesis'), 11); "
+        "[ (w.command_attitude(R.from_euler('z', 90, degrees=True), w.hover_thrust_norm), w.step(0.02)) for _ in range(100)]; "
+        "print(repr(w.truth().p_e_m.tolist()))"
+    )
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    w = World(load_scenario("thesis"), 11)
+    for _ in range(100):
+        w.command_attitude(Rotation.from_euler("z", 90, degrees=True), w.hover_thrust_norm)
+        w.step(0.02)
+    assert out.stdout.strip() == repr(w.truth().p_e_m.tolist())
