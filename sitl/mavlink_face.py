@@ -492,14 +492,29 @@ class MavlinkFace:
         ls = self.ap.landed_state
         return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, ls)
 
+    def _att_ned(self) -> tuple[list[float], tuple[float, float, float], np.ndarray, Any]:
+        """(q wxyz, (roll, pitch, yaw), body rates FRD, R_ned_frd) of the estimate, converted once per step."""
+        t = self.ap.t_s
+        if self._att_cache_t != t or self._att_cache is None:
+            n = self.ap.nav
+            R = frames.R_enu_flu_to_R_ned_frd(n.R_e_q)
+            yaw, pitch, roll = R.as_euler("ZYX")
+            self._att_cache = (frames.rotation_to_quat_wxyz(R), (float(roll), float(pitch), float(yaw)),
+                               frames.flu_to_frd(n.rates_q_radps), R)
+            self._att_cache_t = t
+        return self._att_cache
+
+    _att_cache_t: float = -1.0
+    _att_cache: Any = None
+
     def _m_highres_imu(self) -> Any:
         r = self.ap.latest.get("ImuReading")
         if r is None:
             return None
         acc = frames.flu_to_frd(r.accel_q_mps2)
         gyr = frames.flu_to_frd(r.gyro_q_radps)
-        R_ned_frd = frames.R_enu_flu_to_R_ned_frd(self.ap.nav.R_e_q)
-        mag = R_ned_frd.inv().apply(_MAG_NED_G)
+        R_ned_frd = self._att_ned()[3]
+        mag = R_ned_frd.as_matrix().T @ _MAG_NED_G
         baro = self.ap.latest.get("BaroReading")
         p_hpa = baro.pressure_pa / 100.0 if baro is not None else 0.0
         temp = baro.temperature_c if baro is not None else 20.0
@@ -509,18 +524,13 @@ class MavlinkFace:
             float(mag[0]), float(mag[1]), float(mag[2]), p_hpa, 0.0, alt, temp, 0x1FFF)
 
     def _m_attitude(self) -> Any:
-        n = self.ap.nav
-        R = frames.R_enu_flu_to_R_ned_frd(n.R_e_q)
-        yaw, pitch, roll = R.as_euler("ZYX")
-        w = frames.flu_to_frd(n.rates_q_radps)
-        return mavlink.MAVLink_attitude_message(_ms(n.t_s), float(roll), float(pitch), float(yaw),
+        _, (roll, pitch, yaw), w, _ = self._att_ned()
+        return mavlink.MAVLink_attitude_message(_ms(self.ap.nav.t_s), roll, pitch, yaw,
                                                 float(w[0]), float(w[1]), float(w[2]))
 
     def _m_attitude_quaternion(self) -> Any:
-        n = self.ap.nav
-        q = frames.R_e_q_to_mavlink_quat(n.R_e_q)
-        w = frames.flu_to_frd(n.rates_q_radps)
-        return mavlink.MAVLink_attitude_quaternion_message(_ms(n.t_s), q[0], q[1], q[2], q[3],
+        q, _, w, _ = self._att_ned()
+        return mavlink.MAVLink_attitude_quaternion_message(_ms(self.ap.nav.t_s), q[0], q[1], q[2], q[3],
                                                            float(w[0]), float(w[1]), float(w[2]), [0.0] * 4)
 
     def _m_global_position_int(self) -> Any:

@@ -139,3 +139,23 @@ def test_px4_land_prints_touchdown_and_exits_cleanly_on_sigint(tmp_path):
     assert isinstance(td["on_pad"], bool) and abs(td["vz_mps"]) < 1.0 and td["tilt_deg"] < 10.0
     assert "mode=AUTO.LAND" in err  # status lines on stderr
     assert log.exists() and log.stat().st_size > 0
+
+
+def test_sigterm_exits_cleanly_and_help_lists_scenarios():
+    import subprocess
+    import sys
+
+    with run_sitl("px4", "hover") as sp:
+        cl = MavClient(sp.gcs_port)
+        try:
+            cl.wait_peer()
+        finally:
+            cl.close()
+        sp.proc.send_signal(signal.SIGTERM)
+        sp.proc.communicate(timeout=10)
+        assert sp.proc.returncode == 0
+    out = subprocess.run([sys.executable, "-m", "sitl", "--help"], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and "hover" in out.stdout and "thesis" in out.stdout
+    bad = subprocess.run([sys.executable, "-m", "sitl", "--scenario", "no_such_scenario"], capture_output=True,
+                         text=True, timeout=30)
+    assert bad.returncode == 2 and "no such scenario" in bad.stderr

@@ -470,6 +470,8 @@ class Autopilot:
         if not self.home_set and est.valid and self.landed:
             self.home_e_m = est.state().p_e_m.copy()
             self.home_set = True
+        if self.landed and not self.armed and est.vertical_valid:
+            self._ground_z = est.pos[2]  # on the ground, disarmed: track the baro's drift
         self._land_detector(dt)
         self._failsafes()
         if not self.armed:

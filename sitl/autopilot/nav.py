@@ -148,9 +148,9 @@ class NavEstimator:
 
     # ---------------------------------------------------------------- inputs
     def on_imu(self, t_s: float, accel_q: np.ndarray, gyro_q: np.ndarray) -> None:
-        ax, ay, az = float(accel_q[0]), float(accel_q[1]), float(accel_q[2])
-        gx, gy, gz = float(gyro_q[0]), float(gyro_q[1]), float(gyro_q[2])
-        if not all(math.isfinite(v) for v in (ax, ay, az, gx, gy, gz)):
+        ax, ay, az = accel_q.tolist() if hasattr(accel_q, "tolist") else (float(v) for v in accel_q)
+        gx, gy, gz = gyro_q.tolist() if hasattr(gyro_q, "tolist") else (float(v) for v in gyro_q)
+        if not math.isfinite(ax + ay + az + gx + gy + gz):  # any NaN / inf makes the sum non-finite
             self.rejected += 1
             return
         self.t_s = t_s
