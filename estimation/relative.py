@@ -127,7 +127,8 @@ def _Rz(angle: float) -> np.ndarray:
 
 def yaw_of(R_e_q: Rotation) -> float:
     """Heading psi of an ENU/FLU attitude (Z-Y-X Euler), radians."""
-    return float(R_e_q.as_euler("ZYX")[0])
+    M = R_e_q.as_matrix()
+    return float(np.arctan2(M[1, 0], M[0, 0]))
 
 
 def R_q0_e(yaw_rad: float) -> np.ndarray:
@@ -137,7 +138,11 @@ def R_q0_e(yaw_rad: float) -> np.ndarray:
 
 def yaw_rate_from_body_rates(R_e_q: Rotation, rates_q_radps: np.ndarray) -> float:
     """psi_dot = (q sin(phi) + r cos(phi)) / cos(theta) for R = Rz(psi) Ry(theta) Rx(phi)."""
-    _, theta, phi = R_e_q.as_euler("ZYX")
+    # Z-Y-X Euler angles straight from the matrix (scipy's as_euler is ~20x slower and
+    # this runs at IMU rate): R[2,0] = -sin(theta), R[2,1] / R[2,2] = tan(phi).
+    M = R_e_q.as_matrix()
+    theta = -np.arcsin(np.clip(M[2, 0], -1.0, 1.0))
+    phi = np.arctan2(M[2, 1], M[2, 2])
     q, r = float(rates_q_radps[1]), float(rates_q_radps[2])
     c = np.cos(theta)
     if abs(c) < 1e-3:  # at +-90 deg pitch yaw is undefined; a quadrotor never flies there
@@ -151,8 +156,10 @@ def vehicle_accel_q0_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> np.n
     Specific force already contains thrust and every aerodynamic force, so
     drag and wind need no model here.
     """
-    a_e = R_e_q.apply(np.asarray(accel_q_mps2, dtype=float)) - np.array([0.0, 0.0, G_MPS2])
-    return R_q0_e(yaw_of(R_e_q)) @ a_e
+    M = R_e_q.as_matrix()
+    a_e = M @ np.asarray(accel_q_mps2, dtype=float)
+    a_e[2] -= G_MPS2
+    return _Rz(-float(np.arctan2(M[1, 0], M[0, 0]))) @ a_e
 
 
 def drag_force_e(
@@ -248,7 +255,10 @@ def relative_step(
     x, P = kalman.predict(x, P, F, Q, B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
     dpsi = float(yaw_rate_radps) * dt
     if dpsi != 0.0:
-        T = np.kron(np.eye(x.shape[0] // 3), _Rz(-dpsi))
+        Rm = _Rz(-dpsi)
+        T = np.zeros((x.shape[0], x.shape[0]))
+        for k in range(0, x.shape[0], 3):
+            T[k : k + 3, k : k + 3] = Rm
         x = T @ x
         P = kalman.symmetrise(T @ P @ T.T)
     return x, P

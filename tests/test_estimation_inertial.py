@@ -119,3 +119,28 @@ def test_invalid_samples_refused():
     f = TargetCvFilter()
     assert f.on_gps(TargetGpsSample(0.0, np.array([np.nan, 0, 0]))) == "invalid"
     assert f.state is None
+
+
+def test_vehicle_class_matches_pure_functions():
+    from estimation.inertial import VehicleInertialConfig
+
+    cfg = VehicleInertialConfig()
+    f = VehicleInertialFilter(cfg)
+    rng = np.random.default_rng(8)
+    q = np.full(3, cfg.q_accel)
+    f.propagate(0.0, np.zeros(3))
+    p0, v0 = rng.normal(size=3), rng.normal(size=3)
+    f.on_nav(VehicleNavSample(0.0, p0, v0))
+    x = np.concatenate([p0, v0])
+    P = np.diag([cfg.sigma_pos_m**2] * 3 + [cfg.sigma_vel_mps**2] * 3)
+    for k in range(1, 40):
+        a = rng.normal(size=3)
+        f.propagate(0.01 * k, a)
+        x, P = cv_step(x, P, 0.01, a, q)
+        if k % 10 == 0:
+            p, v = x[:3] + rng.normal(size=3) * 0.3, x[3:] + rng.normal(size=3) * 0.1
+            f.on_nav(VehicleNavSample(0.01 * k, p, v))
+            r = pos_vel_update(x, P, p, v, cfg.sigma_pos_m, cfg.sigma_vel_mps, cfg.nis_gate)
+            x, P = r.x, r.P
+    assert np.allclose(f.state.p_e_m, x[:3]) and np.allclose(f.state.v_e_mps, x[3:])
+    assert np.allclose(f.state.cov, P)
