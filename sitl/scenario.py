@@ -128,13 +128,18 @@ class MagConfig:
 
 @dataclass(frozen=True)
 class GpsConfig:
-    """Vehicle GPS (2.23): bias walks to about 5 m (thesis 4.3.1)."""
+    """Vehicle GPS (2.23): bias walks to about 5 m (thesis 4.3.1).
+
+    ``delay_s``: receiver latency; a fix stamped t describes the vehicle at t - delay_s
+    (0 as in the thesis; real receivers ~0.1-0.2 s, PX4's EKF2_GPS_DELAY).
+    """
 
     rate_hz: float = param(10.0, min=1.0, max=50.0, unit="Hz")
     noise_m: float = param(0.3, min=0.0, max=20.0, unit="m")
     vel_noise_mps: float = param(0.1, min=0.0, max=10.0, unit="m/s")
     bias_sigma_m: Vec3 = (2.0, 2.0, 3.0)
     bias_tau_s: float = param(120.0, min=1.0, max=1e6, unit="s")
+    delay_s: float = param(0.0, min=0.0, max=1.0, unit="s")
 
 
 @dataclass(frozen=True)

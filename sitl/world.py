@@ -137,6 +137,7 @@ class World:
         self._n_imu = sc.substeps(s.imu.rate_hz)
         self._n_mag = sc.substeps(s.mag.rate_hz)
         self._n_gps = sc.substeps(s.gps.rate_hz)
+        self._gps_delay = s.gps.delay_s
         self._n_baro = sc.substeps(s.baro.rate_hz)
         self._baro_airspeed = s.baro.airspeed_error_coeff > 0.0
         self._n_range = sc.substeps(s.range.rate_hz)
@@ -150,7 +151,7 @@ class World:
         self._dist_k0 = 0
 
         n_hist = int(HISTORY_S * self._rate) + 2
-        self._hist = np.zeros((n_hist, 8))
+        self._hist = np.zeros((n_hist, 11))  # t, p(3), q(4), v(3)
         self._hist_n = 0  # samples written in total
 
         self.touchdown: TouchdownResult | None = None
@@ -320,7 +321,13 @@ class World:
         if k % self._n_range == 0:
             out.append(self.rangefinder.sample(t, self._range_truth(t)))
         if k % self._n_gps == 0:
-            out.append(self.gps.sample(t, np.array(b.p), np.array(b.v)))
+            if self._gps_delay > 0.0:
+                # the fix describes where the vehicle was delay_s ago (receiver latency)
+                tm = max(t - self._gps_delay, self._hist[(self._hist_n - min(self._hist_n, self._hist.shape[0])) % self._hist.shape[0], 0])
+                pd, vd = self._pos_vel_at(tm)
+                out.append(self.gps.sample(t, pd, vd))
+            else:
+                out.append(self.gps.sample(t, np.array(b.p), np.array(b.v)))
         if k % self._n_tgps == 0:
             ts = self.target.state(t)
             out.append(self.target_gps.sample_target(t, ts.pad_p_e_m, ts.pad_v_e_mps))
@@ -435,7 +442,8 @@ class World:
             i = self._hist_n % n
             self._hist_n += 1
         q = b.q
-        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3])
+        v = b.v
+        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])
 
     def truth(self) -> TruthState:
         b = self.body
@@ -465,8 +473,8 @@ class World:
             },
         )
 
-    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
+    def _interp_row(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(older row, newer row, weight of newer) bracketing a recent instant in the substep history."""
         n_buf = self._hist.shape[0]
         n = min(self._hist_n, n_buf)
         newest = (self._hist_n - 1) % n_buf
@@ -478,16 +486,21 @@ class World:
                 f"(last {HISTORY_S:g} s only; the future is not known)"
             )
         # history is uniform in time: index by arithmetic
-        back = (t_new - t_s) * self._rate
+        back = max((t_new - t_s) * self._rate, 0.0)
         j = int(math.floor(back))
         frac = back - j
         i1 = (newest - j) % n_buf
         if j >= n - 1 or frac < 1e-9:
             r = self._hist[i1]
-            return r[1:4].copy(), r[4:8].copy()
+            return r, r, 1.0
         i0 = (newest - j - 1) % n_buf
-        a, c = self._hist[i0], self._hist[i1]  # a older, c newer; t = c.t - frac * h
-        u = 1.0 - frac
+        return self._hist[i0], self._hist[i1], 1.0 - frac  # t = newer.t - frac * h
+
+    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
+        a, c, u = self._interp_row(t_s)
+        if a is c:
+            return c[1:4].copy(), c[4:8].copy()
         p = a[1:4] + (c[1:4] - a[1:4]) * u
         qa, qc = a[4:8], c[4:8].copy()
         dot = float(qa @ qc)
@@ -499,6 +512,11 @@ class World:
             th = math.acos(dot)
             q = (math.sin((1 - u) * th) * qa + math.sin(u * th) * qc) / math.sin(th)
         return p, q / np.linalg.norm(q)
+
+    def _pos_vel_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity at a recent instant (linear interpolation)."""
+        a, c, u = self._interp_row(t_s)
+        return a[1:4] + (c[1:4] - a[1:4]) * u, a[8:11] + (c[8:11] - a[8:11]) * u
 
     def camera_pose(self, R_q_c: Rotation, p_q_c_m: np.ndarray, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """True camera pose (R_e_c, p_e_c_m) for extrinsic T_C^Q at ``t_s`` (default now), cf. (2.26).

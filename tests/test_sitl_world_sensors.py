@@ -230,3 +230,20 @@ def test_baro_static_port_error_grows_with_airspeed():
     b = Barometer(cfg, 0.0, np.random.default_rng(0))
     assert b.sample(0.0, 10.0, 0.0).alt_m == pytest.approx(10.0)
     assert b.sample(0.0, 10.0, 8.0).alt_m == pytest.approx(10.0 - 0.5 * 64.0 / (2 * G))
+
+
+def test_gps_latency_reports_where_the_vehicle_was():
+    gps = GpsConfig(noise_m=0.0, vel_noise_mps=0.0, bias_sigma_m=(0.0, 0.0, 0.0), delay_s=0.2)
+    sc = Scenario(start=StartConfig(mode="airborne", p_e_m=(0.0, 0.0, 50.0), v_e_mps=(5.0, 0.0, 0.0), yaw_deg=0.0),
+                  wind=WindConfig(base_e_mps=(5.0, 0.0, 0.0)), disturbance=DisturbanceConfig(),
+                  target=TargetConfig(p0_e_m=(500.0, 0.0, 0.0)), sensors=SensorsConfig(gps=gps))
+    w = World(sc, 1)  # flying with the wind at 5 m/s: no drag, constant velocity
+    fixes = []
+    for _ in range(50):
+        w.command_attitude(Rotation.identity(), w.hover_thrust_norm)
+        fixes += [r for r in w.step(0.02) if isinstance(r, GpsReading)]
+    last = fixes[-1]
+    assert last.t_s == pytest.approx(w.t_s)
+    assert last.p_e_m[0] == pytest.approx(w.truth().p_e_m[0] - 5.0 * 0.2, abs=1e-6)
+    assert last.v_e_mps[0] == pytest.approx(5.0, abs=1e-6)
+    assert fixes[0].p_e_m[0] == pytest.approx(0.0, abs=1e-9)  # at t=0.1 s, clipped to the start of history
