@@ -105,14 +105,15 @@ def test_bad_input_dropped_and_counted_never_raises(setup):
     assert trk.stats.errors == 0
 
 
-def test_window_plan_shrinks_far_and_targets_centre_tag_near(setup):
+def test_window_plan_follows_range(setup):
+    """Far: a small window around the big tag at full resolution; mid: the window holds the big tag;
+    near touchdown: the big tag cannot be wholly in view, the small ones are big: decimate, pre-blur."""
     camera, ext, layout, sim = setup
     trk = _tracker(setup)
-    far_size, far_dec = trk._plan(np.array([0.0, 0.0, 20.0]))
-    mid_size, _ = trk._plan(np.array([0.0, 0.0, 8.0]))
-    near_size, near_dec = trk._plan(np.array([0.0, 0.0, 1.0]))
-    assert far_size[0] < 200 and far_dec == 1.0  # big tag ~19 px: full resolution in a small window
-    medium_reach_px = (0.30 + 0.71 * 0.30) * camera.fx_px / 1.0
-    assert near_size[0] / 2 < medium_reach_px  # only the 0.10 m centre tag is targeted at 1 m
-    _, close_dec = trk._plan(np.array([0.0, 0.0, 0.4]))
-    assert close_dec > 1.0  # a 100 px tag does not need full resolution
+    far_size, far_dec, far_blur = trk._plan(np.array([0.0, 0.0, 20.0]))
+    assert far_size[0] < 200 and far_dec == 1.0 and not far_blur  # big tag ~19 px
+    mid_size, _, _ = trk._plan(np.array([0.0, 0.0, 8.0]))
+    big_reach_px = (0.65 + 0.71 * 0.90) * camera.fx_px / 8.0
+    assert big_reach_px < mid_size[0] / 2 < 2 * big_reach_px
+    _, close_dec, close_blur = trk._plan(np.array([0.0, 0.0, 0.4]))
+    assert close_dec > 1.0 and close_blur

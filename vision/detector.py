@@ -37,6 +37,10 @@ class DetectorConfig:
     refine_edges: bool = True
     max_hamming: int = param(1, min=0, max=3, doc="corrected bits accepted; more = more false positives")
     min_margin: float = param(20.0, min=0.0, max=255.0, doc="reject decodes with a smaller decision margin")
+    edge_margin_px: float = param(
+        2.0, min=0.0, max=50.0, unit="px",
+        doc="drop tags with a corner this close to the processed region's border: a tag cut by the "
+            "window or image edge can decode with a wrong quad")
     prefilter_sigma_px: float = param(
         0.8, min=0.0, max=3.0, unit="px",
         doc="Gaussian pre-blur before a decimated search: sensor noise on flat areas otherwise makes the "
@@ -91,10 +95,14 @@ class TagDetector:
             sub = cv2.GaussianBlur(sub, (0, 0), self.cfg.prefilter_sigma_px)
         raw = self._instance(dec).detect(sub)
         out: list[TagDetection] = []
+        hh, ww = sub.shape[:2]
+        m = self.cfg.edge_margin_px
         for d in raw:
             if d["margin"] < self.cfg.min_margin:
                 continue
             c = np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[::-1]  # -> lt, rt, rb, lb = TL, TR, BR, BL
+            if np.any(c[:, 0] < m) or np.any(c[:, 1] < m) or np.any(c[:, 0] > ww - m) or np.any(c[:, 1] > hh - m):
+                continue
             c = c + np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
             out.append(TagDetection(int(d["id"]), c, int(d["hamming"]), float(d["margin"])))
         return out

@@ -64,7 +64,22 @@ def solve_pad_pose(
             best[d.tag_id] = d
     if not best:
         return None
-    ids = tuple(sorted(best))
+    pose = _solve(camera, layout, best, tuple(sorted(best)), sigma_px, up_c, ambiguity_ratio)
+    # one bad tag (cut by an edge, blurred, mis-refined) spoils the joint fit: drop the worst one
+    while pose is not None and pose.n_tags >= 2 and pose.reproj_rms_px > max(1.0, 4.0 * sigma_px):
+        worst = max(pose.tag_ids, key=lambda i: _tag_residual(camera, layout.tag(i), best[i], pose))  # type: ignore[arg-type]
+        keep = tuple(i for i in pose.tag_ids if i != worst)
+        pose = _solve(camera, layout, best, keep, sigma_px, up_c, ambiguity_ratio)
+    return pose
+
+
+def _tag_residual(camera: CameraModel, tag, det: TagDetection, pose: "CameraPadPose") -> float:
+    proj = camera.project(tag_corners_m(tag) @ pose.R_c_m.T + pose.t_c_m_m)
+    return float(np.nanmax(np.linalg.norm(proj - det.corners_px, axis=1)))
+
+
+def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection], ids: tuple[int, ...],
+           sigma_px: float, up_c: np.ndarray | None, ambiguity_ratio: float) -> "CameraPadPose | None":
     obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
     px = np.concatenate([best[i].corners_px for i in ids])
     norm = camera.undistort_points(px)
@@ -73,12 +88,13 @@ def solve_pad_pose(
     cands = _candidates(layout, ids, obj, norm)
     if not cands:
         return None
-    scored = sorted(((_reproj_rms(camera, obj, px, R, t), R, t) for R, t in cands), key=lambda c: c[0])
+    scored = sorted(cands, key=lambda c: c[0])
     err, R, t = scored[0]
-    if up_c is not None and len(scored) > 1 and scored[1][0] < ambiguity_ratio * err + 0.5:
+    slack = 0.5 / camera.fx_px  # half a pixel, in normalized units
+    if up_c is not None and len(scored) > 1 and scored[1][0] < ambiguity_ratio * err + slack:
         up = np.asarray(up_c, float)
         # near-equal fits: the one whose deck normal is closer to "up" is the real one
-        err, R, t = max(scored[:2], key=lambda c: float(c[1][:, 2] @ up))
+        err, R, t = max(scored[:2], key=lambda c: float(c[1][:, 2] @ up))  # type: ignore[assignment]
     rvec, _ = cv2.Rodrigues(R)
     rvec, tvec = cv2.solvePnPRefineLM(obj, norm.reshape(-1, 1, 2), _I3, None, rvec, t.reshape(3, 1).copy())
     R = cv2.Rodrigues(rvec)[0]
@@ -90,27 +106,28 @@ def solve_pad_pose(
     return CameraPadPose(R_c_m=R, t_c_m_m=t, cov_c_m2=cov, tag_ids=ids, reproj_rms_px=rms, corners_px=px)
 
 
-def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    out: list[tuple[np.ndarray, np.ndarray]] = []
+def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: np.ndarray) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """IPPE solutions as (rms reprojection error in normalized units, R_c_m, t_c_m)."""
+    out: list[tuple[float, np.ndarray, np.ndarray]] = []
     try:
         if len(ids) == 1:
             tag = layout.tag(ids[0])
             assert tag is not None
-            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
                 tag_corners_t(tag.size_m), norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
             Rmt = R_m_t(tag)
             o = np.array([tag.x_m, tag.y_m, 0.0])
-            for rv, tv in zip(rvecs, tvecs):
+            for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs)):
                 R_c_t = cv2.Rodrigues(rv)[0]
                 R_c_m = R_c_t @ Rmt.T
-                out.append((R_c_m, tv.reshape(3) - R_c_m @ o))
+                out.append((float(e), R_c_m, tv.reshape(3) - R_c_m @ o))
         else:
-            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE)
-            out = [(cv2.Rodrigues(rv)[0], tv.reshape(3)) for rv, tv in zip(rvecs, tvecs)]
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE)
+            out = [(float(e), cv2.Rodrigues(rv)[0], tv.reshape(3)) for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs))]
     except cv2.error:
         return []
-    return [(R, t) for R, t in out if np.all(np.isfinite(t)) and t[2] > 0]
+    return [(e, R, t) for e, R, t in out if np.all(np.isfinite(t)) and t[2] > 0 and np.isfinite(e)]
 
 
 def _reproj_rms(camera: CameraModel, obj: np.ndarray, px: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:

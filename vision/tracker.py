@@ -57,6 +57,9 @@ class TrackerConfig:
     search_on_window_miss: bool = True
     track_decimate_auto: bool = True
     auto_px_per_decimate: float = param(30.0, min=8.0, max=200.0, unit="px")
+    track_prefilter_min_px: float = param(
+        24.0, min=0.0, max=1000.0, unit="px",
+        doc="pre-blur the window when the largest tag inside is at least this big after decimation")
 
 
 @dataclass
@@ -108,9 +111,9 @@ class PadTracker:
         self, image: np.ndarray, R_e_q: Rotation | None = None, predicted_p_c_m: np.ndarray | None = None
     ) -> CameraPadPose | None:
         """Detection + pose in C only (no attitude compensation)."""
-        win, dec = None, self.cfg.detector.track_decimate
+        win, dec, blur = None, self.cfg.detector.track_decimate, False
         if predicted_p_c_m is not None and self._miss_streak < max(1, self.cfg.window_max_misses):
-            size, dec = self._plan(predicted_p_c_m)
+            size, dec, blur = self._plan(predicted_p_c_m)
             win = compute_window(self.camera, predicted_p_c_m, self.cfg.window, size)
             if win is None:
                 self.stats.window_fallbacks += 1
@@ -120,7 +123,7 @@ class PadTracker:
         if win is not None:
             self.stats.track_frames += 1
             self.last_mode, self.last_window, self.last_decimate = "track", win, dec
-            dets = self.detector.detect(image, win.roi, dec)
+            dets = self.detector.detect(image, win.roi, dec, prefilter=blur)
             pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
             if pose is not None or not self.cfg.search_on_window_miss:
                 self.last_detections = dets
@@ -139,38 +142,41 @@ class PadTracker:
         self.last_pose = pose
         self._miss_streak = 0 if pose is not None else self._miss_streak + 1
 
-    def _plan(self, p_c: np.ndarray) -> tuple[tuple[float, float] | None, float]:
+    def _plan(self, p_c: np.ndarray) -> tuple[tuple[float, float] | None, float, bool]:
         """Window size and decimation for a predicted pad centre ``p_c`` in C.
 
-        Target: the useful tag (>= ``useful_tag_px``) reaching least far from the pad centre in
-        the image; the window covers it plus ``n_sigma`` prediction sigmas.  Decimation: the
+        Target: the largest useful tag (>= ``useful_tag_px``) that can still be wholly in the image
+        (more pixels = better pose); the window covers it plus ``n_sigma`` prediction sigmas.  Decimation: the
         coarsest that leaves the largest tag wholly inside the window ``auto_px_per_decimate``
-        pixels per decimation step.
+        pixels per decimation step.  Pre-blur when that tag stays big enough after decimation
+        (noise on flat deck/ground is what makes the detector slow).
         """
         wc = self.cfg.window
         d = self.cfg.detector.track_decimate
         p = np.asarray(p_c, float)
         rng_m = float(np.linalg.norm(p))
         if p[2] <= 1e-3 or rng_m <= 1e-3:
-            return None, d
+            return None, d, False
         scale = self.camera.pixels_per_normalized_unit(p[0] / p[2], p[1] / p[2]) / rng_m  # px per metre
         sigma_px = (wc.sigma_m + wc.sigma_frac * rng_m) * scale
         reach = [((math.hypot(t.x_m, t.y_m) + 0.71 * t.size_m) * scale, t.size_m * scale) for t in self.layout.tags]
-        useful = [r for r, px in reach if px >= wc.useful_tag_px]
+        fits = 0.5 * min(self.camera.width_px, self.camera.height_px)
+        useful = [(px, r) for r, px in reach if px >= wc.useful_tag_px and r <= fits]
         size: tuple[float, float] | None = None
         if wc.adaptive and useful:
-            half = min(useful) + wc.n_sigma * sigma_px
+            half = max(useful)[1] + wc.n_sigma * sigma_px
             size = (2.0 * half, 2.0 * half)
         half_w = 0.5 * min(size[0] if size else wc.width_px, wc.width_px)
         half_h = 0.5 * min(size[1] if size else wc.height_px, wc.height_px)
-        if not self.cfg.track_decimate_auto:
-            return size, d
         inside = [px for r, px in reach if r <= min(half_w, half_h)]
         best_px = max(inside, default=0.0)
-        for cand in reversed(_DECIMATIONS):
-            if cand >= d and best_px / cand >= self.cfg.auto_px_per_decimate:
-                return size, cand
-        return size, d
+        if self.cfg.track_decimate_auto:
+            for cand in reversed(_DECIMATIONS):
+                if cand >= d and best_px / cand >= self.cfg.auto_px_per_decimate:
+                    d = cand
+                    break
+        blur = self.cfg.track_prefilter_min_px > 0 and best_px / d >= self.cfg.track_prefilter_min_px
+        return size, d, blur
 
     # -- the landing core's measurement -----------------------------------------------------
     def process(
