@@ -21,6 +21,8 @@ COMMAND_ACK arrives within ``--ack-timeout``; IN_PROGRESS stops the resends.
 Exit codes: 0 accepted (ACCEPTED or IN_PROGRESS) / companion seen;
 1 refused (DENIED, FAILED, UNSUPPORTED, ...; the reason the companion sent as
 STATUSTEXT is printed); 3 timeout (no vehicle, no answer); 2 bad usage.
+``land --wait S`` follows the long-running landing command to its final ACK
+(ACCEPTED on touchdown -> 0, FAILED / CANCELLED -> 1, none in S s -> 3).
 """
 
 from __future__ import annotations
@@ -220,44 +222,70 @@ class GcsClient:
         ack_timeout_s: float = 1.0,
         retries: int = 3,
         linger_s: float = 0.3,
+        wait_final_s: float = 0.0,
     ) -> CommandOutcome:
-        """Send COMMAND_LONG and wait for its COMMAND_ACK from the companion (command protocol)."""
+        """Send COMMAND_LONG and wait for its COMMAND_ACK from the companion (command protocol).
+
+        IN_PROGRESS stops the resends.  With ``wait_final_s`` > 0 it then keeps
+        listening (progress and STATUSTEXT printed) for the final ACK of a
+        long-running command: ACCEPTED -> exit 0; FAILED / CANCELLED / ... -> 1;
+        none within ``wait_final_s`` -> 3.  Without it, IN_PROGRESS is success.
+        """
         p = list(params) + [0.0] * (7 - len(params))
         outcome = CommandOutcome(EXIT_TIMEOUT)
-        in_progress = False
         for confirmation in range(retries + 1):
-            if not in_progress:
-                self.link.send(
-                    mavlink.MAVLink_command_long_message(
-                        self.target_system, self.target_component, command, min(confirmation, 255), *p
-                    )
+            self.link.send(
+                mavlink.MAVLink_command_long_message(
+                    self.target_system, self.target_component, command, min(confirmation, 255), *p
                 )
-            end = self.clock() + ack_timeout_s
-            while self.clock() < end:
-                for m in self.pump(min(0.1, max(0.0, end - self.clock()))):
-                    t = m.get_type()
-                    if t == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
-                        line = self._statustext(m)
-                        if line is not None:
-                            outcome.texts.append(line)
-                            self._print(line)
-                    elif t == "COMMAND_ACK" and m.command == command and self._from_target(m):
-                        outcome.result = int(m.result)
-                        outcome.progress = int(getattr(m, "progress", 0))
-                        name = result_name(m.result)
-                        extra = f" progress {outcome.progress}%" if m.result == mavlink.MAV_RESULT_IN_PROGRESS else ""
-                        self._print(f"COMMAND_ACK {_cmd_name(command)}: {name}{extra}")
-                        if m.result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
-                            outcome.code = EXIT_OK
-                        else:
-                            outcome.code = EXIT_REFUSED
-                        self._linger(outcome, linger_s)
-                        return outcome
+            )
+            ack = self._wait_ack(command, outcome, ack_timeout_s)
+            if ack is None:
+                continue
+            if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
+                if wait_final_s <= 0:
+                    outcome.code = EXIT_OK
+                    self._linger(outcome, linger_s)
+                    return outcome
+                end = self.clock() + wait_final_s
+                while self.clock() < end:
+                    ack = self._wait_ack(command, outcome, end - self.clock())
+                    if ack is not None and ack.result != mavlink.MAV_RESULT_IN_PROGRESS:
+                        break
+                else:
+                    self._print(f"no final COMMAND_ACK for {_cmd_name(command)} within {wait_final_s:g} s")
+                    outcome.code = EXIT_TIMEOUT
+                    return outcome
+                if ack is None:
+                    outcome.code = EXIT_TIMEOUT
+                    return outcome
+            outcome.code = EXIT_OK if ack.result == mavlink.MAV_RESULT_ACCEPTED else EXIT_REFUSED
+            self._linger(outcome, linger_s)
+            return outcome
         self._print(
             f"no COMMAND_ACK for {_cmd_name(command)} from {self.target_system}:{self.target_component} "
             f"after {retries + 1} tries"
         )
         return outcome
+
+    def _wait_ack(self, command: int, outcome: CommandOutcome, timeout_s: float) -> MAVLinkMessage | None:
+        """The next COMMAND_ACK for ``command`` from the target within ``timeout_s`` (printing what comes)."""
+        end = self.clock() + max(0.0, timeout_s)
+        while self.clock() < end:
+            for m in self.pump(min(0.1, max(0.0, end - self.clock()))):
+                t = m.get_type()
+                if t == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
+                    line = self._statustext(m)
+                    if line is not None:
+                        outcome.texts.append(line)
+                        self._print(line)
+                elif t == "COMMAND_ACK" and m.command == command and self._from_target(m):
+                    outcome.result = int(m.result)
+                    outcome.progress = int(getattr(m, "progress", 0))
+                    extra = f" progress {outcome.progress}%" if m.result == mavlink.MAV_RESULT_IN_PROGRESS else ""
+                    self._print(f"COMMAND_ACK {_cmd_name(command)}: {result_name(m.result)}{extra}")
+                    return m
+        return None
 
     def _linger(self, outcome: CommandOutcome, linger_s: float) -> None:
         # The reason of a DENIED may come as STATUSTEXT just after the ACK: catch it.
@@ -343,7 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="action", required=True, metavar="{land,abort,status}")
     common = argparse.ArgumentParser(add_help=False)
     _add_common(common, suppress=True)
-    sub.add_parser("land", parents=[common], help="start a precision landing (MAV_CMD_NAV_LAND, param2 = 2)")
+    ld = sub.add_parser("land", parents=[common], help="start a precision landing (MAV_CMD_NAV_LAND, param2 = 2)")
+    ld.add_argument("--wait", type=float, default=0.0, metavar="S",
+                    help="after IN_PROGRESS, wait up to S seconds for the final ACK (ACCEPTED on touchdown)")
     sub.add_parser("abort", parents=[common], help="abort the landing (MAV_CMD_USER_2): climb / hold, hand back")
     st = sub.add_parser("status", parents=[common], help="print heartbeats, STATUSTEXT and NAMED_VALUE_FLOAT")
     st.add_argument("--duration", type=float, default=5.0, help="seconds to listen, 0 = until Ctrl-C (default 5)")
@@ -383,7 +413,8 @@ def main(argv: list[str] | None = None, out: TextIO = sys.stdout) -> int:
             cmd, params = mavlink.MAV_CMD_NAV_LAND, (0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         else:
             cmd, params = mavlink.MAV_CMD_USER_2, ()
-        res = client.command(cmd, params, ack_timeout_s=args.ack_timeout, retries=args.retries)
+        res = client.command(cmd, params, ack_timeout_s=args.ack_timeout, retries=args.retries,
+                             wait_final_s=getattr(args, "wait", 0.0))
         return res.code
     finally:
         link.close()

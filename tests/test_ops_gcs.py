@@ -35,7 +35,7 @@ class FakeVehicle(threading.Thread):
     """
 
     def __init__(self, *, gcs_port=None, result=mavlink.MAV_RESULT_ACCEPTED, key=None, reason="no target GPS",
-                 answer_on_try=0):
+                 answer_on_try=0, final=None, final_after_s=0.8):
         super().__init__(daemon=True)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
@@ -47,6 +47,8 @@ class FakeVehicle(threading.Thread):
         self.result, self.reason, self.answer_on_try = result, reason, answer_on_try
         self.commands = []
         self.stop = threading.Event()
+        self.final, self.final_after_s = final, final_after_s  # long-running command: the final ACK
+        self._final_at = None
 
     def _send(self, codec, msg):
         if self.gcs_addr:
@@ -62,6 +64,12 @@ class FakeVehicle(threading.Thread):
                 self._send(self.autopilot, mavlink.MAVLink_heartbeat_message(2, 12, 0x81, 0, 4, 3))
                 self._send(self.companion, mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
                 self._send(self.companion, mavlink.MAVLink_named_value_float_message(0, b"h_rel", 3.25))
+            if self._final_at is not None and now >= self._final_at[0]:
+                cmd = self._final_at[1]
+                self._final_at = None
+                if self.final != mavlink.MAV_RESULT_ACCEPTED:
+                    self._send(self.companion, mavlink.MAVLink_statustext_message(4, b"landing failed: pad lost"))
+                self._send(self.companion, mavlink.MAVLink_command_ack_message(cmd, self.final, 100, 0, 255, 190))
             try:
                 data, addr = self.sock.recvfrom(65535)
             except socket.timeout:
@@ -79,6 +87,8 @@ class FakeVehicle(threading.Thread):
                     for k in range(0, len(text) + 1, 50):
                         self._send(self.companion, mavlink.MAVLink_statustext_message(4, text[k:k + 50], 7, k // 50))
                 self._send(self.companion, mavlink.MAVLink_command_ack_message(m.command, self.result, 0, 0, 255, 190))
+                if self.result == mavlink.MAV_RESULT_IN_PROGRESS and self.final is not None:
+                    self._final_at = (time.monotonic() + self.final_after_s, m.command)
 
     def close(self):
         self.stop.set()
@@ -142,6 +152,27 @@ def test_denied_exits_nonzero_and_prints_the_reason(vehicle_factory):
     rc = gcs_main(["--url", f"udpin://127.0.0.1:{port}", "land"], out=out)
     assert rc == 1
     assert "DENIED" in out.text and "no camera" in out.text
+
+
+def test_land_wait_follows_the_long_running_command_to_its_final_ack(vehicle_factory):
+    IP, OK, FAILED = mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED
+    v = vehicle_factory(result=IP, final=OK)
+    url = f"udpout://127.0.0.1:{v.port}"
+    out = _Out()
+    assert gcs_main(["land", "--url", url], out=out) == 0  # without --wait: IN_PROGRESS is success
+    assert "IN_PROGRESS" in out.text and "ACCEPTED" not in out.text
+    v2 = vehicle_factory(result=IP, final=OK)
+    out = _Out()
+    assert gcs_main(["land", "--url", f"udpout://127.0.0.1:{v2.port}", "--wait", "5"], out=out) == 0
+    assert out.text.index("IN_PROGRESS") < out.text.index("ACCEPTED") and len(v2.commands) == 1  # no resends
+    v3 = vehicle_factory(result=IP, final=FAILED)
+    out = _Out()
+    assert gcs_main(["land", "--url", f"udpout://127.0.0.1:{v3.port}", "--wait", "5"], out=out) == 1
+    assert "FAILED" in out.text and "pad lost" in out.text
+    v4 = vehicle_factory(result=IP, final=None)  # never finishes
+    out = _Out()
+    assert gcs_main(["land", "--url", f"udpout://127.0.0.1:{v4.port}", "--wait", "0.8"], out=out) == 3
+    assert "no final COMMAND_ACK" in out.text
 
 
 def test_long_chunked_denial_reason_is_printed_whole(vehicle_factory):
