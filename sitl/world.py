@@ -390,8 +390,10 @@ class World:
         b = self.body
         z_feet = b.p[2] - self.vehicle.gear_height_m
         if self.contact is None:
-            if z_feet > self._deck_top_max:
-                return  # far above anything: the common case costs one comparison
+            if z_feet > self._deck_top_max:  # far above anything: the common case costs a comparison
+                if z_feet > _AIRBORNE_CLEARANCE_M:
+                    self._been_airborne = True
+                return
             surf, on_deck, _ = self._surface(b.p[0], b.p[1], t)
             if z_feet <= surf:
                 self._enter_contact(on_deck, t, surf, record=True)
