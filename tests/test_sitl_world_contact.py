@@ -269,3 +269,12 @@ def test_history_stays_uniform_after_repositioning():
         assert p == pytest.approx(seen[t], abs=1e-12)
     _, p = w.vehicle_pose(0.1)
     assert p == pytest.approx([5.0, 5.0, 20.0])
+
+
+def test_ground_start_on_the_deck_rests_on_the_pad():
+    sc = Scenario(wind=WindConfig(), target=TargetConfig(p0_e_m=(0.1, 0.0, 0.0), deck_height_m=0.5, deck_size_m=1.0))
+    w = World(sc, 1)
+    assert w.contact == "pad" and w.touchdown is None
+    w.step(1.0)
+    assert w.truth().p_e_m[2] == pytest.approx(0.5 + w.vehicle.gear_height_m)
+    assert w.truth().contact == "pad" and w.touchdown is None  # resting is not a touchdown
