@@ -75,6 +75,7 @@ class Samples:
     deliver_ms: list[float] = field(default_factory=list)
     setpoint_ms: list[float] = field(default_factory=list)
     isolated_ms: list[float] = field(default_factory=list)  # detector alone, sequential, no real-time load
+    isolated_cpu_ms: list[float] = field(default_factory=list)  # ... its CPU time (thread_time)
     frames: int = 0
     detections: int = 0
 
@@ -169,9 +170,10 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
     # the detector alone, one frame after another on an idle loop (full-frame search): its intrinsic cost
     R_level = Rotation.from_euler("z", 0.4)
     for k, img in enumerate(images * 2):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         tracker.process(vision.Frame(k, float(k), img), R_level, None)
         s.isolated_ms.append((time.perf_counter() - t0) * 1e3)
+        s.isolated_cpu_ms.append((time.thread_time() - c0) * 1e3)  # CPU only: what load cannot inflate
     tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
     pending: list[tuple[float, float]] = []  # (t_capture, t_delivered) not yet used by a step
     measuring = [False]
@@ -384,6 +386,7 @@ def table(s: Samples, cpu_pct: float | None) -> str:
     rows = [("detect", s.detect_ms), ("deliver", s.deliver_ms), ("setpoint", s.setpoint_ms)]
     if s.isolated_ms:
         rows.insert(0, ("(detector)", s.isolated_ms))
+        rows.insert(1, ("(det. CPU)", s.isolated_cpu_ms))
     out = [f"{'capture ->':<12}{'n':>6}{'p50 ms':>10}{'p90 ms':>10}{'p99 ms':>10}{'max ms':>10}"]
     for name, xs in rows:
         if not xs:
@@ -392,7 +395,7 @@ def table(s: Samples, cpu_pct: float | None) -> str:
         out.append(f"{name:<12}{len(xs):>6}{percentile(xs, 50):>10.2f}{percentile(xs, 90):>10.2f}"
                    f"{percentile(xs, 99):>10.2f}{max(xs):>10.2f}")
     out.append(f"frames {s.frames}, with the pad {s.detections}; (detector) = one frame alone, full search, "
-               "not a latency")
+               "not a latency; (det. CPU) = its CPU time, independent of other load")
     try:
         load = os.getloadavg()[0]
         out.append(f"load average {load:.2f} on {os.cpu_count()} cores (other processes inflate the tails)")
@@ -463,6 +466,8 @@ def main(argv: list[str] | None = None) -> int:
             "deliver_p50_ms": percentile(s.deliver_ms, 50),
             "deliver_p99_ms": percentile(s.deliver_ms, 99),
             "detector_alone_p50_ms": percentile(s.isolated_ms, 50),
+            "detector_cpu_p50_ms": percentile(s.isolated_cpu_ms, 50),
+            "detector_cpu_p99_ms": percentile(s.isolated_cpu_ms, 99),
             "load_avg_1min": os.getloadavg()[0],
             "frames": s.frames,
             "detections": s.detections,
