@@ -35,6 +35,7 @@ import sys
 import time
 import traceback
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -61,7 +62,7 @@ CAMPAIGN_SCENARIOS = (
 )
 
 #: Keys that depend on the machine, not on the seed.
-WALL_CLOCK_KEYS = ("wall_time_s", "worker", "plot_path")
+WALL_CLOCK_KEYS = ("wall_time_s", "worker", "plot_path", "code_version")
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,22 @@ def expand(scenarios: Iterable[str], seeds: Iterable[int], *, seed_major: bool =
 # --------------------------------------------------------------------------- one run
 
 
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """The git commit of the code this process flies (``+dirty`` with uncommitted edits), or ''."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{rev}+dirty" if rev and dirty else rev
+
+
 def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, ...] = ()) -> dict[str, Any]:
     """Fly one landing; a JSON-able row.  Never raises (an exception becomes an error row).
 
@@ -136,7 +153,8 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
     draws the flight (3-D approach, relative errors) into ``plot_dir``.
     """
     t0 = time.perf_counter()
-    base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}"}
+    base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}",
+            "code_version": code_version()}
     try:
         from companion.harness import fly
 

@@ -170,7 +170,7 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
     L.append(f"{len(rows)} lockstep landings over {len(summary)} scenarios; vision: {', '.join(visions)}. "
              "Every run is deterministic for its seed (`runs.json` holds each run; `summary.json` the rows below).")
     if code_version:
-        L.append(f" Code: commit {code_version}.")
+        L.append(f" Code: commit {code_version} (`+dirty`: flown with uncommitted edits).")
     if elapsed_s is not None:
         L.append(f" Campaign wall time {elapsed_s:.0f} s ({workers}).")
     errors = [r for r in rows if r.get("outcome") == "error"]

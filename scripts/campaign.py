@@ -48,19 +48,18 @@ def _table(summary: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _code_version() -> str:
-    """The git commit the flown code came from (and whether the tree had local edits)."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[1]
-    try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return f"{rev}{' (with uncommitted edits)' if dirty else ''}" if rev else ""
+def _code_versions(rows: list[dict], out: Path) -> str:
+    """Commits the rows were flown with (recorded per run), else what campaign_meta.json says."""
+    vs = sorted({str(r["code_version"]) for r in rows if r.get("code_version")})
+    if vs:
+        return ", ".join(vs)
+    meta = out / "campaign_meta.json"
+    if meta.exists():
+        try:
+            return str(json.loads(meta.read_text()).get("code_version", ""))
+        except (OSError, ValueError):
+            return ""
+    return ""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(sorted(rows, key=lambda r: scenarios.index(r["scenario"]) if r.get("scenario") in scenarios else 0))
     write_tables(rows, summary, out)
     write_report(rows, summary, out, command=command, elapsed_s=None if a.report_only else elapsed, workers=where,
-                 code_version=_code_version())
+                 code_version=_code_versions(rows, out))
     print(_table(summary))
     flown = sum(1 for r in rows)
     print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")
