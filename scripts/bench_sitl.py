@@ -21,7 +21,6 @@ Each row is the best of ``--repeat`` runs.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
