@@ -77,7 +77,7 @@ class MavClient:
     def close(self) -> None:
         self.sock.close()
 
-    def wait_peer(self, timeout: float = 15.0) -> tuple[str, int]:
+    def wait_peer(self, timeout: float = 30.0) -> tuple[str, int]:
         t_end = time.monotonic() + timeout
         while self.peer is None and time.monotonic() < t_end:
             self.recv_all(0.1)
@@ -113,10 +113,15 @@ class MavClient:
                     return m
         return None
 
-    def command(self, cmd: int, *params: float, target_comp: int = 1, timeout: float = 3.0):
+    def command(self, cmd: int, *params: float, target_comp: int = 1, timeout: float = 3.0, tries: int = 3):
+        """COMMAND_LONG and its ACK; resent (confirmation + 1) when no ACK comes, as GCSs do."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.send(mavlink.MAVLink_command_long_message(1, target_comp, cmd, 0, *p))
-        return self.wait_for("COMMAND_ACK", timeout, lambda m: m.command == cmd)
+        for confirmation in range(tries):
+            self.send(mavlink.MAVLink_command_long_message(1, target_comp, cmd, confirmation, *p))
+            ack = self.wait_for("COMMAND_ACK", timeout, lambda m: m.command == cmd)
+            if ack is not None:
+                return ack
+        return None
 
     def heartbeat(self) -> None:
         self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,

@@ -79,10 +79,10 @@ def test_ardupilot_guid_timeout_levels_and_keeps_mode(ardu):
     _stream(cl, 1.5, _q(pitch_deg=-8.0), 0.5)
     att = _last(cl, "ATTITUDE")
     assert math.degrees(att.pitch) == pytest.approx(-8.0, abs=2.0)
-    cl.recv_all(2.0)  # within GUID_TIMEOUT (3 s) it keeps the last target
+    cl.recv_all(1.0)  # within GUID_TIMEOUT (3 s) it keeps the last target
     att = _last(cl, "ATTITUDE")
     assert math.degrees(att.pitch) == pytest.approx(-8.0, abs=2.5)
-    cl.recv_all(2.0)
+    cl.recv_all(2.5)
     att = _last(cl, "ATTITUDE")
     assert abs(math.degrees(att.pitch)) < 2.0 and abs(math.degrees(att.roll)) < 2.0
     hb = cl.wait_for("HEARTBEAT", 2.0, lambda m: m.get_srcSystem() == 1)

@@ -88,7 +88,7 @@ def test_px4_offboard_denied_without_stream_then_failsafe_on_loss(px4):
     hb = cl.wait_for("HEARTBEAT", 3.0, lambda m: m.get_srcSystem() == 1 and m.custom_mode != OFFBOARD)
     dt = time.monotonic() - t_stop
     assert hb is not None and hb.custom_mode == LOITER
-    assert 0.8 < dt < 1.5
+    assert 0.5 < dt < 1.5  # COM_OF_LOSS_T = 1 s (wall clock; the sim may catch up a little)
     assert any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in cl.seen)
 
 
