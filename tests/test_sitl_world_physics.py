@@ -177,3 +177,16 @@ def test_identical_truth_in_a_fresh_process_with_another_hash_seed():
         w.command_attitude(Rotation.from_euler("z", 90, degrees=True), w.hover_thrust_norm)
         w.step(0.02)
     assert out.stdout.strip() == repr(w.truth().p_e_m.tolist())
+
+
+def test_wind_drags_a_level_vehicle_as_2_13_predicts():
+    """Quadratic drag on the air-relative velocity: m dv_rel/dt = -mu v_rel^2 -> v_rel = v0 / (1 + mu v0 t / m)."""
+    w = World(calm(wind=WindConfig(base_e_mps=(5.0, 0.0, 0.0))), seed=1)
+    level = Rotation.identity()
+    for _ in range(500):
+        w.command_attitude(level, w.hover_thrust_norm)
+        w.step(0.02)
+    v_rel = 5.0 / (1.0 + 0.10 * 5.0 * 10.0 / 1.6)
+    tr = w.truth()
+    assert tr.v_e_mps[0] == pytest.approx(5.0 - v_rel, abs=0.01)
+    assert abs(tr.v_e_mps[1]) < 1e-6 and abs(tr.p_e_m[2] - 50.0) < 0.05
