@@ -81,6 +81,13 @@ class AttitudeHistory:
     def newest_s(self) -> float:
         return float(self._t[(self._head - 1) % self.capacity]) if self._n else math.nan
 
+    def latest(self) -> tuple[float, Rotation] | None:
+        """The newest sample (time, attitude): what a naive pipeline would use. None when empty."""
+        if not self._n:
+            return None
+        i = (self._head - 1) % self.capacity
+        return float(self._t[i]), Rotation.from_quat(self._q[i])
+
     def _ordered(self) -> tuple[np.ndarray, np.ndarray]:
         idx = (np.arange(self._n) + self._head - self._n) % self.capacity
         return self._t[idx], self._q[idx]

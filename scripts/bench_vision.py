@@ -171,7 +171,7 @@ def synchronisation(n_frames: int, seed: int, h: float = 6.0):
         truth = true_p_rel_q0(R_true, p_e_q, p_e_m)
         pred = truth + rng.normal(0.0, 0.15, 3)
         R_at = hist.at(t_cap)
-        R_latest = Rotation.from_quat(hist._ordered()[1][-1])  # what a naive pipeline would use
+        R_latest = hist.latest()[1]  # what a naive pipeline would use
         a = trk_hist.process(Frame(k, t_cap, img), R_at, pred)
         b = trk_last.process(Frame(k, t_cap, img), R_latest, pred)
         if isinstance(a, PadObservation):

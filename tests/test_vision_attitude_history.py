@@ -49,6 +49,8 @@ def test_outside_buffer_is_none_and_counted():
     assert h.at(0.05) is None and h.stats.miss_too_old >= 1
     assert h.at(0.5) is None and h.stats.miss_too_new == 1
     assert h.at(0.155) is not None
+    t_new, R_new = h.latest()
+    assert t_new == pytest.approx(0.19) and R_new.as_euler("zyx", degrees=True)[0] == pytest.approx(19.0)
     assert h.at(0.155).as_euler("zyx", degrees=True)[0] == pytest.approx(15.5, abs=1e-6)
 
 

@@ -15,22 +15,26 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
-def yaw_of(R_e_q: Rotation) -> float:
+def _mat(R: Rotation | np.ndarray) -> np.ndarray:
+    return R.as_matrix() if isinstance(R, Rotation) else np.asarray(R, dtype=float)
+
+
+def yaw_of(R_e_q: Rotation | np.ndarray) -> float:
     """Yaw (ENU, from east, counter-clockwise) of the body x axis projected on the horizontal plane."""
-    m = R_e_q.as_matrix()
+    m = _mat(R_e_q)
     return math.atan2(m[1, 0], m[0, 0])
 
 
-def R_q0_q(R_e_q: Rotation) -> np.ndarray:
+def R_q0_q(R_e_q: Rotation | np.ndarray) -> np.ndarray:
     """T_Q^Q0's rotation: R_Q0^E R_E^Q with R_E^Q0 = Rz(yaw)."""
     psi = yaw_of(R_e_q)
     c, s = math.cos(psi), math.sin(psi)
     Rz_T = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    return Rz_T @ R_e_q.as_matrix()
+    return Rz_T @ _mat(R_e_q)
 
 
 def compensate(
-    R_e_q: Rotation, R_q_c: np.ndarray, p_q_c_m: np.ndarray, R_c_m: np.ndarray, t_c_m_m: np.ndarray,
+    R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, R_c_m: np.ndarray, t_c_m_m: np.ndarray,
     cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(2.26): camera-frame pad pose -> (P_r in Q0, R_Q0^M, cov of P_r in Q0).
@@ -49,7 +53,7 @@ def compensate(
     return p_rel, R_q0_m, 0.5 * (cov + cov.T)
 
 
-def predicted_in_camera(R_e_q: Rotation, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray) -> np.ndarray:
+def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray) -> np.ndarray:
     """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame."""
     p_q = R_q0_q(R_e_q).T @ np.asarray(p_rel_q0_m, float)
     return np.asarray(R_q_c, float).T @ (p_q - np.asarray(p_q_c_m, float))

@@ -106,9 +106,18 @@ class PadTracker:
         self.last_decimate: float = 0.0
         self.last_detections: list[TagDetection] = []
 
+    @classmethod
+    def from_names(cls, camera: str = "ueye752", pad: str = "default", cfg: TrackerConfig | None = None) -> "PadTracker":
+        """Tracker for ``config/cameras/<camera>.yaml`` (intrinsics + extrinsic) and ``config/pads/<pad>.yaml``."""
+        from .camera_model import load_camera
+        from .pad_layout import load_pad_layout
+
+        cam, ext = load_camera(camera)
+        return cls(cam, load_pad_layout(pad), cfg, ext.R_q_c, ext.p_q_c_m)
+
     # -- camera-frame result (benchmarks) ----------------------------------------------------
     def detect_camera(
-        self, image: np.ndarray, R_e_q: Rotation | None = None, predicted_p_c_m: np.ndarray | None = None
+        self, image: np.ndarray, R_e_q: Rotation | np.ndarray | None = None, predicted_p_c_m: np.ndarray | None = None
     ) -> CameraPadPose | None:
         """Detection + pose in C only (no attitude compensation)."""
         win, dec, blur = None, self.cfg.detector.track_decimate, False
@@ -119,7 +128,8 @@ class PadTracker:
                 self.stats.window_fallbacks += 1
         up_c = None
         if R_e_q is not None:
-            up_c = (R_e_q.as_matrix() @ self.R_q_c).T @ np.array([0.0, 0.0, 1.0])
+            Rm = R_e_q.as_matrix() if isinstance(R_e_q, Rotation) else np.asarray(R_e_q, float)
+            up_c = self.R_q_c.T @ Rm[2, :]  # E's z axis seen in C: (R_e_q R_q_c)^T e_z
         if win is not None:
             self.stats.track_frames += 1
             self.last_mode, self.last_window, self.last_decimate = "track", win, dec
@@ -207,7 +217,7 @@ class PadTracker:
             self.stats.dropped_no_attitude += 1
             return miss
         try:
-            R_e_q = R_e_q_at_capture
+            R_e_q = R_e_q_at_capture.as_matrix()  # once: the helpers below take matrices
             p_c = None
             if predicted_p_rel_q0_m is not None:
                 pr = np.asarray(predicted_p_rel_q0_m, float).reshape(3)
