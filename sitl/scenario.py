@@ -85,7 +85,8 @@ class TargetConfig:
     ``arc_duration_s``, then straight on: the thesis's indoor UGV);
     ``ship`` (straight + heave / roll / pitch sinusoids).  Heading is ENU yaw in
     degrees (0 = east, 90 = north).  The pad centre sits ``deck_height_m`` above
-    the target's reference point, on a flat square deck ``deck_size_m`` wide.
+    the target's reference point, on a flat square deck ``deck_size_m`` wide
+    (or the rectangle ``deck_m`` in the pad frame, which need not be centred on the pad).
     """
 
     motion: Literal["stationary", "straight", "arc", "arc_then_straight", "ship"] = "stationary"
@@ -96,6 +97,9 @@ class TargetConfig:
     arc_duration_s: float = param(10.0, min=0.0, max=1e5, unit="s")
     deck_height_m: float = param(0.3, min=0.0, max=30.0, unit="m")
     deck_size_m: float = param(1.0, min=0.1, max=50.0, unit="m")
+    # the deck as a rectangle in the pad frame [x_min, x_max, y_min, y_max] (m), e.g. a pad
+    # file's deck_m so that the physical deck is the rendered one; None = square deck_size_m
+    deck_m: Optional[tuple[float, float, float, float]] = None
     heave_amp_m: float = param(0.0, min=0.0, max=10.0, unit="m")
     heave_period_s: float = param(8.0, min=0.5, max=100.0, unit="s")
     roll_amp_deg: float = param(0.0, min=0.0, max=30.0, unit="deg")
@@ -242,6 +246,9 @@ class Scenario:
                     f"{key} = {r:g} Hz must divide physics_rate_hz = {phys:g} Hz "
                     f"(physics rate / sensor rate must be a whole number)"
                 )
+        dm = self.target.deck_m
+        if dm is not None and not (dm[0] <= 0.0 <= dm[1] and dm[2] <= 0.0 <= dm[3]):
+            raise ValueError(f"target.deck_m = {list(dm)} must contain the pad centre (x_min <= 0 <= x_max, y_min <= 0 <= y_max)")
         for i, d in enumerate(self.vision_dropouts):
             if d[0] < 0 or d[1] < 0:
                 raise ValueError(f"vision_dropouts[{i}] = {list(d)}: expected [t_start_s >= 0, duration_s >= 0]")

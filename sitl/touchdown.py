@@ -2,12 +2,13 @@
 
 The vehicle is a point at its centre of gravity with feet ``gear_height_m``
 below it (along body -z, i.e. straight down for a level vehicle).  The deck
-is the flat square (``deck_size_m``) around the pad centre in the pad frame M;
-everything else is the ground plane z = 0.
+is a flat rectangle in the pad frame M (``target.deck_m``, or the square
+``deck_size_m`` centred on the pad); everything else is the ground plane z = 0.
 
 API::
 
-    surface_below(x, y, target_state, deck_half) -> (height_m, on_deck, p_on_pad_xy)
+    surface_below(x, y, target_state, deck) -> (height_m, on_deck, p_on_pad_xy)
+        # deck: half-size of a square (float) or (x_min, x_max, y_min, y_max) in the pad frame
     make_touchdown(t, p, v, R_e_q, target_state, on_deck) -> TouchdownResult
     TouchdownResult.to_json() -> str      # the ``TOUCHDOWN {json}`` payload
 """
@@ -51,7 +52,18 @@ class TouchdownResult:
         return json.dumps(asdict(self), sort_keys=True)
 
 
-def surface_below(x: float, y: float, ts: TargetState, deck_half_m: float) -> tuple[float, bool, tuple[float, float]]:
+DeckRect = tuple[float, float, float, float]
+
+
+def deck_rect(deck: "float | DeckRect") -> DeckRect:
+    """(x_min, x_max, y_min, y_max) from a square's half-size or a rectangle."""
+    if isinstance(deck, (int, float)):
+        h = float(deck)
+        return (-h, h, -h, h)
+    return (float(deck[0]), float(deck[1]), float(deck[2]), float(deck[3]))
+
+
+def surface_below(x: float, y: float, ts: TargetState, deck: "float | DeckRect") -> tuple[float, bool, tuple[float, float]]:
     """Height of the surface under (x, y) and whether it is the deck; (x, y) in pad frame M.
 
     The deck plane through the pad centre with normal R_e_m[:, 2] gives the
@@ -68,7 +80,8 @@ def surface_below(x: float, y: float, ts: TargetState, deck_half_m: float) -> tu
     d = np.array([dx, dy, dz])
     mx = float(R[:, 0] @ d)
     my = float(R[:, 1] @ d)
-    if abs(mx) <= deck_half_m and abs(my) <= deck_half_m:
+    x0, x1, y0, y1 = deck if isinstance(deck, tuple) else deck_rect(deck)
+    if x0 <= mx <= x1 and y0 <= my <= y1:
         return float(c[2] + dz), True, (mx, my)
     return 0.0, False, (mx, my)
 

@@ -42,7 +42,7 @@ from sitl.attitude_control import AttitudeController
 from sitl.scenario import Scenario
 from sitl.sensors import Barometer, Gps, Imu, Magnetometer, Rangefinder, SensorReading
 from sitl.target import TargetMotion, TargetState
-from sitl.touchdown import TouchdownResult, make_touchdown, surface_below
+from sitl.touchdown import TouchdownResult, deck_rect, make_touchdown, surface_below
 from sitl.truth_log import TruthLog
 from sitl.vehicle import RigidBody, VehicleParams, load_vehicle, quat_mul, quat_to_matrix, quat_yaw
 from sitl.wind import WindField
@@ -122,10 +122,11 @@ class World:
         self.wind = WindField(sc.wind, self._rate, self.rng("wind"))
         self._wind_now = self.wind.at(0)
         self.target = TargetMotion(sc.target)
-        self._deck_half = 0.5 * sc.target.deck_size_m
-        self._deck_top_max = (sc.target.p0_e_m[2] + sc.target.deck_height_m + sc.target.heave_amp_m
-                              + self._deck_half * math.sin(math.radians(max(sc.target.roll_amp_deg, sc.target.pitch_amp_deg)))
-                              + 0.01)
+        tc = sc.target
+        self._deck = deck_rect(tc.deck_m if tc.deck_m is not None else 0.5 * tc.deck_size_m)
+        reach = max(abs(c) for c in self._deck) * math.sqrt(2.0)
+        self._deck_top_max = (tc.p0_e_m[2] + tc.deck_height_m + tc.heave_amp_m
+                              + reach * math.sin(math.radians(max(tc.roll_amp_deg, tc.pitch_amp_deg))) + 0.01)
 
         s = sc.sensors
         self.imu = Imu(s.imu, self.rng("imu"))
@@ -337,14 +338,14 @@ class World:
     # --------------------------------------------------------------- contact
     def _surface(self, x: float, y: float, t: float) -> tuple[float, bool, tuple[float, float]]:
         """Surface height under (x, y): the deck if over it, else the ground."""
-        return surface_below(x, y, self.target.state(t), self._deck_half)
+        return surface_below(x, y, self.target.state(t), self._deck)
 
     def _enter_contact(self, on_deck: bool, t: float, surf: float, record: bool) -> None:
         b = self.body
         ts = self.target.state(t)
         if record and self._been_airborne and self.touchdown is None:
             R = np.array(quat_to_matrix(b.q))
-            _, _, pad_xy = surface_below(b.p[0], b.p[1], ts, self._deck_half)
+            _, _, pad_xy = surface_below(b.p[0], b.p[1], ts, self._deck)
             self.touchdown = make_touchdown(t, np.array(b.p), np.array(b.v), R, ts, on_deck, pad_xy)
             if self.truth_log is not None:
                 self.truth_log.touchdown(self.touchdown)
@@ -430,7 +431,9 @@ class World:
             tt = float(n @ (ts.pad_p_e_m - p)) / den
             if tt > 0 and (best is None or tt < best):
                 hit = p + tt * d - ts.pad_p_e_m
-                if abs(float(ts.R_e_m[:, 0] @ hit)) <= self._deck_half and abs(float(ts.R_e_m[:, 1] @ hit)) <= self._deck_half:
+                hx, hy = float(ts.R_e_m[:, 0] @ hit), float(ts.R_e_m[:, 1] @ hit)
+                x0, x1, y0, y1 = self._deck
+                if x0 <= hx <= x1 and y0 <= hy <= y1:
                     best = tt
         return best
 
@@ -458,7 +461,7 @@ class World:
             if z_feet > self._deck_top_max:
                 hs = z_feet
             else:
-                surf, _, _ = surface_below(b.p[0], b.p[1], ts, self._deck_half)
+                surf, _, _ = surface_below(b.p[0], b.p[1], ts, self._deck)
                 hs = z_feet - surf
         return TruthState(
             t_s=t,

@@ -278,3 +278,20 @@ def test_ground_start_on_the_deck_rests_on_the_pad():
     w.step(1.0)
     assert w.truth().p_e_m[2] == pytest.approx(0.5 + w.vehicle.gear_height_m)
     assert w.truth().contact == "pad" and w.touchdown is None  # resting is not a touchdown
+
+
+@pytest.mark.parametrize("y, on_pad", [(-1.0, True), (0.8, False)])
+def test_rectangular_deck_like_the_rendered_pad(y, on_pad):
+    # the default pad file's deck: x in [-0.6, 0.6], y in [-1.25, 0.55] around the landing point
+    tgt = TargetConfig(p0_e_m=(0.0, 0.0, 0.0), deck_height_m=0.3, deck_m=(-0.6, 0.6, -1.25, 0.55))
+    w = _world(tgt, p0=(0.0, y, 1.5))
+    td = _descend(w)
+    assert td is not None and td.on_pad is on_pad
+    assert td.pad_y_m == pytest.approx(y, abs=0.01) and td.error_m == pytest.approx(abs(y), abs=0.01)
+
+
+def test_deck_rectangle_must_contain_the_pad_centre(tmp_path):
+    bad = tmp_path / "deck.yaml"
+    bad.write_text("target: {deck_m: [0.1, 1.0, -1.0, 1.0]}\n")
+    with pytest.raises(ConfigError, match="deck_m"):
+        load_scenario(bad)
