@@ -190,3 +190,18 @@ def test_wind_drags_a_level_vehicle_as_2_13_predicts():
     tr = w.truth()
     assert tr.v_e_mps[0] == pytest.approx(5.0 - v_rel, abs=0.01)
     assert abs(tr.v_e_mps[1]) < 1e-6 and abs(tr.p_e_m[2] - 50.0) < 0.05
+
+
+def test_500hz_physics_is_converged():
+    """A 5 s manoeuvre at the default 500 Hz ends within 1 cm of the same flight at 2000 Hz."""
+    end = {}
+    for rate in (500.0, 2000.0):
+        w = World(calm(physics_rate_hz=rate), 1)
+        for i in range(250):
+            tgt = Rotation.from_euler("ZYX", [20 * math.sin(i / 20), 10 * math.sin(i / 7), 8 * math.cos(i / 11)],
+                                      degrees=True)
+            w.command_attitude(tgt, w.hover_thrust_norm * 1.05)
+            w.step(0.02)
+        end[rate] = w.truth().p_e_m
+    assert np.linalg.norm(end[2000.0] - np.array([0.0, 0.0, 50.0])) > 3.0  # it did move
+    assert np.linalg.norm(end[500.0] - end[2000.0]) < 0.01
