@@ -39,6 +39,10 @@ class AttitudeController:
         self._fmax = params.max_thrust_n / 4.0
         self._max_rp = math.radians(g.max_rate_rp_dps)
         self._max_y = math.radians(g.max_rate_yaw_dps)
+        self._k_att_rp = 2.0 * g.att_p_rp  # rate setpoint per unit quaternion-vector error
+        self._k_att_y = 2.0 * g.att_p_yaw
+        self._arm = params.arm_m
+        self._tau = params.torque_ratio_m
         self.q_sp: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
         self.thrust_norm = 0.0
         self._uz = 0.0
@@ -82,62 +86,73 @@ class AttitudeController:
             self._prev_w = None
             return (0.0, 0.0, 0.0, 0.0)
         g = self._g
-        q_sp = self.q_sp
-        if self.yaw_rate_ff is not None:
+        sw, sx, sy, sz = self.q_sp
+        yff = self.yaw_rate_ff
+        if yff is not None:
             if self._yaw_sp is None:
                 self._yaw_sp = quat_yaw(q)
-            self._yaw_sp = math.remainder(self._yaw_sp + self.yaw_rate_ff * dt, 2.0 * math.pi)
-            dpsi = self._yaw_sp - quat_yaw(q_sp)
+            self._yaw_sp = math.remainder(self._yaw_sp + yff * dt, 2.0 * math.pi)
+            dpsi = self._yaw_sp - quat_yaw(self.q_sp)
             # rotate the target about world z: keeps its tilt, replaces its yaw
-            q_sp = quat_mul((math.cos(0.5 * dpsi), 0.0, 0.0, math.sin(0.5 * dpsi)), q_sp)
-        # q_err = q^-1 (x) q_sp, body frame
-        ew, ex, ey, ez = quat_mul((q[0], -q[1], -q[2], -q[3]), q_sp)
+            sw, sx, sy, sz = quat_mul((math.cos(0.5 * dpsi), 0.0, 0.0, math.sin(0.5 * dpsi)), self.q_sp)
+        # q_err = q^-1 (x) q_sp in the body frame (vector part only is needed, plus the sign of w)
+        qw, qx, qy, qz = q
+        ew = qw * sw + qx * sx + qy * sy + qz * sz
+        ex = qw * sx - qx * sw - qy * sz + qz * sy
+        ey = qw * sy + qx * sz - qy * sw - qz * sx
+        ez = qw * sz - qx * sy + qy * sx - qz * sw
+        k_rp, k_y = self._k_att_rp, self._k_att_y
         if ew < 0.0:
-            ex, ey, ez = -ex, -ey, -ez
-        rsx = 2.0 * g.att_p_rp * ex
-        rsy = 2.0 * g.att_p_rp * ey
-        rsz = 2.0 * g.att_p_yaw * ez
-        if self.yaw_rate_ff is not None:
-            rsz += self.yaw_rate_ff
+            k_rp, k_y = -k_rp, -k_y
+        rsx = k_rp * ex
+        rsy = k_rp * ey
+        rsz = k_y * ez
+        if yff is not None:
+            rsz += yff
         mrp, my = self._max_rp, self._max_y
-        rsx = min(max(rsx, -mrp), mrp)
-        rsy = min(max(rsy, -mrp), mrp)
-        rsz = min(max(rsz, -my), my)
+        rsx = mrp if rsx > mrp else (-mrp if rsx < -mrp else rsx)
+        rsy = mrp if rsy > mrp else (-mrp if rsy < -mrp else rsy)
+        rsz = my if rsz > my else (-my if rsz < -my else rsz)
         self.rate_sp = (rsx, rsy, rsz)
         p, qq, r = w
         erx, ery, erz = rsx - p, rsy - qq, rsz - r
+        ki_rp, ki_y = g.rate_i_rp, g.rate_i_yaw
         if landed:
             # PX4 resets the rate integrators on the ground (no wind-up against the floor)
-            self.reset_integrators()
+            self._ix = self._iy = self._iz = 0.0
         else:
             lim = g.integrator_limit
-            self._ix = min(max(self._ix + g.rate_i_rp * erx * dt, -lim), lim)
-            self._iy = min(max(self._iy + g.rate_i_rp * ery * dt, -lim), lim)
-            self._iz = min(max(self._iz + g.rate_i_yaw * erz * dt, -lim), lim)
-        if self._prev_w is None:
+            ix = self._ix + ki_rp * erx * dt
+            iy = self._iy + ki_rp * ery * dt
+            iz = self._iz + ki_y * erz * dt
+            self._ix = lim if ix > lim else (-lim if ix < -lim else ix)
+            self._iy = lim if iy > lim else (-lim if iy < -lim else iy)
+            self._iz = lim if iz > lim else (-lim if iz < -lim else iz)
+        pw = self._prev_w
+        if pw is None:
             dpx = dpy = 0.0
         else:
-            dpx = (p - self._prev_w[0]) / dt
-            dpy = (qq - self._prev_w[1]) / dt
+            dpx = (p - pw[0]) / dt
+            dpy = (qq - pw[1]) / dt
         self._prev_w = (p, qq, r)
-        alx = g.rate_p_rp * erx + self._ix - g.rate_d_rp * dpx
-        aly = g.rate_p_rp * ery + self._iy - g.rate_d_rp * dpy
+        kp_rp, kd_rp = g.rate_p_rp, g.rate_d_rp
+        alx = kp_rp * erx + self._ix - kd_rp * dpx
+        aly = kp_rp * ery + self._iy - kd_rp * dpy
         alz = g.rate_p_yaw * erz + self._iz
         jx, jy, jz = self._jx, self._jy, self._jz
         tx = jx * alx + (jz - jy) * qq * r
         ty = jy * aly + (jx - jz) * r * p
         tz = jz * alz + (jy - jx) * p * qq
-        uz = self._uz
-        arm, tau = self.params.arm_m, self.params.torque_ratio_m
-        f = mix(uz, tx, ty, tz, arm, tau, self._fmax)
+        arm, tau = self._arm, self._tau
+        f = mix(self._uz, tx, ty, tz, arm, tau, self._fmax)
         if not landed:
             # anti-windup as PX4's mixer saturation flags: an axis the rotors could not
             # deliver does not integrate (else yaw, the weak axis, winds up and overshoots)
             f1, f2, f3, f4 = f
             if abs(arm * (f4 - f2) - tx) > 0.01 * abs(tx) + 1e-6:
-                self._ix -= g.rate_i_rp * erx * dt
+                self._ix -= ki_rp * erx * dt
             if abs(arm * (f1 - f3) - ty) > 0.01 * abs(ty) + 1e-6:
-                self._iy -= g.rate_i_rp * ery * dt
+                self._iy -= ki_rp * ery * dt
             if abs(tau * (f1 - f2 + f3 - f4) - tz) > 0.01 * abs(tz) + 1e-6:
-                self._iz -= g.rate_i_yaw * erz * dt
+                self._iz -= ki_y * erz * dt
         return f
