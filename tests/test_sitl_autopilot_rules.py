@@ -326,3 +326,27 @@ def test_step_is_deterministic_for_a_seed():
     a, b = run(), run()
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_gps_glitch_is_gated_then_reset_like_ekf2():
+    from sitl.scenario import GpsGlitch
+
+    sc = calm_airborne().with_overrides(gps_glitch=GpsGlitch(t_s=5.0, offset_e_m=(20.0, 0.0, 0.0), duration_s=None))
+    w, ap = make("px4", scenario=sc)
+    ap.step(5.0)
+    x0 = ap.nav.p_e_m[0]
+    ap.step(3.0)  # glitch rejected: the estimate (and so the vehicle) stays put
+    assert abs(ap.nav.p_e_m[0] - x0) < 1.0 and abs(w.truth().p_e_m[0]) < 2.0
+    assert ap.nav_est.gps_rejected > 10 and ap.nav_est.gps_resets == 0
+    ap.step(3.0)  # after gps_reset_s (5 s) it resets to GPS: the estimate jumps 20 m
+    assert ap.nav_est.gps_resets == 1
+    assert ap.nav.p_e_m[0] - x0 == pytest.approx(20.0, abs=2.0)
+
+
+def test_no_failsafe_while_disarmed_in_offboard():
+    w, ap = make("px4", scenario=load_scenario("hover"))
+    ap.step(1.0)
+    stream(ap, 0.5, level(), 0.0)
+    assert ap.request_mode("offboard")
+    ap.step(3.0)
+    assert ap.mode.name == "OFFBOARD" and ap.counters.failsafes == 0

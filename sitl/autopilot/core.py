@@ -520,6 +520,8 @@ class Autopilot:
                 self._disarm("no takeoff")
                 return
         b = self.behaviour
+        if not self.armed:
+            return  # a disarmed vehicle has nothing to fail safe
         if b == Behaviour.OFFBOARD:
             last = self._sp_times[-1] if self._sp_times else (self._target.t_s if self._target else -1e9)
             if self.t_s - last > self.params.offboard.loss_timeout_s:

@@ -144,6 +144,9 @@ class NavEstimator:
         self._t_gps: float | None = None
         self._t_baro: float | None = None
         self.rejected = 0  # non-finite readings dropped
+        self.gps_rejected = 0  # fixes outside the innovation gate
+        self.gps_resets = 0
+        self._gps_reject_since: float | None = None
         self.level_start = False  # initialise roll / pitch to level instead of from the accelerometer
 
     # ---------------------------------------------------------------- inputs
@@ -246,6 +249,24 @@ class NavEstimator:
         dt = min(max(t_s - (self._t_gps or t_s), 0.0), 1.0)
         self._t_gps = t_s
         p = self.p
+        innov = math.hypot(px - self.pos[0], py - self.pos[1])
+        if innov > p.gps_gate_m:
+            # a glitch (or a jump of the bias): not fused; after gps_reset_s of rejections the
+            # filter gives in and resets to GPS, as PX4's EKF2 does -- the estimate then jumps
+            if self._gps_reject_since is None:
+                self._gps_reject_since = t_s
+            self.gps_rejected += 1
+            if t_s - self._gps_reject_since < p.gps_reset_s:
+                if vv is not None:  # velocity is still consistent: keep fusing it
+                    for i in range(3):
+                        g = p.gps_vel_gain if i < 2 else p.gps_vz_gain
+                        self.vel[i] += g * (vv[i] - self.vel[i])
+                return
+            self.pos[0], self.pos[1] = px, py
+            self.gps_resets += 1
+            self._gps_reject_since = None
+            return
+        self._gps_reject_since = None
         for i in range(2):
             d = (px, py)[i] - self.pos[i]
             self.pos[i] += p.gps_pos_gain * d

@@ -91,6 +91,10 @@ class NavParams:
     baro_gain: float = param(0.05, min=0.0, max=1.0, doc="per-sample baro altitude innovation gain")
     baro_to_vz_gain: float = param(0.05, min=0.0, max=5.0, unit="1/s", doc="baro innovation into vz")
     gps_vz_gain: float = param(0.3, min=0.0, max=1.0, doc="per-fix GPS vertical velocity gain")
+    gps_gate_m: float = param(5.0, min=0.5, max=1000.0, unit="m",
+                              doc="horizontal GPS innovation gate (EKF2_GPS_P_GATE-like): larger is not fused")
+    gps_reset_s: float = param(5.0, min=0.1, max=120.0, unit="s",
+                               doc="GPS rejected this long -> position reset to GPS (EKF2 reset on timeout)")
 
 
 @dataclass(frozen=True)
