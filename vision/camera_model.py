@@ -10,6 +10,7 @@ ROS camera_info files load through ``vision.calibration``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -21,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from config.loader import ConfigError, from_dict, load_yaml, param, resolve
 
 _INTRINSIC_KEYS = ("name", "model", "width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "dist")
+_ZERO3 = np.zeros(3)
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
 
 
@@ -46,15 +48,18 @@ class CameraModel:
         if self.model == "fisheye" and n not in (0, 4):
             raise ValueError(f"dist: fisheye expects 0 or 4 coefficients, got {n}")
 
-    @property
+    @functools.cached_property
     def K(self) -> np.ndarray:
-        return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
+        k = np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
+        k.setflags(write=False)
+        return k
 
-    @property
+    @functools.cached_property
     def D(self) -> np.ndarray:
         n = 4 if self.model == "fisheye" else 5
         d = np.zeros(max(n, len(self.dist)))
         d[: len(self.dist)] = self.dist
+        d.setflags(write=False)
         return d
 
     # -- projection (4.3)-(4.9) -------------------------------------------------------------
@@ -63,8 +68,11 @@ class CameraModel:
         (behind a pinhole camera; beyond 180 deg off-axis for the fisheye)."""
         p = np.asarray(p_c, dtype=np.float64).reshape(-1, 3)
         if self.model == "pinhole":
-            out = np.full((len(p), 2), np.nan)
             front = p[:, 2] > 1e-9
+            if len(p) and front.all():  # the common case: OpenCV's C implementation of (4.3)-(4.9)
+                img, _ = cv2.projectPoints(p, _ZERO3, _ZERO3, self.K, self.D)
+                return img.reshape(-1, 2)
+            out = np.full((len(p), 2), np.nan)
             if np.any(front):
                 x = p[front, 0] / p[front, 2]  # (4.3)
                 y = p[front, 1] / p[front, 2]  # (4.4)

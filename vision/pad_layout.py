@@ -9,6 +9,7 @@ x right, y up (as printed), z out of the tag (= z_M).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,9 +74,14 @@ def R_m_t(tag: TagSpec) -> np.ndarray:
     return Rz @ base
 
 
+@functools.lru_cache(maxsize=256)
+def _corners_m(tag: TagSpec) -> np.ndarray:
+    return tag_corners_t(tag.size_m) @ R_m_t(tag).T + np.array([tag.x_m, tag.y_m, 0.0])
+
+
 def tag_corners_m(tag: TagSpec) -> np.ndarray:
     """The tag's 4 corners (IPPE_SQUARE order) in the pad frame M, (4, 3)."""
-    return tag_corners_t(tag.size_m) @ R_m_t(tag).T + np.array([tag.x_m, tag.y_m, 0.0])
+    return _corners_m(tag).copy()
 
 
 def load_pad_layout(name_or_path: str | Path) -> PadLayout:
