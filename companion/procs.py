@@ -155,17 +155,23 @@ class Proc:
 _SITL_HELP: str | None = None
 
 
+def sitl_command() -> list[str]:
+    """``python -m sitl``, or the command in ``$PRECLAND_SITL`` (another simulator build with the same CLI)."""
+    env = os.environ.get("PRECLAND_SITL", "").split()
+    return env or [sys.executable, "-m", "sitl"]
+
+
 def sitl_has_flag(flag: str) -> bool:
-    """Whether ``python -m sitl`` knows ``flag`` (the camera flags come from an optional extension)."""
+    """Whether the sitl knows ``flag`` (the camera flags come from an optional extension)."""
     global _SITL_HELP
     if _SITL_HELP is None:
-        r = subprocess.run([sys.executable, "-m", "sitl", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        r = subprocess.run(sitl_command() + ["--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
         _SITL_HELP = r.stdout
     return flag in _SITL_HELP
 
 
 def sitl_argv(flavour: str, scenario: str, seed: int, ports: Ports, *, truth_log: str | None = None, extra: list[str] | None = None) -> list[str]:
-    argv = [sys.executable, "-m", "sitl", "--flavour", flavour, "--scenario", scenario, "--seed", str(seed),
+    argv = sitl_command() + ["--flavour", flavour, "--scenario", scenario, "--seed", str(seed),
             "--api-port", str(ports.offboard), "--gcs-port", str(ports.gcs),
             "--api-local-port", str(ports.sitl_offboard_bind), "--gcs-local-port", str(ports.sitl_gcs_bind)]
     if sitl_has_flag("--camera-port"):

@@ -26,6 +26,9 @@ def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool =
         try:
             yield ports, sitl, comp
         except BaseException:
+            for pr in (sitl, comp):  # the whole story on disk, the end of it in the report
+                (tmp_path / f"{pr.name}.log").write_text("\n".join(pr.stderr + ["--- stdout ---"] + pr.stdout))
+            print(f"full logs in {tmp_path}")
             print(sitl.tail(40))
             print(comp.tail(60))
             raise
