@@ -437,6 +437,9 @@ class _Recorder:
         est_p = np.array([r[8] for r in rows]) if rows else np.zeros((0, 3))
         rms_d["tracking_x_m"] = rms(rel_q0[m, 0]) if m.any() else float("nan")
         rms_d["tracking_y_m"] = rms(rel_q0[m, 1]) if m.any() else float("nan")
+        m2 = sel((Phase.DESCENT, Phase.FINAL))  # after the first alignment: the steady tracking of the descent
+        rms_d["tracking_aligned_x_m"] = rms(rel_q0[m2, 0]) if m2.any() else float("nan")
+        rms_d["tracking_aligned_y_m"] = rms(rel_q0[m2, 1]) if m2.any() else float("nan")
         rms_d["tracking_est_err_x_m"] = rms(est_p[m, 0] - rel_q0[m, 0]) if m.any() else float("nan")
         rms_d["tracking_est_err_y_m"] = rms(est_p[m, 1] - rel_q0[m, 1]) if m.any() else float("nan")
         ge = np.array(self.gps_err) if self.gps_err else np.zeros((0, 2))

@@ -29,11 +29,13 @@ rendezvous:
   k_ct_i: 0.04
   k_ct_d: 0.4
   integrator_limit_mps2: 3.0
+  integrate_below_mps: 1.5
 acquisition:
   k_e_p: 0.2
   k_e_i: 0.15
   k_e_d: 0.85
   integrator_limit_mps2: 3.0
+  integrate_below_m: 3.0
   search_pattern: expanding_square
   search_after_s: 4.0
   search_start_radius_m: 4.0
@@ -47,6 +49,7 @@ tracking:
   k_r_i: 0.3
   k_r_d: 0.85
   integrator_limit_mps2: 3.0
+  integrate_below_m: 0.5
   descent_rate_mps: 0.4
   descent_error_m: 0.3
   blind_height_m: 0.8
@@ -65,7 +68,7 @@ height:
   integrator_limit_mps2: 2.0
   max_up_accel_mps2: 4.0
   max_down_accel_mps2: 4.0
-  cruise_height_m: 10.0
+  cruise_height_m: 0.0
   max_climb_rate_mps: 2.5
   max_descent_rate_mps: 2.5
   climb_rate_gain: 1.0

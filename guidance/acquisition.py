@@ -115,7 +115,7 @@ class AcquisitionController:
         v_ref = np.asarray(v_s_e, dtype=float)[:2]
         e = p_ref - np.asarray(p_q_e, dtype=float)[:2]  # (3.11)
         de = v_ref - np.asarray(v_q_e, dtype=float)[:2]
-        u = self.pid.update(dt_s, e, de)  # (3.12)-(3.13)
+        u = self.pid.update(dt_s, e, de, integrate=float(np.hypot(*e)) < self.params.integrate_below_m)  # (3.12)-(3.13)
         v_air = v_ref if wind_e is None else v_ref - np.asarray(wind_e, dtype=float)[:2]
         u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3) at the target's velocity
         return u + u_f, e

@@ -238,7 +238,7 @@ class Lander:
         self._yaw_hold = yaw_of(R)
         p_q, v_q = self._veh.at(t_s)
         p_s, v_s = self._tgt.at(t_s)
-        self._z_cmd_e = max(self.cfg.height.cruise_height_m, 0.0)
+        self._z_cmd_e = self.cfg.height.cruise_height_m if self.cfg.height.cruise_height_m > 0 else float(p_q[2])
         if self._pad_recent(t_s):
             self._enter_tracking(t_s, "pad in view at start")
             return True, self._sm.reason

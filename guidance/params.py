@@ -56,6 +56,7 @@ class RendezvousParams:
     k_ct_i: float = param(0.04, min=0.0, max=10.0, doc="K_ct,i (3.9)")
     k_ct_d: float = param(0.4, min=0.0, max=10.0, doc="K_ct,d (3.9)")
     integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+    integrate_below_mps: float = param(1.5, min=0.0, max=100.0, unit="m/s", doc="integrate the along-track speed error only while below")
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class AcquisitionParams:
     k_e_i: float = param(0.15, min=0.0, max=10.0, doc="K_E,i (3.12)")
     k_e_d: float = param(0.85, min=0.0, max=10.0, doc="K_E,d (3.12)")
     integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+    integrate_below_m: float = param(3.0, min=0.0, max=1000.0, unit="m", doc="integrate only while |e_E| is below (anti-windup)")
     search_pattern: Literal["expanding_square", "spiral", "none"] = param("expanding_square")
     search_after_s: float = param(4.0, min=0.0, max=300.0, unit="s", doc="start searching when the pad is unseen this long near the GPS target")
     search_start_radius_m: float = param(4.0, min=0.0, max=100.0, unit="m", doc="'near the GPS target' for starting the search")
@@ -84,6 +86,7 @@ class TrackingParams:
     k_r_i: float = param(0.3, min=0.0, max=20.0, doc="K_r,i (3.16)")
     k_r_d: float = param(0.85, min=0.0, max=20.0, doc="K_r,d (3.16)")
     integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
+    integrate_below_m: float = param(0.5, min=0.0, max=100.0, unit="m", doc="integrate only while |e_r| is below (anti-windup)")
     descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="height-command ramp rate of the descent")
     descent_error_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="ramp the descent only while |horizontal error| is below")
     blind_height_m: float = param(0.8, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
@@ -107,7 +110,7 @@ class HeightParams:
     integrator_limit_mps2: float = param(2.0, min=0.0, max=20.0, unit="m/s^2")
     max_up_accel_mps2: float = param(4.0, min=0.1, max=30.0, unit="m/s^2")
     max_down_accel_mps2: float = param(4.0, min=0.1, max=9.8, unit="m/s^2")
-    cruise_height_m: float = param(10.0, min=0.5, max=500.0, unit="m", doc="height of rendezvous / acquisition above home")
+    cruise_height_m: float = param(0.0, min=0.0, max=500.0, unit="m", doc="height of rendezvous / acquisition above home; 0 = hold the altitude at start")
     max_climb_rate_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="ArduPilot climb-rate scale (thrust 1.0 = this up)")
     max_descent_rate_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="ArduPilot climb-rate scale (thrust 0.0 = this down)")
     climb_rate_gain: float = param(1.0, min=0.0, max=20.0, unit="1/s", doc="climb-rate output = command ramp + gain * height error")

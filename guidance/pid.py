@@ -18,12 +18,15 @@ class Pid2:
     integral: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def update(self, dt_s: float, e: np.ndarray, e_rate: np.ndarray, integrate: bool = True) -> np.ndarray:
+        """``integrate`` False = conditional integration: an axis then only integrates if that
+        *unwinds* its integral (error of opposite sign), so a seeded or stale integral never sticks."""
         e = np.asarray(e, dtype=float)[:2]
         de = np.asarray(e_rate, dtype=float)[:2]
         if not (np.all(np.isfinite(e)) and np.all(np.isfinite(de))):
             return self.k_i * self.integral.copy()  # keep the wind estimate, drop the bad sample
-        if integrate and dt_s > 0.0:
-            self.integral = self._clamp(self.integral + e * dt_s)
+        if dt_s > 0.0:
+            mask = np.ones(2, bool) if integrate else (e * self.integral < 0.0)
+            self.integral = self._clamp(self.integral + np.where(mask, e * dt_s, 0.0))
         return self.k_p * e + self.k_d * de + self.k_i * self.integral
 
     def _clamp(self, i: np.ndarray) -> np.ndarray:

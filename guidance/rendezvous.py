@@ -184,7 +184,8 @@ class RendezvousController:
         pr = self.params
         e_at_rate, e_ct, e_ct_rate = self.errors(p_q_e, v_q_e)
         self.last_e_at_rate, self.last_e_ct = e_at_rate, e_ct
-        self.i_at = _clamp_int(self.i_at + e_at_rate * dt_s, pr.k_at_i, pr.integrator_limit_mps2)
+        if abs(e_at_rate) < pr.integrate_below_mps:  # no wind-up while accelerating to v_m
+            self.i_at = _clamp_int(self.i_at + e_at_rate * dt_s, pr.k_at_i, pr.integrator_limit_mps2)
         self.i_ct = _clamp_int(self.i_ct + e_ct * dt_s, pr.k_ct_i, pr.integrator_limit_mps2)
         u_at = pr.k_at_d * e_at_rate + pr.k_at_i * self.i_at  # (3.8)
         u_ct = pr.k_ct_p * e_ct + pr.k_ct_d * e_ct_rate + pr.k_ct_i * self.i_ct  # (3.9)

@@ -32,7 +32,10 @@ class TrackingController:
         wind_e: np.ndarray | None = None,
     ) -> np.ndarray:
         """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle)."""
-        u_fb = self.pid.update(dt_s, p_rel_q0[:2], v_rel_q0[:2])  # (3.16)-(3.17), not rotated
+        # Conditional integration (anti-windup): the integrators are there for the wind, not to
+        # remember the metres of error at hand-over (which would make the vehicle circle the pad).
+        near = float(np.hypot(p_rel_q0[0], p_rel_q0[1])) < self.params.integrate_below_m
+        u_fb = self.pid.update(dt_s, p_rel_q0[:2], v_rel_q0[:2], integrate=near)  # (3.16)-(3.17), not rotated
         if v_s_e is None:
             return u_fb
         v_air = np.asarray(v_s_e, dtype=float)[:2]

@@ -3,7 +3,7 @@
 
     python scripts/fly.py --scenario thesis --seeds 1-50 [--plot DIR] [--control-hz 50|thesis]
                           [--vision rendered|synthetic] [--flavour px4|ardupilot] [--lander NAME|PATH]
-                          [--jobs N] --json
+                                    [--pad NAME] [--jobs N] [--verbose] --json
 
 The last line of output (with --json) is ONE JSON object with at least
 ``runs, success_rate, touchdown_error_p50_m, touchdown_error_p95_m,
@@ -48,12 +48,18 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def _one(args: tuple) -> dict:
-    scenario, seed, hz, vision, plot, flavour, lander = args
+    scenario, seed, hz, vision, plot, flavour, lander, pad = args
     from companion.harness import fly
     from guidance.params import load_lander_config
 
-    cfg = load_lander_config(lander) if lander else None
-    return fly(scenario, seed, control_hz=hz, vision=vision, plot_dir=plot, flavour=flavour, lander_cfg=cfg).to_dict()
+    try:
+        cfg = load_lander_config(lander) if lander else None
+        return fly(scenario, seed, control_hz=hz, vision=vision, plot_dir=plot, flavour=flavour, lander_cfg=cfg,
+                   pad=pad).to_dict()
+    except Exception as err:  # noqa: BLE001 - one broken run must not lose the other 49; it is counted
+        return {"seed": seed, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
+                "touchdown_error_m": None, "touchdown_vh_rel_mps": None, "velocity_lag_s": None, "rms": {},
+                "sim_time_s": 0.0, "wall_time_s": 0.0}
 
 
 def _pct(xs: list[float], q: float) -> float:
@@ -84,6 +90,8 @@ def summarize(results: list[dict], vision: str) -> dict:
         "touchdown_vh_rel_p95_mps": _pct([r["touchdown_vh_rel_mps"] for r in results if r["touchdown_vh_rel_mps"] is not None], 95),
         "rms_tracking_x_m": _rms_pool(results, "tracking_x_m"),
         "rms_tracking_y_m": _rms_pool(results, "tracking_y_m"),
+        "rms_descent_x_m": _rms_pool(results, "tracking_aligned_x_m"),
+        "rms_descent_y_m": _rms_pool(results, "tracking_aligned_y_m"),
         "velocity_lag_s": float(np.median(lags)) if lags else float("nan"),
         "vision": vision,
         "outcomes": outcomes,
@@ -110,6 +118,7 @@ def print_table(results: list[dict], summary: dict) -> None:
     for stage, what, key in ROWS:
         ours = _rms_pool(results, key)
         print(f"{stage:<20}{what:<20}{THESIS_TABLE_4_2[key]:>10.4f}{ours:>10.4f}")
+    print(f"{'tracking RMS after alignment X / Y (m)':<40}{'':>10}{summary['rms_descent_x_m']:>10.4f} / {summary['rms_descent_y_m']:.4f}")
     print(f"{'tracking estimate error X / Y (m)':<40}{'':>10}{_rms_pool(results, 'tracking_est_err_x_m'):>10.4f} / {_rms_pool(results, 'tracking_est_err_y_m'):.4f}")
     print(f"{'relative-velocity lag (s, median)':<40}{'~0.46':>10}{summary['velocity_lag_s']:>10.3f}")
     print(f"{'runs / success rate':<40}{'':>10}{summary['runs']:>6d} / {summary['success_rate']:.2f}")
@@ -127,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vision", default="synthetic", choices=["rendered", "synthetic"])
     ap.add_argument("--flavour", default="px4", choices=["px4", "ardupilot"])
     ap.add_argument("--lander", default=None, help="lander config name (config/) or path; default config/lander.yaml")
+    ap.add_argument("--pad", default=None, help="override the scenario's pad (config/pads), e.g. single020 = the thesis's 0.20 m tag")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
     ap.add_argument("--json", action="store_true", help="end with one JSON summary line")
     ap.add_argument("--verbose", action="store_true", help="one line per run")
@@ -156,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         if not vision_available():
             print("vision package has no PadTracker: use --vision synthetic", file=sys.stderr)
             return 2
-    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander) for s in seeds]
+    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander, a.pad) for s in seeds]
     results: list[dict] = []
     if a.jobs > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=a.jobs) as ex:
@@ -171,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             if a.verbose:
                 _line(r)
     summary = summarize(results, a.vision)
-    print(f"scenario {a.scenario}, flavour {a.flavour}, control {hz} Hz, vision {a.vision}, seeds {a.seeds}")
+    print(f"scenario {a.scenario}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
+          f"vision {a.vision}, lander {a.lander or 'lander (Table 4.1)'}, seeds {a.seeds}")
     print_table(results, summary)
     if a.json:
         print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}))

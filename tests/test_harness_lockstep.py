@@ -1,0 +1,81 @@
+"""Lockstep harness: whole landings of sitl World + Autopilot + Lander in simulated time."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from companion.harness import FlightResult, fly
+from guidance.params import load_lander_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def thesis_run() -> FlightResult:
+    # The 50 Hz loop with the tuned gains (config/lander_tuned.yaml); Table 4.1's gains land on the
+    # pad too but not precisely (scripts/fly.py measures both).
+    return fly("thesis", 1, control_hz=50, vision="synthetic", lander_cfg=load_lander_config("lander_tuned"))
+
+
+def test_thesis_scenario_lands_on_the_pad(thesis_run):
+    r = thesis_run
+    assert r.success, r.reason
+    assert r.outcome == "landed_on_pad"
+    assert r.touchdown_error_m < 0.15
+    stages = [p[2] for p in r.phases]
+    for ph in ("RENDEZVOUS", "ACQUISITION", "TRACKING", "DESCENT", "FINAL", "LANDED"):
+        assert ph in stages, stages
+    assert abs(r.touchdown_vz_mps) < 1.5  # a landing, not a crash
+
+
+def test_result_is_json_and_has_the_table_4_2_layout(thesis_run):
+    d = json.loads(json.dumps(thesis_run.to_dict()))
+    for k in ("rendezvous_along_track_mps", "rendezvous_cross_track_m", "acquisition_x_m", "acquisition_y_m",
+              "tracking_x_m", "tracking_y_m", "gps_x_m", "gps_y_m", "mag_yaw_deg"):
+        assert k in d["rms"]
+        assert d["rms"][k] is None or math.isfinite(d["rms"][k])
+    assert d["touchdown"]["on_pad"] is True
+    assert all(isinstance(p[3], str) and p[3] for p in d["phases"])
+    # the relative-velocity estimate lags the truth by well under the thesis's ~0.46 s
+    assert d["velocity_lag_s"] is not None and -0.1 < d["velocity_lag_s"] < 0.3
+
+
+def test_deterministic_for_a_seed():
+    a = fly("stationary", 7, control_hz=50, vision="synthetic", max_sim_s=20).to_dict()
+    b = fly("stationary", 7, control_hz=50, vision="synthetic", max_sim_s=20).to_dict()
+    for d in (a, b):
+        d.pop("wall_time_s")
+    assert a == b
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(ValueError):
+        fly("stationary", 1, control_hz=0.5)
+    with pytest.raises(ValueError):
+        fly("stationary", 1, vision="telepathy")
+
+
+def test_fly_script_ends_with_one_json_line(tmp_path):
+    cmd = [sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "stationary", "--seeds", "1",
+           "--control-hz", "thesis", "--jobs", "1", "--plot", str(tmp_path), "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    summary = json.loads(lines[-1])
+    for k in ("runs", "success_rate", "touchdown_error_p50_m", "touchdown_error_p95_m", "rms_tracking_x_m",
+              "rms_tracking_y_m", "velocity_lag_s", "vision"):
+        assert k in summary
+    assert summary["runs"] == 1 and summary["vision"] == "synthetic"
+    assert summary["success_rate"] == 1.0
+    assert "0.3382" in out.stdout  # the thesis's number printed beside ours
+    assert list(tmp_path.glob("*.png"))
+
+
+def test_fly_script_bad_scenario_is_a_config_error():
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "nope"],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.returncode == 2 and "nope" in out.stderr
