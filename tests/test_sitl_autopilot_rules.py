@@ -350,3 +350,20 @@ def test_no_failsafe_while_disarmed_in_offboard():
     assert ap.request_mode("offboard")
     ap.step(3.0)
     assert ap.mode.name == "OFFBOARD" and ap.counters.failsafes == 0
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_rtl_flies_home_at_altitude_then_lands(flavour):
+    w, ap = make(flavour, scenario=calm_airborne(alt=5.0))
+    ap.step(1.0)
+    ap.home_e_m = ap.nav.p_e_m + np.array([8.0, -4.0, -ap.nav.p_e_m[2]])  # home 9 m away, on the ground
+    assert ap.request_mode("rtl")
+    for _ in range(600):
+        ap.step(0.1)
+        if ap.landed:
+            break
+    assert ap.landed
+    assert np.hypot(*(ap.nav.p_e_m[:2] - ap.home_e_m[:2])) < 2.0  # at home on its own (GPS-noisy) estimate
+    assert w.touchdown is not None and abs(w.touchdown.vz_mps) < 1.0
+    ap.step(3.0)
+    assert not ap.armed
