@@ -55,6 +55,7 @@ class WindConfig:
     ``altitude_m`` (h in ft in the standard).  ``sigma_uvw_mps`` /
     ``length_uvw_m`` override them.  ``airspeed_mps`` is the mean speed that
     carries the frozen turbulence past the vehicle (default: |base| but >= 1 m/s).
+    ``base_e_mps`` is the wind at ``shear_ref_height_m`` when ``shear_z0_m`` is set.
     """
 
     base_e_mps: Vec3 = (0.0, 0.0, 0.0)
@@ -63,6 +64,10 @@ class WindConfig:
     sigma_uvw_mps: Optional[Vec3] = None
     length_uvw_m: Optional[Vec3] = None
     airspeed_mps: Optional[float] = param(None, min=0.1, max=100.0, unit="m/s")
+    # optional log-law shear of the base wind near the ground: u(h) = u_ref ln(h/z0) / ln(h_ref/z0)
+    # (z0 ~ 0.03 m grass, 0.0002 m open water); None = the same wind at every height, as the thesis
+    shear_z0_m: Optional[float] = param(None, min=1e-5, max=2.0, unit="m")
+    shear_ref_height_m: float = param(10.0, min=1.0, max=300.0, unit="m")
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ API::
     dryden_psd(f_hz, sigma, L, V, axis) -> one-sided PSD per Hz
     DrydenGust(sigma_uvw, length_uvw, V, rate_hz, rng).generate(n) -> (n, 3) u, v, w
     WindField(cfg, rate_hz, rng): .at(k) -> (e, n, u) wind at physics step k
+                                  .at_height(k, h) -> same with log-law shear of the base wind
 """
 
 from __future__ import annotations
@@ -140,3 +141,19 @@ class WindField:
             u = self.base[2] + g[:, 2]
             self._buf = list(zip(e.tolist(), n.tolist(), u.tolist()))
         return self._buf[i]
+
+    def shear_factor(self, height_m: float) -> float:
+        """Log-law scale of the mean horizontal wind at ``height_m`` (1 at ``shear_ref_height_m``)."""
+        z0 = self.cfg.shear_z0_m
+        if z0 is None:
+            return 1.0
+        h = max(height_m, z0 * 1.5)  # the law diverges at the roughness length; keep it sane below
+        return math.log(h / z0) / math.log(self.cfg.shear_ref_height_m / z0)
+
+    def at_height(self, k: int, height_m: float) -> tuple[float, float, float]:
+        """As :meth:`at`, with the base wind's horizontal part scaled by the log-law shear."""
+        w = self.at(k)
+        if self.cfg.shear_z0_m is None:
+            return w
+        f = self.shear_factor(height_m) - 1.0
+        return (w[0] + f * self.base[0], w[1] + f * self.base[1], w[2])

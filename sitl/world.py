@@ -120,6 +120,7 @@ class World:
         self._fc: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
         self.wind = WindField(sc.wind, self._rate, self.rng("wind"))
+        self._shear = sc.wind.shear_z0_m is not None
         self._wind_now = self.wind.at(0)
         self.target = TargetMotion(sc.target)
         tc = sc.target
@@ -298,7 +299,7 @@ class World:
         b = self.body
         if k % self._n_att == 0:
             self._fc = self.ctl.update(b.q, b.w, self._h * self._n_att, self.contact is not None)
-        wind = self.wind.at(k)
+        wind = self.wind.at_height(k, b.p[2]) if self._shear else self.wind.at(k)
         self._wind_now = wind
         if self._dist_on:
             b.step(self._h, self._alpha_m, self._fc, wind, *self._disturbance(k))

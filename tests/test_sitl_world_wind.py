@@ -78,3 +78,26 @@ def test_wind_is_deterministic_per_seed():
     a = WindField(cfg, 500.0, np.random.default_rng(9))
     b = WindField(cfg, 500.0, np.random.default_rng(9))
     assert [a.at(k) for k in range(3000)] == [b.at(k) for k in range(3000)]
+
+
+def test_log_law_shear_slows_the_wind_near_the_ground():
+    cfg = WindConfig(base_e_mps=(6.0, -2.0, 0.1), shear_z0_m=0.03, shear_ref_height_m=10.0)
+    wf = WindField(cfg, 500.0, np.random.default_rng(0))
+    assert wf.at_height(0, 10.0) == pytest.approx((6.0, -2.0, 0.1))
+    f1 = math.log(1.0 / 0.03) / math.log(10.0 / 0.03)
+    assert wf.at_height(0, 1.0) == pytest.approx((6.0 * f1, -2.0 * f1, 0.1))
+    assert 0.55 < f1 < 0.65
+    assert wf.at_height(0, 0.0)[0] > 0.0  # clipped, never reversed
+    assert WindField(WindConfig(base_e_mps=(6.0, 0.0, 0.0)), 500.0, np.random.default_rng(0)).at_height(0, 1.0)[0] == 6.0
+
+
+def test_world_feels_the_sheared_wind_at_its_height():
+    from sitl.scenario import Scenario, StartConfig, TargetConfig
+    from sitl.world import World
+
+    sc = Scenario(start=StartConfig(mode="airborne", p_e_m=(0.0, 0.0, 2.0)), target=TargetConfig(p0_e_m=(99.0, 0, 0)),
+                  wind=WindConfig(base_e_mps=(5.0, 0.0, 0.0), shear_z0_m=0.03))
+    w = World(sc, 1)
+    w.step(0.01)
+    f = math.log(2.0 / 0.03) / math.log(10.0 / 0.03)
+    assert w.truth().wind_e_mps[0] == pytest.approx(5.0 * f, rel=1e-3)
