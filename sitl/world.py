@@ -16,10 +16,12 @@ API (stable; others code against it)::
     w.truth() -> TruthState
     w.camera_pose(R_q_c, p_q_c_m, t_s=None) -> (R_e_c, p_e_c_m)   # interpolated in the last ~2.5 s
     w.pad_pose(t_s=None) -> (R_e_m, p_e_m)          # exact at any t >= 0 (closed-form target motion)
+    w.vehicle_pose(t_s=None) -> (R_e_q, p_e_m)      # as camera_pose with an identity extrinsic
     w.set_initial_state(p_e_m, v_e_mps=..., R_e_q=..., motors_on=...)
     w.rng(name) -> numpy Generator                  # an independent seeded stream for other components
     w.start_truth_log(path, rate_hz=50.0); w.close()
     w.armed, w.on_ground, w.contact                 # motors commanded on; in contact; "ground"/"pad"/None
+    w.expired                                       # t_s >= scenario.duration_s
 
 Time: ``t_s`` advances in whole physics steps (1 / physics_rate_hz); a
 ``step(dt)`` that is not a multiple carries the remainder to the next call.
