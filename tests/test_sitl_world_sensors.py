@@ -247,3 +247,27 @@ def test_gps_latency_reports_where_the_vehicle_was():
     assert last.p_e_m[0] == pytest.approx(w.truth().p_e_m[0] - 5.0 * 0.2, abs=1e-6)
     assert last.v_e_mps[0] == pytest.approx(5.0, abs=1e-6)
     assert fixes[0].p_e_m[0] == pytest.approx(0.0, abs=1e-9)  # at t=0.1 s, clipped to the start of history
+
+
+def test_accelerometer_feels_thrust_along_body_z_in_a_banked_turn():
+    """(2.19): specific force = (thrust + drag) / m in body axes; no drag -> [0, 0, T/m] at any attitude."""
+    import dataclasses
+
+    from sitl.vehicle import load_vehicle
+
+    veh = dataclasses.replace(load_vehicle("pelican"), drag_trans=(0.0, 0.0, 0.0))
+    sens = SensorsConfig(imu=ImuConfig(accel_noise_mps2=0.0))
+    sc = Scenario(start=StartConfig(mode="airborne", p_e_m=(0.0, 0.0, 50.0)), wind=WindConfig(),
+                  disturbance=DisturbanceConfig(), target=TargetConfig(p0_e_m=(500.0, 0.0, 0.0)), sensors=sens)
+    w = World(sc, 1, vehicle=veh)
+    R = Rotation.from_euler("ZYX", [0.0, 12.0, -20.0], degrees=True)
+    c = 0.6
+    for _ in range(60):
+        w.command_attitude(R, c)
+        rs = w.step(0.02)
+    acc = [r.accel_q_mps2 for r in rs if isinstance(r, ImuReading)][-1]
+    assert acc[:2] == pytest.approx([0.0, 0.0], abs=1e-3)
+    assert acc[2] == pytest.approx(veh.thrust_n(c) / veh.mass_kg, rel=1e-3)
+    # and the world acceleration is that specific force rotated into E, minus g
+    tr = w.truth()
+    assert tr.a_e_mps2 == pytest.approx(tr.R_e_q.apply(acc) - [0.0, 0.0, G], abs=1e-3)
