@@ -205,3 +205,19 @@ def test_500hz_physics_is_converged():
         end[rate] = w.truth().p_e_m
     assert np.linalg.norm(end[2000.0] - np.array([0.0, 0.0, 50.0])) > 3.0  # it did move
     assert np.linalg.norm(end[500.0] - end[2000.0]) < 0.01
+
+
+def test_rotational_drag_spins_down_as_2_14_predicts():
+    """J dw/dt = -mu^r w|w| with the rotors stopped -> w(t) = w0 / (1 + mu w0 t / J)."""
+    veh = load_vehicle("pelican")
+    w = World(calm(start=StartConfig(mode="airborne", p_e_m=(0, 0, 500.0))), seed=1)
+    w.set_initial_state(np.array([0.0, 0.0, 500.0]), omega_q_radps=np.array([0.0, 0.0, 5.0]), motors_on=False)
+    w.step(1.0)
+    jz, mu = veh.inertia_kgm2[2], veh.drag_rot[2]
+    assert w.truth().omega_q_radps[2] == pytest.approx(5.0 / (1.0 + mu * 5.0 * 1.0 / jz), rel=1e-3)
+    # and about x with the gyroscopic term absent (single-axis spin)
+    w.set_initial_state(np.array([0.0, 0.0, 500.0]), omega_q_radps=np.array([-3.0, 0.0, 0.0]), motors_on=False)
+    t0 = w.t_s
+    w.step(0.5)
+    jx, mux = veh.inertia_kgm2[0], veh.drag_rot[0]
+    assert w.truth().omega_q_radps[0] == pytest.approx(-3.0 / (1.0 + mux * 3.0 * (w.t_s - t0) / jx), rel=1e-3)
