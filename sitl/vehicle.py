@@ -279,12 +279,15 @@ class RigidBody:
         p_, q_, r_ = w
         mur = self._mur
         jx, jy, jz = self._jx, self._jy, self._jz
-        tx = mx - mur[0] * p_ * abs(p_) + dmx - (jz - jy) * q_ * r_
-        ty = my - mur[1] * q_ * abs(q_) + dmy - (jx - jz) * r_ * p_
-        tz = mz - mur[2] * r_ * abs(r_) + dmz - (jy - jx) * p_ * q_
-        p1 = p_ + h * tx / jx
-        q1 = q_ + h * ty / jy
-        r1 = r_ + h * tz / jz
+        # explicit midpoint (RK2): the gyroscopic term makes Euler gain energy in a tumble
+        ux, uy, uz_ = mx + dmx, my + dmy, mz + dmz
+        hh = 0.5 * h
+        pm = p_ + hh * (ux - mur[0] * p_ * abs(p_) - (jz - jy) * q_ * r_) / jx
+        qm = q_ + hh * (uy - mur[1] * q_ * abs(q_) - (jx - jz) * r_ * p_) / jy
+        rm = r_ + hh * (uz_ - mur[2] * r_ * abs(r_) - (jy - jx) * p_ * q_) / jz
+        p1 = p_ + h * (ux - mur[0] * pm * abs(pm) - (jz - jy) * qm * rm) / jx
+        q1 = q_ + h * (uy - mur[1] * qm * abs(qm) - (jx - jz) * rm * pm) / jy
+        r1 = r_ + h * (uz_ - mur[2] * rm * abs(rm) - (jy - jx) * pm * qm) / jz
         w[0], w[1], w[2] = p1, q1, r1
         # attitude: q <- q (x) exp(0.5 h w_mid), exact for constant rate over the step
         ox = 0.5 * (p_ + p1)

@@ -221,3 +221,24 @@ def test_rotational_drag_spins_down_as_2_14_predicts():
     w.step(0.5)
     jx, mux = veh.inertia_kgm2[0], veh.drag_rot[0]
     assert w.truth().omega_q_radps[0] == pytest.approx(-3.0 / (1.0 + mux * 3.0 * (w.t_s - t0) / jx), rel=1e-3)
+
+
+def test_torque_free_tumble_conserves_angular_momentum_and_energy():
+    """(2.16) with no torques: J dw/dt = -w x J w keeps R J w (in E) and w.J.w / 2 constant."""
+    import dataclasses
+
+    veh = dataclasses.replace(load_vehicle("pelican"), drag_rot=(0.0, 0.0, 0.0), inertia_kgm2=(0.03, 0.05, 0.09))
+    w = World(calm(start=StartConfig(mode="airborne", p_e_m=(0, 0, 500.0))), seed=1, vehicle=veh)
+    w.set_initial_state(np.array([0.0, 0.0, 500.0]), omega_q_radps=np.array([2.0, 0.5, 3.0]), motors_on=False)
+    J = np.diag(veh.inertia_kgm2)
+
+    def momentum():
+        tr = w.truth()
+        return tr.R_e_q.apply(J @ tr.omega_q_radps), 0.5 * tr.omega_q_radps @ J @ tr.omega_q_radps
+
+    L0, E0 = momentum()
+    w.step(2.0)
+    L1, E1 = momentum()
+    assert np.linalg.norm(w.truth().omega_q_radps - [2.0, 0.5, 3.0]) > 0.1  # it does precess
+    assert np.linalg.norm(L1 - L0) / np.linalg.norm(L0) < 1e-4
+    assert abs(E1 / E0 - 1.0) < 1e-4
