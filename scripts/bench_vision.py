@@ -82,14 +82,14 @@ def pose_sample(rng, h, max_tilt, cam_cfg):
 
 
 # ------------------------------------------------------------------------------------------------
-def accuracy(cam_name: str, n: int, seed: int, pad: str = "default"):
+def accuracy(cam_name: str, n: int, seed: int, pad: str = "default", ranges=RANGES_M):
     cam_cfg = load_camera_config(cam_name)
     sim = CameraSim(cam_cfg, pad, np.random.default_rng(seed))
     camera, ext = load_camera(cam_name)
     layout = load_pad_layout(pad)
     rng = np.random.default_rng(seed + 1)
     rows, all_h = [], []
-    for h in RANGES_M:
+    for h in ranges:
         trk = PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
         search = PadTracker(camera, layout, TrackerConfig(search_on_window_miss=False), ext.R_q_c, ext.p_q_c_m)
         e_h, e_z, e_yaw, visible, found, found_search = [], [], [], 0, 0, 0
@@ -289,18 +289,19 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="end with one JSON line of headline figures")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
-    n_acc = 6 if args.quick else 60
-    n_sync = 30 if args.quick else 200
-    n_tp = 20 if args.quick else 120
+    n_acc = 4 if args.quick else 60
+    ranges = (0.5, 2.0, 5.0, 10.0, 20.0) if args.quick else RANGES_M
+    n_sync = 20 if args.quick else 200
+    n_tp = 12 if args.quick else 120
     reps = 1 if args.quick else 3
-    n_false = 60 if args.quick else 1000
+    n_false = 30 if args.quick else 1000
     pin = pin_one_core()
     print(f"# bench_vision ({'quick' if args.quick else 'full'}), seed {args.seed}, {pin}, 1 detector thread")
 
     out: dict[str, float | int | str] = {}
     pooled = []
     for cam in ("ueye752", "fisheye752"):
-        rows, hs = accuracy(cam, n_acc, args.seed)
+        rows, hs = accuracy(cam, n_acc, args.seed, ranges=ranges)
         print_accuracy(cam, rows)
         pooled += hs
         out[f"horiz_err_p95_pct_{cam}"] = round(pct(hs, 95), 4)
@@ -347,7 +348,7 @@ def main(argv=None) -> int:
         out[f"baseline_opencv_full_{tag}_wall_fps"] = round(wfps, 1)
         out[f"baseline_opencv_full_{tag}_detection_rate"] = round(rate, 3)
     for cam, tag in (("ueye752", "752"), ("hd1280", "1280")):
-        r = render_speed(cam, 40 if args.quick else 300, args.seed)
+        r = render_speed(cam, 15 if args.quick else 300, args.seed)
         print(f"renderer {cam}: {r:.0f} frames/s (CPU time, with motion blur)")
         out[f"render_{tag}_fps"] = round(r, 1)
 
