@@ -89,3 +89,20 @@ def test_bad_camera_file_names_key(tmp_path):
         load_camera(p)
     with pytest.raises(ConfigError, match="file not found"):
         load_camera(tmp_path / "nope.yaml")
+
+
+def test_hfov_instead_of_focal_length_in_both_loaders(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("model: pinhole\nwidth_px: 640\nheight_px: 480\nhfov_deg: 90\n")
+    cam, _ = load_camera(p)
+    sim = load_camera_config(p)
+    assert cam.fx_px == pytest.approx(320.0) and sim.fx_px == pytest.approx(320.0)
+    assert cam.cx_px == pytest.approx(319.5) and sim.cy_px == pytest.approx(239.5)
+    p.write_text("model: fisheye\nwidth_px: 752\nheight_px: 480\nhfov_deg: 180\n")
+    assert load_camera(p)[0].fx_px == pytest.approx(376 / (math.pi / 2))
+    for bad in ("model: pinhole\nhfov_deg: 185\n", "hfov_deg: 60\nfx_px: 300\n", "hfov_deg: yes\n"):
+        p.write_text(bad)
+        with pytest.raises(ConfigError, match="hfov_deg"):
+            load_camera(p)
+        with pytest.raises(ConfigError, match="hfov_deg"):
+            load_camera_config(p)

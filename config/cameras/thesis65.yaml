@@ -1,13 +1,10 @@
 # The thesis simulation's camera (4.3.1): 65 deg field of view, square aspect ratio, ideal pinhole.
-# fx = (480 / 2) / tan(32.5 deg)
+# fx = fy = (480 / 2) / tan(32.5 deg) = 376.7 px, centre (239.5, 239.5).
 name: thesis65
 model: pinhole
 width_px: 480
 height_px: 480
-fx_px: 376.72
-fy_px: 376.72
-cx_px: 239.5
-cy_px: 239.5
+hfov_deg: 65.0
 dist: []
 rate_hz: 20.0
 # extrinsic T_C^Q (4.12): camera x right -> body -y, y down -> body -x, optical axis -> body -z
