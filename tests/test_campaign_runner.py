@@ -138,3 +138,19 @@ def test_cli_writes_summary_and_report(tmp_path):
     assert p2.returncode == 0
     bad = subprocess.run(cmd[:2] + ["--seeds", "9-1", "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "bad seed range" in bad.stderr
+
+
+def test_report_has_table_4_2_layout_failure_reasons_and_figures(tmp_path):
+    from companion.campaign_report import write_report
+
+    rows = [_fake(s) for s in expand(["thesis", "campaign_speed_5"], range(1, 5))]
+    for r in rows:
+        r["rms"].update({"acquisition_x_m": 1.0, "rendezvous_cross_track_m": 2.0})
+    summ = summarise(rows)
+    path = write_report(rows, summ, tmp_path, command="python scripts/campaign.py --seeds 1-4", code_version="abc123")
+    text = path.read_text()
+    assert "| Target Tracking | X-Position (m) | 0.1000 | 0.3382 |" in text
+    assert "| Target Acquisition | X-Position (m) | 1.0000 | 1.1734 |" in text
+    assert "2 x lost" in text and "commit abc123" in text
+    for png in ("success_by_scenario.png", "touchdown_scatter.png", "success_vs_speed_wind.png", "touchdown_error_box.png"):
+        assert (tmp_path / png).stat().st_size > 1000 and f"]({png})" in text
