@@ -56,7 +56,7 @@ class TrackerConfig:
     window_max_misses: int = param(2, min=0, max=1000, doc="windowed misses in a row before a full search")
     search_on_window_miss: bool = True
     track_decimate_auto: bool = True
-    auto_px_per_decimate: float = param(30.0, min=8.0, max=200.0, unit="px")
+    auto_px_per_decimate: float = param(22.0, min=8.0, max=200.0, unit="px")
     track_prefilter_min_px: float = param(
         24.0, min=0.0, max=1000.0, unit="px",
         doc="pre-blur the window when the largest tag inside is at least this big after decimation")
@@ -155,8 +155,9 @@ class PadTracker:
     def _plan(self, p_c: np.ndarray) -> tuple[tuple[float, float] | None, float, bool]:
         """Window size and decimation for a predicted pad centre ``p_c`` in C.
 
-        Target: the largest useful tag (>= ``useful_tag_px``) that can still be wholly in the image
-        (more pixels = better pose); the window covers it plus ``n_sigma`` prediction sigmas.  Decimation: the
+        Target: the largest useful tag (>= ``useful_tag_px``) that can still be wholly inside the
+        largest window (more pixels = better pose); the window covers it plus ``n_sigma``
+        prediction sigmas.  Decimation: the
         coarsest that leaves the largest tag wholly inside the window ``auto_px_per_decimate``
         pixels per decimation step.  Pre-blur when that tag stays big enough after decimation
         (noise on flat deck/ground is what makes the detector slow).
@@ -170,7 +171,7 @@ class PadTracker:
         scale = self.camera.pixels_per_normalized_unit(p[0] / p[2], p[1] / p[2]) / rng_m  # px per metre
         sigma_px = (wc.sigma_m + wc.sigma_frac * rng_m) * scale
         reach = [((math.hypot(t.x_m, t.y_m) + 0.71 * t.size_m) * scale, t.size_m * scale) for t in self.layout.tags]
-        fits = 0.5 * min(self.camera.width_px, self.camera.height_px)
+        fits = 0.5 * min(wc.width_px, wc.height_px, self.camera.width_px, self.camera.height_px)
         useful = [(px, r) for r, px in reach if px >= wc.useful_tag_px and r <= fits]
         size: tuple[float, float] | None = None
         if wc.adaptive and useful:
