@@ -401,7 +401,7 @@ class _Recorder:
         est_v = est.v_rel_q0_mps if est is not None else np.full(3, np.nan)
         # Relative position from the two GPS estimates (what the inertial stages fly on).
         p_q, _ = self.lander._veh.at(t)
-        p_s, _ = self.lander._tgt.at(t)
+        p_s, _ = self.lander._target_at(t)
         gps_rel = (p_s - p_q)[:2]
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,

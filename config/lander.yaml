@@ -1,6 +1,6 @@
 # Landing-core gains and thresholds (guidance/params.py documents every key).
 # Controller gains: thesis Table 4.1; thresholds: thesis 3.2-3.4 and 4.3.1.
-# relative: the relative estimator (3.15), estimation/relative.py.
+# relative / target_filter / height_filter: the estimators of estimation/ (relative.py, inertial.py, height.py).
 vehicle:
   mass_kg: 1.6
   drag_coeff_q:
@@ -97,3 +97,36 @@ relative:
   reinit_after_rejections: 5
   lost_timeout_s: 1.0
   min_meas_sigma_m: 0.005
+target_filter:
+  q_accel_xy: 0.3
+  q_accel_z: 0.1
+  sigma_pos_m: 1.0
+  sigma_vel_mps: 0.3
+  init_sigma_vel_mps: 3.0
+  nis_gate: 27.86
+  nis_gate_3dof: 21.11
+  reinit_after_rejections: 10
+  history_s: 1.0
+height_filter:
+  variant: relative
+  q_accel: 0.2
+  q_b_baro: 0.01
+  q_b_sonar: 0.02
+  sigma_baro_m: 0.4
+  sigma_climb_mps: 0.15
+  sigma_sonar_m: 0.03
+  min_camera_sigma_m: 0.01
+  init_sigma_z_m: 1.0
+  init_sigma_dz_mps: 0.5
+  init_sigma_b_baro_m: 3.0
+  init_sigma_b_sonar_m: 0.5
+  nis_gate_1dof: 10.83
+  nis_gate_2dof: 13.82
+  history_s: 0.5
+  sonar:
+    jump_tol_m: 0.3
+    max_rate_mps: 3.0
+    confirm_count: 4
+    ref_timeout_s: 1.0
+    range_margin_m: 0.02
+height_source: height_filter

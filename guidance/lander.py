@@ -42,6 +42,8 @@ from estimation.measurements import (
     TargetGpsSample,
     VehicleNavSample,
 )
+from estimation.height import HeightEstimator, vertical_accel_from_imu
+from estimation.inertial import TargetCvFilter
 from estimation.relative import (
     RelativeEstimator,
     relative_velocity_init_q0,
@@ -95,6 +97,8 @@ class Lander:
         self._range: RangeSample | None = None
         self._last_imu: ImuSample | None = None
         self.rel = RelativeEstimator(self.cfg.relative)
+        self.target_filter = TargetCvFilter(self.cfg.target_filter)  # 4.3.1: CV filter on the target's GPS
+        self.height = HeightEstimator(self.cfg.height_filter)  # (3.20)-(3.25), seeded by the first pad fix
         self._sm = StateMachine()
         self._wind = WindEstimator(v.mass_kg, self._drag, self.cfg.wind.tau_s, self.cfg.wind.max_wind_mps)
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
@@ -128,6 +132,7 @@ class Lander:
         a_q0 = vehicle_accel_q0_from_imu(R, acc)
         psi_dot = yaw_rate_from_body_rates(R, gyr)
         self.rel.propagate(s.t_s, a_q0, psi_dot)
+        self.height.propagate(s.t_s, vertical_accel_from_imu(R, acc))
         if self._veh.t_s is not None:
             self._wind.update(s.t_s, R, acc, self._veh.at(s.t_s)[1])
         if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
@@ -154,14 +159,20 @@ class Lander:
         else:
             v = np.zeros(3)
         self._tgt = _Inertial(float(s.t_s), p.copy(), v)
+        self.target_filter.on_gps(TargetGpsSample(s.t_s, p.copy(), None if s.v_e_mps is None else v))
 
     def on_baro(self, s: BaroSample) -> None:
         if _finite_time(s.t_s) and math.isfinite(s.alt_m):
             self._baro = s
+            if self.height.initialised:  # only once the camera has tied the filter to the pad
+                self.height.on_baro(s, float(self._veh.v_e[2]) if self._veh.t_s is not None else None)
 
     def on_range(self, s: RangeSample) -> None:
         if _finite_time(s.t_s):
             self._range = s
+            if self.height.initialised:
+                R = self._att.at(s.t_s)
+                self.height.on_range(s, R)
 
     def on_frame_detections(self, obs: PadObservation | FrameMiss) -> None:
         """A processed frame, stamped with its capture time; fused there (delayed fusion)."""
@@ -174,12 +185,13 @@ class Lander:
         R = self._att.at(obs.t_capture_s) or (self._last_att.R_e_q if self._last_att else None)
         if R is not None and self._veh.t_s is not None and self._tgt.t_s is not None:
             _, vq = self._veh.at(obs.t_capture_s)
-            _, vt = self._tgt.at(obs.t_capture_s)
+            _, vt = self._target_at(obs.t_capture_s)
             v0 = relative_velocity_init_q0(yaw_of(R), vt, vq)  # 3.4 initialisation
         if self.rel.t_s is None:
             return  # no IMU yet: nothing to propagate with
         out = self.rel.on_observation(obs, v0)
         if out.accepted:
+            self.height.on_pad_observation(obs)
             self._detections += 1
             self._last_seen_s = max(self._last_seen_s or -math.inf, float(obs.t_capture_s))
 
@@ -237,7 +249,7 @@ class Lander:
         R = self._last_att.R_e_q
         self._yaw_hold = yaw_of(R)
         p_q, v_q = self._veh.at(t_s)
-        p_s, v_s = self._tgt.at(t_s)
+        p_s, v_s = self._target_at(t_s)
         self._z_cmd_e = self.cfg.height.cruise_height_m if self.cfg.height.cruise_height_m > 0 else float(p_q[2])
         if self._pad_recent(t_s):
             self._enter_tracking(t_s, "pad in view at start")
@@ -277,7 +289,7 @@ class Lander:
         R = self._last_att.R_e_q
         psi = yaw_of(R)
         p_q, v_q = self._veh.at(t_s)
-        p_s, v_s = self._tgt.at(t_s)
+        p_s, v_s = self._target_at(t_s)
         rel = self.rel.state if self.rel.initialised else None
         self._status = {"t_s": t_s}
 
@@ -367,9 +379,8 @@ class Lander:
         ph = self._sm.phase
         if rel is None:
             self._enter_acquisition(t_s, "relative estimate missing", climb=False)
-            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
-        h = -float(rel.p_rel_q0_m[2])  # CG height above the pad
-        dh = -float(rel.v_rel_q0_mps[2])
+            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._target_at(t_s))
+        h, dh = self._height_above_pad(t_s, rel)  # CG height above the pad
         err = float(np.hypot(rel.p_rel_q0_m[0], rel.p_rel_q0_m[1]))
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph in (P.TRACKING, P.DESCENT):
@@ -388,7 +399,7 @@ class Lander:
                 if h < tr.reacquire_height_m:
                     why += f": climbing to {tr.reacquire_height_m:.1f} m"
             self._enter_acquisition(t_s, why, climb=True, h_now=h)
-            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
+            return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._target_at(t_s))
 
         if ph == P.TRACKING and err < tr.descent_error_m:
             self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
@@ -412,7 +423,7 @@ class Lander:
                     self._enter_abort(t_s, "final descent never touched down (retry limit)")
                     return self._step_abort(t_s, dt, psi, p_q, v_q)
                 self._enter_acquisition(t_s, f"no touchdown after {tr.final_timeout_s:.0f} s of final descent: re-acquire", climb=True, h_now=h)
-                return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._tgt.at(t_s))
+                return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._target_at(t_s))
         if ph == P.TRACKING:
             self._dh_cmd = 0.0
 
@@ -506,6 +517,21 @@ class Lander:
         self._abort_p_e = np.zeros(3)
         self._abort_reached_s: float | None = None
         self._touch_s: float | None = None
+
+    def _target_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Target position / velocity: the CV filter (4.3.1) when it has a state, else the last report."""
+        st = self.target_filter.predict(t_s)
+        if st is not None and np.all(np.isfinite(st.p_e_m)) and np.all(np.isfinite(st.v_e_mps)):
+            return np.asarray(st.p_e_m, dtype=float), np.asarray(st.v_e_mps, dtype=float)
+        return self._tgt.at(t_s)
+
+    def _height_above_pad(self, t_s: float, rel) -> tuple[float, float]:
+        """(h, dh): the height filter when configured and tied to the pad, else -P_r z."""
+        if self.cfg.height_source == "height_filter" and self.height.initialised:
+            st = self.height.predict(t_s)
+            if st is not None and math.isfinite(st.z_m) and math.isfinite(st.dz_mps):
+                return float(st.z_m), float(st.dz_mps)
+        return -float(rel.p_rel_q0_m[2]), -float(rel.v_rel_q0_mps[2])
 
     def _wind_e(self) -> np.ndarray | None:
         return self._wind.wind_e if (self.cfg.wind.enabled and self._wind.n > 0) else None

@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Literal
 
 from config.loader import load_config, param, resolve
+from estimation.height import HeightEstimatorConfig
+from estimation.inertial import TargetCvConfig
 from estimation.relative import RelativeEstimatorConfig
 
 
@@ -155,6 +157,11 @@ class LanderConfig:
     start: StartParams = field(default_factory=StartParams)
     wind: WindParams = field(default_factory=WindParams)
     relative: RelativeEstimatorConfig = field(default_factory=RelativeEstimatorConfig)
+    target_filter: TargetCvConfig = field(default_factory=TargetCvConfig)
+    height_filter: HeightEstimatorConfig = field(default_factory=HeightEstimatorConfig)
+    #: Height above the pad in the relative stages: the (3.20)-(3.25) filter (camera + sonar + baro)
+    #: or the relative estimator's z alone.
+    height_source: Literal["height_filter", "relative"] = "height_filter"
 
 
 def load_lander_config(name_or_path: str | Path = "lander") -> LanderConfig:
