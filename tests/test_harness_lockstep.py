@@ -79,3 +79,9 @@ def test_fly_script_bad_scenario_is_a_config_error():
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "nope"],
                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert out.returncode == 2 and "nope" in out.stderr
+
+
+def test_ardupilot_thrust_as_climb_rate_lands():
+    r = fly("stationary", 2, control_hz=20, vision="synthetic", flavour="ardupilot", ardupilot_thrust="climb_rate")
+    assert r.success, r.reason
+    assert r.flavour == "ardupilot"
