@@ -222,6 +222,8 @@ class Lander:
         st = self.cfg.start
         if self._sm.active:
             return False, f"already landing ({self._sm.phase.value})"
+        if self._sm.phase == P.ABORT:
+            return False, "aborting: holding at a safe height before handing back"
         if self._last_att is None:
             return False, "no attitude"
         if t_s - self._last_att.t_s > st.stale_attitude_s:
@@ -243,6 +245,8 @@ class Lander:
         ok, why = self.can_start(t_s)
         if not ok:
             return False, why
+        if self._sm.phase == P.LANDED:
+            self._sm.go(t_s, P.IDLE, "new landing requested after a touchdown")
         self._reset_controllers()
         self._retries = 0
         self._t_last_step = None

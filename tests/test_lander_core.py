@@ -70,6 +70,19 @@ def test_abort_climbs_holds_then_hands_back():
     assert L.step(w.t).active is False
 
 
+def test_start_is_refused_while_aborting_and_allowed_after_hand_back():
+    w = PointMassWorld(seed=3, p=np.array([-3.0, 0.0, 3.0]))
+    L = Lander(LanderConfig())
+    w.fly(L, t_end=9.0, abort_at=8.0, stop_on=())
+    assert L.phase == Phase.ABORT
+    ok, why = L.start(w.t)
+    assert not ok and "aborting" in why
+    w.fly(L, t_end=60.0, start_at=None)
+    assert L.phase == Phase.IDLE
+    ok, why = L.start(w.t)
+    assert ok, why
+
+
 def test_no_camera_means_the_pad_is_never_acquired_and_search_runs():
     w = PointMassWorld(seed=4, p=np.array([-5.0, 0.0, 10.0]), camera_ok=False)
     L = Lander(LanderConfig())
