@@ -309,26 +309,33 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
         comp = subprocess.Popen(comp_cmd, cwd=repo, stdout=subprocess.DEVNULL, stderr=open(workdir / "companion.err", "w"),
                                 stdin=subprocess.DEVNULL)
         procs.append(comp)
+        # scripts/gcs land --wait: retried while refused ("timesync not converged" right after start-up);
+        # the accepted run follows the landing to its final ACK while the companion's CPU is sampled.
         t_end = time.monotonic() + 60.0
-        accepted = False
-        while time.monotonic() < t_end and not accepted:  # retried while "timesync not converged" etc.
-            r = subprocess.run([py, str(repo / "scripts" / "gcs"), "--url", f"udpin://127.0.0.1:{gcs}", "--timeout", "5",
-                                "land"], cwd=repo, capture_output=True, text=True, timeout=60)
-            accepted = r.returncode == 0
-            info["gcs"] = r.stdout.strip().splitlines()[-3:]
-            if not accepted:
-                time.sleep(1.0)
-        if not accepted:
-            raise RuntimeError(f"landing not accepted: {info.get('gcs')}")
-        c0, w0 = cpu_seconds_pid(comp.pid), time.monotonic()
-        c1, w1 = c0, w0
-        t_end = time.monotonic() + timeout_s
-        while time.monotonic() < t_end and not touchdown and comp.poll() is None:
-            time.sleep(0.25)
-            try:
-                c1, w1 = cpu_seconds_pid(comp.pid), time.monotonic()
-            except OSError:
+        gcs_cmd = [py, str(repo / "scripts" / "gcs"), "land", "--url", f"udpin://127.0.0.1:{gcs}", "--timeout", "5",
+                   "--wait", str(timeout_s)]
+        c0 = w0 = c1 = w1 = None
+        while time.monotonic() < t_end:
+            g = subprocess.Popen(gcs_cmd, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            procs.append(g)
+            c0, w0 = cpu_seconds_pid(comp.pid), time.monotonic()
+            c1, w1 = c0, w0
+            while g.poll() is None:
+                time.sleep(0.25)
+                try:
+                    c1, w1 = cpu_seconds_pid(comp.pid), time.monotonic()
+                except OSError:
+                    break
+            out = g.stdout.read() if g.stdout else ""
+            info["gcs"] = out.strip().splitlines()[-4:]
+            info["gcs_exit"] = g.wait(timeout=10)
+            if "IN_PROGRESS" in out or "ACCEPTED" in out:
                 break
+            c0 = None
+            time.sleep(1.0)
+        if c0 is None:
+            raise RuntimeError(f"landing not accepted: {info.get('gcs')}")
+        time.sleep(1.0)  # sitl prints TOUCHDOWN just after the daemon's final ACK
         cpu = 100.0 * (c1 - c0) / (w1 - w0) if w1 > w0 else None
         info["landing_s"] = round(w1 - w0, 2)
         info["touchdown"] = json.loads(touchdown[0].split(" ", 1)[1]) if touchdown else None
@@ -354,11 +361,20 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
     return s, cpu, info
 
 # ------------------------------------------------------------------ record mode
-def from_record(record: str | Path) -> Samples:
+def from_record(record: str | Path, stepping_gap_s: float = 0.1) -> Samples:
+    """Latencies from a daemon flight record.
+
+    A detection is "used" by the first ``setpoint`` line after it.  Only
+    detections that arrive while the core is being stepped count (the last
+    setpoint is at most ``stepping_gap_s`` old): before a landing starts and
+    after it ends no setpoint uses them, and pairing them with the next
+    landing's first step would measure the pilot's wait, not the pipeline.
+    """
     from companion.flight_record import read_events
 
     s = Samples()
     pending: list[float] = []
+    last_sp: float | None = None
     for ev in read_events(record):
         k = ev.get("kind")
         if k == "detection":
@@ -366,12 +382,17 @@ def from_record(record: str | Path) -> Samples:
             if ev.get("type") == "PadObservation":
                 s.detections += 1
                 t_cap = float(ev["data"]["t_capture_s"])
-                s.deliver_ms.append((float(ev["t"]) - t_cap) * 1e3)
-                pending.append(t_cap)
+                t = float(ev["t"])
+                s.deliver_ms.append((t - t_cap) * 1e3)
+                if last_sp is not None and t - last_sp <= stepping_gap_s:
+                    pending.append(t_cap)
         elif k == "setpoint":
+            last_sp = float(ev["t"])
             for t_cap in pending:
-                s.setpoint_ms.append((float(ev["t"]) - t_cap) * 1e3)
+                s.setpoint_ms.append((last_sp - t_cap) * 1e3)
             pending.clear()
+        elif k == "command" and ev.get("cmd") == "abort":
+            pass  # the core keeps being stepped while it climbs / holds: still a pipeline latency
     return s
 
 

@@ -22,6 +22,9 @@ def test_record_mode_latency_is_capture_to_first_following_setpoint(tmp_path):
     rec = FlightRecorder(tmp_path / "r", t_s=0.0, auto_flush=False)
     obs = lambda t_cap: PadObservation(t_cap, np.zeros(3), np.eye(3), Rotation.identity())  # noqa: E731
     sp = lambda t: Setpoint(t, 0, 0, 0, 0.5, Phase.TRACKING)  # noqa: E731
+    # before the landing: the core is not stepped, no setpoint uses this one (deliver only)
+    rec.detection(0.500, obs(0.490))
+    rec.setpoint(1.000, 1.0, sp(1.0))  # the landing's steps begin
     # capture 1.000 -> delivered 1.012 -> step recorded 1.020: 20 ms
     rec.detection(1.012, obs(1.000))
     rec.setpoint(1.020, 1.02, sp(1.02))
@@ -33,9 +36,9 @@ def test_record_mode_latency_is_capture_to_first_following_setpoint(tmp_path):
     rec.setpoint(1.080, 1.08, sp(1.08))  # nothing pending: no sample
     rec.close()
     s = bench_latency.from_record(tmp_path / "r")
-    assert s.frames == 4 and s.detections == 3
+    assert s.frames == 5 and s.detections == 4
     assert np.allclose(s.setpoint_ms, [20.0, 30.0, 15.0])
-    assert np.allclose(s.deliver_ms, [12.0, 10.0, 10.0])
+    assert np.allclose(s.deliver_ms, [10.0, 12.0, 10.0, 10.0])
 
 
 def test_cpu_of_a_pid_from_proc():

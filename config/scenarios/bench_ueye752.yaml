@@ -8,11 +8,11 @@ camera: ueye752
 camera_rate_hz: 30
 camera_delay_s: 0.0
 camera_delay_jitter_s: 0.0
-start: {mode: airborne, p_e_m: [0, 0, 4], yaw_deg: 90}
-wind: {base_e_mps: [1.5, -2.0, 0.1], w20_mps: 3.0, altitude_m: 4}
+start: {mode: airborne, p_e_m: [0, 0, 6], yaw_deg: 90}
+wind: {base_e_mps: [1.5, -2.0, 0.1], w20_mps: 3.0, altitude_m: 6}
 target:
   motion: arc
-  p0_e_m: [1.0, 0.5, 0]
+  p0_e_m: [0.6, 0.3, 0]
   heading_deg: 90
   speed_mps: 0.5
   turn_rate_dps: 2.0
