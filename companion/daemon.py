@@ -85,6 +85,7 @@ class Counters:
     unsynced_samples: int = 0
     setpoints: int = 0
     late_ticks: int = 0
+    skipped_ticks: int = 0
     max_tick_late_ms: float = 0.0
     commands: int = 0
     denied: int = 0
@@ -198,6 +199,7 @@ class Daemon:
         self.t_stop_commanding_s: float | None = None
         self._tick_late_s = 0.0
         self._t_landed: float | None = None
+        self._skipped_last = False
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
 
@@ -683,7 +685,14 @@ class Daemon:
             self.counters.late_ticks += 1
         self.counters.max_tick_late_ms = max(self.counters.max_tick_late_ms, late * 1e3)
         healthy = late < 2.0 * period
-        if self.landing:
+        if self.landing and late > 2.0 * period and not self._skipped_last:
+            # The process was stalled (not scheduled): datagrams that arrived meanwhile are still
+            # queued (asyncio reads one per loop pass), so the core would step on a stale picture.
+            # Skip this one tick and let the loop drain its input first; never two in a row.
+            self._skipped_last = True
+            self.counters.skipped_ticks += 1
+        elif self.landing:
+            self._skipped_last = False
             healthy &= self._landing_tick(t)
         if self.watchdog is not None:
             self.watchdog.feed(t, healthy)
@@ -787,7 +796,8 @@ class Daemon:
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
             f"bad={sum(ep.codec.stats.bad_data for ep in self.endpoints)}",
-            f"late={self.counters.late_ticks}",
+            f"late={self.counters.late_ticks}/{self.counters.max_tick_late_ms:.0f}ms",
+            f"skip={self.counters.skipped_ticks}",
         ]
         return "status " + " ".join(parts)
 

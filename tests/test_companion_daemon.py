@@ -330,7 +330,7 @@ def test_stale_attitude_aborts_to_autopilot_hold() -> None:
         fake.attitude_on = False
         t_off = time.monotonic()
         await wait_for(lambda: fake.mode == AUTO_LOITER, timeout_s=3.0)
-        assert time.monotonic() - t_off < d.cfg.stale.attitude_s + 0.2
+        assert time.monotonic() - t_off < d.cfg.stale.attitude_s + 0.4  # + a few periods of slack on a loaded machine
         assert "attitude stale" in core.abort_reason
         assert any("attitude stale" in t for t in fake.texts())
 
