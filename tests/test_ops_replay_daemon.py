@@ -31,8 +31,9 @@ def test_daemon_record_of_a_landing_and_abort_replays_exactly(tmp_path) -> None:
         feed = asyncio.ensure_future(fake.run())
         try:
             await wait_for(lambda: d.recorder is not None and d.camera is not None and d.camera.stats.frames > 3, 10)
-            accepted = lambda: any(a[0] == MAV_CMD_USER_1 and a[1] == mavlink.MAV_RESULT_ACCEPTED  # noqa: E731
-                                   for a in fake.acks())
+            # the land command is long-running: IN_PROGRESS while it flies (ACCEPTED only at touchdown)
+            started = (mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED)
+            accepted = lambda: any(a[0] == MAV_CMD_USER_1 and a[1] in started for a in fake.acks())  # noqa: E731
             for _ in range(40):  # a GCS retries while the daemon says "timesync not converged"
                 fake.gcs_command(MAV_CMD_USER_1)
                 await asyncio.sleep(0.3)

@@ -63,8 +63,10 @@ def test_daemon_signs_everything_and_ignores_unsigned_or_wrongly_signed_land() -
         # 3. signed with the key: accepted and flown
         fake.gcs = MavCodec(255, 190, signing_key=KEY)
         fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
-        await wait_for(lambda: any(a[1] == mavlink.MAV_RESULT_ACCEPTED for a in fake.acks()))
-        assert d.landing and fake.mode == OFFBOARD
+        # long-running land command: IN_PROGRESS while it flies
+        await wait_for(lambda: any(a[1] == mavlink.MAV_RESULT_IN_PROGRESS for a in fake.acks()))
+        await wait_for(lambda: fake.mode == OFFBOARD)
+        assert d.landing
         # an unsigned abort mid-landing is ignored too: the landing goes on
         fake.gcs = MavCodec(255, 190)
         fake.gcs_command(MAV_CMD_USER_2)
