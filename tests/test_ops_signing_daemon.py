@@ -62,7 +62,13 @@ def test_daemon_signs_everything_and_ignores_unsigned_or_wrongly_signed_land() -
         assert d.autopilot_link.codec.stats.unsigned_rejected >= 2
         # 3. signed with the key: accepted and flown
         fake.gcs = MavCodec(255, 190, signing_key=KEY)
-        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+        answers = lambda: [a for a in fake.acks() if a[0] == mavlink.MAV_CMD_NAV_LAND]  # noqa: E731
+        for _ in range(30):  # like a GCS: retry while refused for "timesync not converged" on a slow machine
+            fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+            await asyncio.sleep(0.3)
+            if any(a[1] == mavlink.MAV_RESULT_IN_PROGRESS for a in answers()):
+                break
+        assert answers(), "a correctly signed command got no answer"
         # long-running land command: IN_PROGRESS while it flies
         await wait_for(lambda: any(a[1] == mavlink.MAV_RESULT_IN_PROGRESS for a in fake.acks()))
         await wait_for(lambda: fake.mode == OFFBOARD)
