@@ -124,7 +124,11 @@ def main(argv: list[str] | None = None) -> int:
     cleanup = None
     ext = _extension()
     if ext is not None and hasattr(ext, "install"):
-        cleanup = ext.install(sim, args)
+        try:
+            cleanup = ext.install(sim, args)
+        except OSError as err:  # e.g. the camera port in use
+            print(f"sitl: {ext.__name__}: {err}", file=sys.stderr)
+            return 1
     try:
         asyncio.run(sim.run())
     except OSError as err:  # e.g. a port in use

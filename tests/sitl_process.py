@@ -17,6 +17,13 @@ from typing import Iterator
 from companion.mavlink_codec import MavCodec, mavlink
 
 
+def _sitl_flags() -> set[str]:
+    """Option strings ``python -m sitl`` accepts (extensions such as the camera add some)."""
+    from sitl.__main__ import build_parser
+
+    return {o for a in build_parser()._actions for o in a.option_strings}
+
+
 def free_udp_port() -> int:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
@@ -44,6 +51,8 @@ def run_sitl(flavour: str = "px4", scenario: str = "thesis", seed: int = 0, extr
            *extra]
     if not stdin:
         cmd.append("--no-console")
+    if "--no-camera" in _sitl_flags():  # these tests need no frames (and the camera's TCP port is fixed)
+        cmd.append("--no-camera")
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
