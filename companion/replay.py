@@ -22,7 +22,8 @@ flavour (PX4: thrust).  The companion's component id comes from
 ``meta.compid`` or ``meta.companion.identity.component_id`` (default 191).
 
 ``scripts/replay RECORD_DIR`` prints the table; exit 0 if reproduced within
-``--tolerance``, 1 if not, 2 for an unreadable record.
+``--tolerance`` (or the record has no steps: an idle record between
+landings), 1 if not, 2 for an unreadable record.
 """
 
 from __future__ import annotations
@@ -272,6 +273,10 @@ def format_report(rep: ReplayReport, tol: float) -> str:
         lines.append(f"  {k:<16}{v:>26.3e}")
     for n in rep.notes[:10]:
         lines.append(f"note: {n}")
+    if rep.steps == 0:
+        lines.append("")
+        lines.append("NOTHING TO REPLAY: the core was never stepped in this record (no landing in it)")
+        return "\n".join(lines)
     verdict = "REPRODUCED" if rep.reproduced(tol) else "NOT REPRODUCED"
     if rep.first_mismatch_t is not None:
         verdict += f" (first difference at t = {rep.first_mismatch_t:.3f} s)"
@@ -300,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         d["reproduced"] = rep.reproduced(args.tolerance)
         d["max_diff_worst"] = rep.worst()
         print(json.dumps(d, default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v))
+    if rep.steps == 0:
+        return 0  # an idle record: nothing to compare is not a failure
     return 0 if rep.reproduced(args.tolerance) else 1
 
 

@@ -154,3 +154,12 @@ def test_bad_records_are_refused(tmp_path):
     r = subprocess.run([sys.executable, str(REPO / "scripts" / "replay"), str(tmp_path / "nope")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "replay:" in r.stderr
+
+
+def test_idle_record_is_nothing_to_replay_not_a_failure(tmp_path):
+    rec = FlightRecorder(tmp_path / "idle", t_s=0.0, lander_config={"gain": 0.1}, auto_flush=False)
+    rec.sample(0.1, AttitudeSample(0.1, Rotation.identity(), np.zeros(3)))
+    rec.close()
+    rep = replay(tmp_path / "idle", lander_factory=lambda h: StatefulFake())
+    assert rep.steps == 0 and not rep.reproduced()
+    assert "NOTHING TO REPLAY" in format_report(rep, 1e-6)
