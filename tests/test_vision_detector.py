@@ -92,3 +92,30 @@ def test_pad_yaw_matches_rendered_yaw(pad_yaw_deg):
 def test_min_margin_rejects_weak_decodes(straight_down):
     cam, layout, img, truth = straight_down
     assert TagDetector(DetectorConfig(min_margin=255.0)).detect(img, None, 1.0) == []
+
+
+def test_decimation_snapping_and_resolution_aware_search():
+    from vision.detector import snap_decimation
+
+    assert [snap_decimation(d) for d in (1.0, 1.2, 1.5, 1.8, 2.4, 3.2, 3.6)] == [1.0, 1.0, 1.5, 2.0, 2.0, 3.0, 4.0]
+    det = TagDetector(DetectorConfig())
+    assert det.search_decimation(752) == 2.0 and det.search_decimation(480) == 2.0
+    assert det.search_decimation(1280) == 3.0
+    assert TagDetector(DetectorConfig(search_width_px=0)).search_decimation(1280) == 2.0
+
+
+def test_hd1280_search_finds_big_tag_at_20m():
+    cam = load_camera_config("hd1280")
+    sim = CameraSim(cam, "default", np.random.default_rng(4))
+    camera, ext = load_camera("hd1280")
+    from vision import PadTracker
+    from vision.tracker import Frame
+
+    trk = PadTracker(camera, load_pad_layout("default"), None, ext.R_q_c, ext.p_q_c_m)
+    found = 0
+    for k, yaw in enumerate((0.0, 1.0, 2.0, 3.0)):
+        R = Rotation.from_euler("zx", [yaw, 0.05])
+        img = sim.render_from_body(R, np.array([0.5, -0.3, 20.0]), Rotation.identity(), np.zeros(3), t_s=0.0)
+        found += hasattr(trk.process(Frame(k, 0.0, img), R, None), "p_rel_q0_m")
+        assert trk.last_mode == "search" and trk.last_decimate == 3.0
+    assert found >= 3

@@ -31,7 +31,11 @@ APRILTAG_TO_OPENCV_PX = -0.5
 class DetectorConfig:
     family: str = "tag36h11"
     threads: int = param(1, min=1, max=64, doc="detector worker threads (bench: 1)")
-    search_decimate: float = param(2.0, min=1.0, max=8.0, doc="quad decimation for full-frame search")
+    search_decimate: float = param(2.0, min=1.0, max=8.0, doc="quad decimation for full-frame search (at least)")
+    search_width_px: int = param(
+        400, min=0, max=8192, unit="px",
+        doc="coarser search decimation for big images so the decimated width stays near this (0 = off): "
+            "1280x800 searches at 3, which still finds a 33 px tag")
     track_decimate: float = param(1.0, min=1.0, max=8.0, doc="decimation in the window (1 = full resolution)")
     blur_sigma: float = param(0.0, min=0.0, max=5.0, unit="px", doc="apriltag quad_sigma (hurts tags < ~25 px)")
     refine_edges: bool = True
@@ -58,12 +62,29 @@ class TagDetection:
     margin: float
 
 
+def snap_decimation(d: float) -> float:
+    """A decimation the library really applies: 1, 1.5 or an integer (it truncates others but scales
+    the corners by the unrounded factor)."""
+    if d < 1.25:
+        return 1.0
+    if d < 1.75:
+        return 1.5
+    return float(round(d))
+
+
 class TagDetector:
     """Sans-IO wrapper: ``detect(image, roi, decimate) -> list[TagDetection]`` (full-image coords)."""
 
     def __init__(self, cfg: DetectorConfig = DetectorConfig()) -> None:
         self.cfg = cfg
         self._by_decimate: dict[float, apriltag] = {}
+
+    def search_decimation(self, width_px: int) -> float:
+        """Decimation for a full-frame search of an image ``width_px`` wide."""
+        d = self.cfg.search_decimate
+        if self.cfg.search_width_px > 0:
+            d = max(d, width_px / self.cfg.search_width_px)
+        return snap_decimation(d)
 
     def _instance(self, decimate: float) -> apriltag:
         d = float(decimate)
@@ -83,7 +104,7 @@ class TagDetector:
         """Detect in ``image`` (uint8 HxW) or its window ``roi`` = (x0, y0, x1, y1), end-exclusive.
 
         ``prefilter``: blur by ``prefilter_sigma_px`` first (symmetric, so corners stay unbiased)."""
-        dec = self.cfg.search_decimate if decimate is None else decimate
+        dec = snap_decimation(self.cfg.search_decimate if decimate is None else decimate)
         x0 = y0 = 0
         sub = image
         if roi is not None:
@@ -92,7 +113,9 @@ class TagDetector:
         if sub.size == 0:
             return []
         if prefilter and self.cfg.prefilter_sigma_px > 0.0:
-            sub = cv2.GaussianBlur(sub, (0, 0), self.cfg.prefilter_sigma_px)
+            # scaled with decimation (0.8 px at 2, 1.2 px at 3): the blur is the anti-aliasing the
+            # library's point-sampled decimation lacks
+            sub = cv2.GaussianBlur(sub, (0, 0), self.cfg.prefilter_sigma_px * max(1.0, dec / 2.0))
         raw = self._instance(dec).detect(sub)
         out: list[TagDetection] = []
         hh, ww = sub.shape[:2]

@@ -2,7 +2,7 @@
 
 Search vs track (4.2.2): with no prediction (or after ``window_max_misses``
 windowed misses in a row) the whole frame is searched at
-``search_decimate`` (2); with a prediction of P_r the window around its
+``search_decimate`` (2; 3 for 1280 px wide images, see ``search_width_px``); with a prediction of P_r the window around its
 reprojection is processed at ``track_decimate`` (1), or, with
 ``track_decimate_auto``, at the coarsest decimation that still leaves the
 largest tag expected inside the window ``auto_px_per_decimate`` pixels per
@@ -140,7 +140,7 @@ class PadTracker:
                 self._count(pose)
                 return pose
         self.stats.search_frames += 1
-        dec = self.cfg.detector.search_decimate
+        dec = self.detector.search_decimation(self.camera.width_px)
         self.last_mode, self.last_window, self.last_decimate = "search", None, dec
         dets = self.detector.detect(image, None, dec, prefilter=dec > 1.0)
         self.last_detections = dets
