@@ -33,6 +33,9 @@ def test_opencv_fisheye_by_field_or_argument(tmp_path):
     assert cam.model == "fisheye" and len(cam.dist) == 4
     cam2 = load_calibration(_opencv_file(tmp_path / "g.yaml", [0.01, -0.02, 0.003, 0.0]), model="fisheye")
     assert cam2.model == "fisheye"
+    with pytest.raises(ConfigError, match="ambiguous"):  # 4 coefficients, no model: no guessing
+        load_calibration(_opencv_file(tmp_path / "h.yaml", [0.01, -0.02, 0.003, 0.0]))
+    assert load_calibration(_opencv_file(tmp_path / "i.yaml", [0.01, -0.02, 0.003, 0.0]), model="pinhole").model == "pinhole"
 
 
 ROS = """image_width: 752

@@ -8,8 +8,9 @@ and what was expected, never a bare cv2 / yaml exception.
 OpenCV files have no standard model field: the model is taken from a
 ``distortion_model`` / ``camera_model`` / ``model`` string if present
 (``fisheye`` / ``equidistant`` -> fisheye), else from the ``model``
-argument, else pinhole.  (4 coefficients are valid for both models, so
-they cannot be told apart by count.)
+argument, else pinhole when the count says so (5, 8 coefficients).  Four
+coefficients are valid for both models, so without a model that is an
+error, not a guess.
 """
 
 from __future__ import annotations
@@ -121,6 +122,11 @@ def _load_opencv(p: Path, src: str, model: str | None, name: str | None) -> Came
             if not node.empty() and node.isString():
                 m = _model_from(node.string(), src, key)
                 break
+        if m is None and D.size == 4:
+            # k1 k2 p1 p2 (pinhole) or k1..k4 (fisheye): guessing would be a silent wrong answer
+            raise ConfigError(src, "distortion_coefficients",
+                              "4 coefficients are ambiguous: add distortion_model: fisheye (or plumb_bob), "
+                              "or pass the model explicitly")
         m = m or "pinhole"
         w, h = num("image_width"), num("image_height")
         nm = name or p.stem
