@@ -46,7 +46,11 @@ def land(ports: procs.Ports, comp: procs.Proc, tries: int = 8) -> None:
 
 
 def wait_phase(comp: procs.Proc, phase: str, timeout_s: float) -> bool:
-    return comp.wait_line(lambda s: f"statustext precland: {phase}" in s, timeout_s) is not None
+    """Wait for the daemon's STATUSTEXT of ``phase``; fails at once, with the reason, if the landing ends first."""
+    line = comp.wait_line(lambda s: f"statustext precland: {phase}" in s or "msg=landing ended:" in s, timeout_s)
+    if line is not None and "msg=landing ended:" in line and phase.lower() not in line.lower():
+        raise AssertionError(f"landing ended before {phase}: {line.split('msg=', 1)[1]}")
+    return line is not None
 
 
 def sitl_mode(sitl: procs.Proc) -> str:
