@@ -18,9 +18,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import sys
+
 import cv2
 import numpy as np
-from apriltag import apriltag  # the only AprilTag binding: two in one process clash
+
+_CLASHING = [m for m in ("pupil_apriltags", "pyapriltags", "dt_apriltags") if m in sys.modules]
+if _CLASHING:  # same libapriltag.so name: the second binding silently uses the first one's library
+    raise ImportError(f"vision.detector: another AprilTag binding is already loaded ({', '.join(_CLASHING)}); "
+                      "precland uses apriltag-python only - two bindings in one process clash")
+
+from apriltag import apriltag  # noqa: E402 - the only AprilTag binding in the process
 
 from config.loader import param
 
