@@ -148,7 +148,8 @@ class CameraWorker:
             return
         if self._last_id is not None and fid > self._last_id + 1:
             self.stats.dropped += fid - self._last_id - 1
-        self._last_id, self._last_t = fid, t_cap
+        self._last_id = fid if self._last_id is None else max(self._last_id, fid)
+        self._last_t = t_cap
         core = self.core()
         R = pred = None
         if core is not None:

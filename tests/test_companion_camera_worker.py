@@ -1,0 +1,96 @@
+"""Camera worker: off-loop processing, attitude at capture time, drop / stale / error counting."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.camera_worker import CameraWorker
+from estimation.measurements import FrameMiss, PadObservation
+
+
+@dataclass
+class F:
+    frame_id: int
+    t_capture_s: float
+    image: object = None
+
+
+class ListSource:
+    def __init__(self, frames) -> None:
+        self.frames = list(frames)
+
+    def read(self, timeout_s: float = 0.5):
+        if not self.frames:
+            time.sleep(0.01)
+            return None
+        return self.frames.pop(0)
+
+    def close(self) -> None:
+        pass
+
+
+class Core:
+    def __init__(self) -> None:
+        self.asked: list[float] = []
+
+    def attitude_at(self, t):
+        self.asked.append(t)
+        return "R" if t >= 1.0 else None
+
+    def predict_p_rel_q0(self, t):
+        return np.zeros(3)
+
+
+class Tracker:
+    def __init__(self) -> None:
+        self.seen: list[tuple[int, object]] = []
+
+    def process(self, frame, R, pred):
+        if frame.frame_id == 6:
+            raise RuntimeError("tracker bug")
+        self.seen.append((frame.frame_id, R))
+        if frame.frame_id % 2:
+            return PadObservation(frame.t_capture_s, np.zeros(3), np.eye(3), None)
+        return FrameMiss(frame.t_capture_s, frame.frame_id)
+
+
+def test_worker_counts_and_delivers_with_capture_time_attitude() -> None:
+    frames = [F(1, 0.5), F(2, 1.0), F(3, 1.05), F(3, 1.05), F(7, 1.3), F(6, 1.4), F(8, 1.5)]
+    core, tracker = Core(), Tracker()
+    delivered: list = []
+    w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
+                     lambda res, fr, t: delivered.append(res))
+    w.start()
+    t_end = time.monotonic() + 3.0
+    while time.monotonic() < t_end and len(delivered) < 5:
+        time.sleep(0.01)
+    w.stop()
+    assert core.asked[:3] == [0.5, 1.0, 1.05]  # the attitude is looked up at each capture instant
+    assert [fid for fid, _ in tracker.seen] == [1, 2, 3, 7, 8]
+    assert tracker.seen[0][1] is None and tracker.seen[1][1] == "R"
+    st = w.stats
+    assert st.stale == 1  # the repeated frame 3
+    assert st.dropped == 3  # ids 4, 5, 6 missing when 7 came (6 turning up later is not un-dropped)
+    assert st.errors == 1  # the tracker's exception was counted, the thread lived on
+    assert st.no_attitude == 1
+    assert st.detections == 3 and st.misses == 2 and len(delivered) == 5
+
+
+def test_worker_survives_a_source_that_cannot_open() -> None:
+    tries = {"n": 0}
+
+    def open_source():
+        tries["n"] += 1
+        raise OSError("camera: device /dev/video9 does not exist")
+
+    w = CameraWorker(open_source, Tracker(), lambda: None, threading.Lock(), lambda *a: None, reopen_s=0.05)
+    w.start()
+    time.sleep(0.3)
+    w.stop()
+    assert tries["n"] >= 3
+    assert "/dev/video9" in w.source_error
+    assert not w.frames_recent(time.monotonic(), 1.0)
