@@ -21,3 +21,11 @@ def test_no_camera_landing_refused_with_reason(tmp_path: Path) -> None:
         assert "no camera" in r.stdout and "DENIED" in r.stdout
         time.sleep(0.5)
         assert sitl_mode(sitl) == "AUTO.LOITER"
+
+
+def test_disarmed_vehicle_landing_refused_not_armed(tmp_path: Path) -> None:
+    with world(tmp_path, "px4", scenario="hover") as (ports, sitl, comp):  # on the ground, disarmed
+        assert procs.companion_ready(comp, 30.0)
+        r = procs.run_gcs("land", ports)
+        assert r.returncode != 0
+        assert "not armed" in r.stdout and "DENIED" in r.stdout
