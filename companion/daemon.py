@@ -709,6 +709,14 @@ class Daemon:
                     self.core.abort(t, reason)
                 self._end_landing(t, reason, to_hold=True, severity=mavlink.MAV_SEVERITY_CRITICAL)
                 return False
+        if not ad.armed and ad.state == AdapterState.ENGAGED:
+            if self.phase in ("FINAL", "LANDED"):  # the autopilot's land detector disarmed on touchdown
+                self._end_landing(t, "landed (autopilot disarmed)", to_hold=False, landed=True)
+            else:
+                with self.core_lock:
+                    self.core.abort(t, "vehicle disarmed")
+                self._end_landing(t, "vehicle disarmed by the autopilot", to_hold=False, severity=mavlink.MAV_SEVERITY_CRITICAL)
+            return True
         ad.tick(t)
         if ad.state == AdapterState.FAILED:
             with self.core_lock:
