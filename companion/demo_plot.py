@@ -107,14 +107,22 @@ def plot(truth_path: str | Path, record_dir: str | Path | None, out_png: str | P
     rms = {"rms_x_m": math.nan, "rms_y_m": math.nan, "rms_z_m": math.nan}
     if est is not None:
         t_ap, err = errors(truth, est)
+        t_desc = next((tp for tp, ph in zip(est["phase_t"], est["phases"]) if ph == "DESCENT"), None)
+        in_desc = (t_ap >= t_desc + est["offset_s"]) if (t_desc is not None and est["offset_s"] is not None) else np.zeros(len(t_ap), bool)
         for k, name in enumerate("xyz"):
             if len(t_ap):
                 ax2.plot(t_ap, err[:, k], label=f"{name} error (estimate - truth)")
                 rms[f"rms_{name}_m"] = float(np.sqrt(np.mean(err[:, k] ** 2)))
+                if in_desc.any():
+                    rms[f"rms_descent_{name}_m"] = float(np.sqrt(np.mean(err[in_desc, k] ** 2)))
         if est["offset_s"] is not None:
+            last_label = -math.inf
+            span = float(np.ptp(t_ap)) if len(t_ap) else 1.0
             for tp, ph in zip(est["phase_t"] + est["offset_s"], est["phases"]):
                 ax2.axvline(tp, color="0.6", linestyle=":")
-                ax2.text(tp, 0.98, f" {ph}", rotation=90, va="top", fontsize=8, transform=ax2.get_xaxis_transform())
+                if tp - last_label > 0.04 * span:  # a burst of re-acquisitions: label only the first
+                    ax2.text(tp, 0.98, f" {ph}", rotation=90, va="top", fontsize=8, transform=ax2.get_xaxis_transform())
+                    last_label = tp
     ax2.set_title("relative position error in Q0 (2.26)")
     ax2.set_xlabel("autopilot time [s]")
     ax2.set_ylabel("[m]")
