@@ -243,3 +243,31 @@ def test_console_pilot_commands():
     assert "unknown" in face.console_command("fly me to the moon")
     assert "AUTO.LOITER" in face.console_command("modes")
     assert face.console_command("status").startswith("t=")
+
+
+def test_raw_sensor_messages_in_ned_frd_and_target_gps_geodetic():
+    ap, face = make()
+    run(ap, face, 1.0)
+    msgs = [(l, m) for l, m in decode(face) if l == "api"]
+    assert any(m.get_type() == "HIGHRES_IMU" for _, m in msgs)
+    imu = face._msg("HIGHRES_IMU")  # built from the newest reading, as the stream does
+    r = ap.latest["ImuReading"]
+    assert imu.time_usec == round(r.t_s * 1e6)
+    # FLU -> FRD: y and z flip; a hovering vehicle feels ~ -g along FRD z
+    assert imu.xacc == pytest.approx(r.accel_q_mps2[0], abs=1e-4)
+    assert imu.yacc == pytest.approx(-r.accel_q_mps2[1], abs=1e-4)
+    assert imu.zacc == pytest.approx(-r.accel_q_mps2[2], abs=1e-4) and imu.zacc < -8.0
+    assert imu.zgyro == pytest.approx(-r.gyro_q_radps[2], abs=1e-5)
+    ds = face._msg("DISTANCE_SENSOR")
+    rr = ap.latest["RangeReading"]
+    if rr.distance_m is None:
+        assert ds.current_distance > ds.max_distance  # out of range reads above max, as PX4
+    else:
+        assert ds.current_distance == round(rr.distance_m * 100)
+    assert ds.orientation == M.MAV_SENSOR_ROTATION_PITCH_270
+    tg = [m for _, m in msgs if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 2][-1]
+    tr = ap.latest["TargetGpsReading"]
+    p = ap.origin.to_enu(tg.lat / 1e7, tg.lon / 1e7, tg.alt / 1000.0)
+    np.testing.assert_allclose(p, tr.p_e_m, atol=0.05)
+    v_enu = frames.ned_to_enu(np.array([tg.vx, tg.vy, tg.vz]) / 100.0)
+    np.testing.assert_allclose(v_enu, tr.v_e_mps, atol=0.01)
