@@ -178,7 +178,10 @@ class GcsClient:
             key = (m.get_srcSystem(), m.get_srcComponent())
             t = m.get_type()
             if t == "HEARTBEAT":
-                if key not in self.seen:
+                prev = self.seen.get(key)
+                changed = prev is None or (prev.system_status, prev.base_mode, prev.custom_mode) != (
+                    m.system_status, m.base_mode, m.custom_mode)
+                if changed:  # first heartbeat of each source, then only its state changes
                     self._print(
                         f"heartbeat sys {key[0]} comp {key[1]}: {_mav_type_name(m.type)} "
                         f"{_mav_state_name(m.system_status)} base_mode 0x{m.base_mode:02x} custom_mode {m.custom_mode}"
