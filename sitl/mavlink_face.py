@@ -114,7 +114,7 @@ def _param_defs(flavour: str) -> list[ParamDef]:
     if flavour == "px4":
         return [
             ParamDef("COM_OF_LOSS_T", f32, lambda p: p.offboard.loss_timeout_s,
-                     lambda p, v: _rep(p, offboard=_rep(p.offboard, loss_timeout_s=max(0.05, v)))),
+                     lambda p, v: _rep(p, offboard=_rep(p.offboard, loss_timeout_s=min(max(v, 0.05), 60.0)))),
             # COM_OBL_RC_ACT: 1 = hold (PX4 "Hold mode"), 2 = land (PX4 numbering 0..6; others -> hold)
             ParamDef("COM_OBL_RC_ACT", i32, lambda p: 2.0 if p.offboard.failsafe == "land" else 1.0,
                      lambda p, v: _rep(p, offboard=_rep(p.offboard, failsafe="land" if int(v) == 2 else "hold"))),

@@ -271,3 +271,41 @@ def test_raw_sensor_messages_in_ned_frd_and_target_gps_geodetic():
     np.testing.assert_allclose(p, tr.p_e_m, atol=0.05)
     v_enu = frames.ned_to_enu(np.array([tg.vx, tg.vy, tg.vz]) / 100.0)
     np.testing.assert_allclose(v_enu, tr.v_e_mps, atol=0.01)
+
+
+def test_crc_valid_random_commands_and_setpoints_never_raise_in_handlers():
+    """Random field values (NaN, inf, huge, negative) in well-formed messages: answered or
+    ignored, never an exception inside a handler (those would be counted as 'handler')."""
+    ap, face = make()
+    run(ap, face, 0.5)
+    rng = np.random.default_rng(7)
+    specials = [float("nan"), float("inf"), -float("inf"), 1e30, -1e30, 0.0, -1.0, 21196.0, 1.0]
+
+    def val():
+        return specials[int(rng.integers(len(specials)))] if rng.random() < 0.5 else float(rng.normal(0, 1000))
+
+    cmds = [M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 65535]
+    n_cmd = 0
+    for i in range(600):
+        k = i % 4
+        if k == 0:
+            msg = M.MAVLink_command_long_message(1, 1, cmds[i % len(cmds)], 0, *[val() for _ in range(7)])
+            n_cmd += 1
+        elif k == 1:
+            msg = M.MAVLink_set_attitude_target_message(0, 1, 1, int(rng.integers(0, 256)),
+                                                        [val() for _ in range(4)], val(), val(), val(), val())
+        elif k == 2:
+            msg = M.MAVLink_set_mode_message(1, int(rng.integers(0, 256)), int(rng.integers(0, 2**32)))
+        else:
+            msg = M.MAVLink_param_set_message(1, 1, b"GUID_TIMEOUT" if i % 8 else b"COM_OF_LOSS_T", val(), 9)
+        face.on_datagram("gcs", GCS.encode(msg))
+        if i % 50 == 0:
+            run(ap, face, 0.02)
+    acks = [m for _, m in decode(face) if m.get_type() == "COMMAND_ACK" and m.command != M.MAVLINK_MSG_ID_SET_MODE]
+    assert len(acks) == n_cmd  # every command answered
+    reasons = face.links["gcs"].codec.stats.by_reason
+    assert "handler" not in reasons and "command" not in reasons, reasons
+    run(ap, face, 1.0)
+    assert any(m.get_type() == "HEARTBEAT" for _, m in decode(face))  # still streaming
+    assert 0.05 <= ap.params.offboard.loss_timeout_s <= 60.0  # PARAM_SET clamps to the valid range
