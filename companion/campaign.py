@@ -31,6 +31,7 @@ import csv
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -331,6 +332,14 @@ def _rms_pool(values: list[float]) -> float | None:
     return float(np.sqrt(np.mean(np.square(v)))) if v else None
 
 
+_NUM = re.compile(r"[-+]?\d+(\.\d+)?")
+
+
+def reason_class(reason: str) -> str:
+    """A failure reason with its numbers replaced by '#', so like failures are counted together."""
+    return _NUM.sub("#", str(reason)).strip()
+
+
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per scenario (in first-seen order).
 
@@ -360,7 +369,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         for r in g:
             outcomes[r.get("outcome", "?")] = outcomes.get(r.get("outcome", "?"), 0) + 1
             if not r.get("success"):
-                why = str(r.get("reason", "?"))
+                why = reason_class(r.get("reason", "?"))
                 reasons[why] = reasons.get(why, 0) + 1
         lag = [_f(r.get("velocity_lag_s")) for r in g]
         out.append({

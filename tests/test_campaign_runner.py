@@ -87,6 +87,10 @@ def test_summary_statistics_and_tables(tmp_path):
     assert a["touchdown_error_p95_m"] == pytest.approx(0.0955)
     assert a["rms_tracking_y_m"] == pytest.approx(0.2)
     assert a["failure_reasons"] == {"lost": 5}
+    from companion.campaign import reason_class
+
+    assert reason_class("touchdown on the ground, 0.621 m from the pad centre") == \
+        reason_class("touchdown on the ground, 0.5 m from the pad centre") == "touchdown on the ground, # m from the pad centre"
     write_tables(rows, summ, tmp_path)
     data = json.loads((tmp_path / "summary.json").read_text())
     for key in ("scenario", "runs", "success_rate", "touchdown_error_p50_m", "touchdown_error_p95_m",
