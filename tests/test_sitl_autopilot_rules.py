@@ -367,3 +367,19 @@ def test_rtl_flies_home_at_altitude_then_lands(flavour):
     assert w.touchdown is not None and abs(w.touchdown.vz_mps) < 1.0
     ap.step(3.0)
     assert not ap.armed
+
+
+def test_tilt_estimate_stays_true_while_accelerating_gps_aided():
+    """A multirotor's accelerometer feels thrust along body z, so an accelerometer-only filter
+    would call a sustained 10 deg bank 'level'; the GPS-velocity reference keeps it true."""
+    w, ap = make("px4")
+    ht = w.hover_thrust_norm
+    stream(ap, 0.5, level(), ht)
+    assert ap.request_mode("offboard")
+    worst = 0.0
+    for _ in range(6):
+        stream(ap, 1.0, level(roll_deg=10.0), ht / math.cos(math.radians(10.0)))
+        worst = max(worst, abs(tilt_deg(w.truth().R_e_q) - tilt_deg(ap.nav.R_e_q)))
+    assert worst < 1.5
+    stream(ap, 3.0, level(), ht)
+    assert tilt_deg(w.truth().R_e_q) < 1.5  # "level" on the estimate is level for real

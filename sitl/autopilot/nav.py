@@ -75,6 +75,12 @@ def _rot_body_to_e(q: tuple[float, float, float, float], v: tuple[float, float, 
     )
 
 
+def _e_to_body(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """R_e_q^T v: an E vector expressed in body axes."""
+    w, x, y, z = q
+    return _rot_body_to_e((w, -x, -y, -z), v)
+
+
 def _up_in_body(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
     """R_e_q^T e_z: the E 'up' axis expressed in body axes (third row of R)."""
     w, x, y, z = q
@@ -147,7 +153,9 @@ class NavEstimator:
         self.gps_rejected = 0  # fixes outside the innovation gate
         self.gps_resets = 0
         self._gps_reject_since: float | None = None
-        self.level_start = False  # initialise roll / pitch to level instead of from the accelerometer
+        self.level_start = False
+        self._a_ref = [0.0, 0.0, 0.0]  # own acceleration (E) from GPS velocity, low-passed
+        self._v_gps_prev: tuple[float, float, float] | None = None  # initialise roll / pitch to level instead of from the accelerometer
 
     # ---------------------------------------------------------------- inputs
     def on_imu(self, t_s: float, accel_q: np.ndarray, gyro_q: np.ndarray) -> None:
@@ -170,10 +178,16 @@ class NavEstimator:
         bx, by, bz = self.bias
         cx = cy = cz = 0.0
         fn = math.sqrt(ax * ax + ay * ay + az * az)
-        if fn > 1e-3 and abs(fn - G_MPS2) < p.accel_gate_frac * G_MPS2:
-            # Mahony: error = measured up x predicted up (both in body axes).
+        # Reference: the specific force the vehicle should feel, a + g e_z in E, with its own
+        # acceleration a from the GPS velocity (ArduPilot DCM / EKF style GPS aiding). Without
+        # it, a multirotor's accelerometer (thrust along body z) says "level" whenever it
+        # accelerates, and the estimate would lag the true tilt by degrees.
+        rx, ry, rz = self._a_ref[0], self._a_ref[1], self._a_ref[2] + G_MPS2
+        rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if fn > 1e-3 and rn > 1e-3 and abs(fn - rn) < p.accel_gate_frac * rn:
+            # Mahony: error = measured x predicted reference direction (both in body axes).
             mx, my, mz = ax / fn, ay / fn, az / fn
-            ux, uy, uz = _up_in_body(self.q)
+            ux, uy, uz = _e_to_body(self.q, (rx / rn, ry / rn, rz / rn))
             ex = my * uz - mz * uy
             ey = mz * ux - mx * uz
             ez = mx * uy - my * ux
@@ -249,6 +263,7 @@ class NavEstimator:
         dt = min(max(t_s - (self._t_gps or t_s), 0.0), 1.0)
         self._t_gps = t_s
         p = self.p
+        self._update_accel_ref(vv, dt)
         innov = math.hypot(px - self.pos[0], py - self.pos[1])
         if innov > p.gps_gate_m:
             # a glitch (or a jump of the bias): not fused; after gps_reset_s of rejections the
@@ -275,6 +290,21 @@ class NavEstimator:
                 self.vel[i] += p.gps_vel_gain * (vv[i] - self.vel[i])
         if vv is not None:
             self.vel[2] += p.gps_vz_gain * (vv[2] - self.vel[2])
+
+    def _update_accel_ref(self, vv: tuple[float, float, float] | None, dt: float) -> None:
+        tau = self.p.accel_ref_tau_s
+        if tau <= 0.0 or dt <= 0.0:
+            return
+        if vv is None or self._v_gps_prev is None:
+            self._v_gps_prev = vv
+            return
+        k = dt / (tau + dt)
+        a = self._a_ref
+        for i in range(3):
+            a_i = (vv[i] - self._v_gps_prev[i]) / dt
+            a_i = min(max(a_i, -30.0), 30.0)  # a velocity glitch must not tip the attitude over
+            a[i] += k * (a_i - a[i])
+        self._v_gps_prev = vv
 
     def on_baro(self, t_s: float, alt_m: float) -> None:
         a = float(alt_m)

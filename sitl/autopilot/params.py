@@ -84,7 +84,10 @@ class NavParams:
     att_ki: float = param(0.02, min=0.0, max=5.0, unit="1/s^2", doc="gyro bias integral gain")
     mag_kp: float = param(0.2, min=0.0, max=10.0, unit="1/s", doc="magnetometer yaw correction gain")
     accel_gate_frac: float = param(0.15, min=0.0, max=1.0,
-                                   doc="skip tilt correction while |f| differs from g by more than this fraction")
+                                   doc="skip tilt correction while |f| differs from |a_ref + g| by more than this fraction")
+    accel_ref_tau_s: float = param(0.3, min=0.0, max=10.0, unit="s",
+                                   doc="low-pass of the GPS-velocity derivative that corrects the accelerometer "
+                                       "reference for the vehicle's own acceleration (0 = no GPS aiding)")
     gps_pos_gain: float = param(0.25, min=0.0, max=1.0, doc="per-fix position innovation gain")
     gps_vel_gain: float = param(0.4, min=0.0, max=1.0, doc="per-fix velocity innovation gain")
     gps_pos_to_vel_gain: float = param(0.1, min=0.0, max=5.0, unit="1/s", doc="position innovation into velocity")
