@@ -59,3 +59,14 @@ def test_prediction_rotated_into_camera_by_attitude_4_2():
     R = Rotation.from_euler("y", 10, degrees=True)
     p_c = predicted_in_camera(R, R_q_c, p_q_c, np.array([0.0, 0.0, -5.0]))
     assert np.allclose(p_c[1], -(5 * np.sin(np.radians(10)) - 0.06), atol=1e-9)
+
+
+def test_matrix_to_quat_matches_scipy_on_all_branches():
+    from vision.compensation import matrix_to_quat_xyzw
+
+    rng = np.random.default_rng(0)
+    mats = [Rotation.from_rotvec(v).as_matrix() for v in rng.normal(0, 2.0, (200, 3))]
+    mats += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]), np.eye(3)]
+    for M in mats:
+        q = matrix_to_quat_xyzw(M)
+        assert (Rotation.from_quat(q).inv() * Rotation.from_matrix(M)).magnitude() < 1e-9

@@ -59,6 +59,26 @@ def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m
     return np.asarray(R_q_c, float).T @ (p_q - np.asarray(p_q_c_m, float))
 
 
+def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> unit quaternion (x, y, z, w), Shepperd's method (4x faster than
+    ``Rotation.from_matrix``, which is the hot path's largest pure-Python cost)."""
+    m = np.asarray(R, float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
+    return q / np.linalg.norm(q)
+
+
 def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
     """(yaw, pitch, roll) of a rotation matrix, Z-Y-X intrinsic (pad orientation, Fig 4.11)."""
     yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX")

@@ -101,8 +101,15 @@ def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection]
     t = tvec.reshape(3)
     if t[2] <= 0 or not np.all(np.isfinite(t)):
         return None
-    rms = _reproj_rms(camera, obj, px, R, t)
-    cov = _covariance(camera, obj, norm, rvec, tvec, sigma_px, rms)
+    if camera.model == "pinhole":
+        # one call gives both the reprojection (for the residual) and the pixel-space Jacobian
+        proj, J = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.D)
+        e = proj.reshape(-1, 2) - px
+        rms = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+        cov = _cov_from_jacobian(J[:, :6] / sigma_px, sigma_px, rms)
+    else:
+        rms = _reproj_rms(camera, obj, px, R, t)
+        cov = _covariance(camera, obj, norm, rvec, tvec, sigma_px, rms)
     return CameraPadPose(R_c_m=R, t_c_m_m=t, cov_c_m2=cov, tag_ids=ids, reproj_rms_px=rms, corners_px=px)
 
 
@@ -140,12 +147,15 @@ def _reproj_rms(camera: CameraModel, obj: np.ndarray, px: np.ndarray, R: np.ndar
 
 def _covariance(camera: CameraModel, obj: np.ndarray, norm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
                 sigma_px: float, rms_px: float) -> np.ndarray:
+    """Fisheye: normalized-plane Jacobian, per-corner noise = pixel noise over the local image scale."""
     _, J = cv2.projectPoints(obj, rvec, tvec, _I3, None)
-    J6 = J[:, :6]
-    # per-corner normalized-coordinate noise: pixel noise over the local image scale
     scale = camera.pixels_per_normalized_unit_many(norm)
     sig_n = sigma_px / np.repeat(scale, 2)
-    Jw = J6 / sig_n[:, None]
+    return _cov_from_jacobian(J[:, :6] / sig_n[:, None], sigma_px, rms_px)
+
+
+def _cov_from_jacobian(Jw: np.ndarray, sigma_px: float, rms_px: float) -> np.ndarray:
+    """cov(t) from the noise-whitened Jacobian w.r.t. (rvec, tvec), inflated by the residual."""
     try:
         cov6 = np.linalg.inv(Jw.T @ Jw)
     except np.linalg.LinAlgError:
