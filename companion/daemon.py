@@ -451,9 +451,9 @@ class Daemon:
 
     # ================================================================ GCS side
     def _ack(self, dst: tuple[int, int], command: int, result: int, progress: int = 0) -> None:
-        self.send(
-            mavlink.MAVLink_command_ack_message(command, result, progress, 0, dst[0], dst[1]),
-        )
+        # On every link: the command may have come over the direct GCS link or via the autopilot's router;
+        # the ACK's target fields tell other GCSs it is not theirs.
+        self.send(mavlink.MAVLink_command_ack_message(command, result, progress, 0, dst[0], dst[1]), gcs_too=True)
 
     def _deny(self, dst: tuple[int, int], command: int, reason: str) -> None:
         self.counters.denied += 1

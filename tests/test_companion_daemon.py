@@ -397,3 +397,35 @@ def test_flight_record_holds_mavlink_both_ways_and_core_calls(tmp_path) -> None:
     ev = [e for e in read_events(rec) if e["kind"] == "event"]
     assert any(e["name"] == "thrust_mode" and e["mode"] == "thrust" for e in ev)
     assert any(e["name"] == "landing_end" for e in ev)
+
+
+def test_direct_gcs_link_gets_acks_and_statustext() -> None:
+    import socket as _s
+
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: d.adapter is not None and len(d.endpoints) == 2)
+        gcs_port = d.endpoints[1].transport.local_port
+        sock = _s.socket(_s.AF_INET, _s.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.setblocking(False)
+        codec = MavCodec(255, 190)
+        sock.sendto(codec.encode(mavlink.MAVLink_command_long_message(1, 191, mavlink.MAV_CMD_NAV_LAND, 0, 0, 2, 0, 0, 0, 0, 0)),
+                    ("127.0.0.1", gcs_port))
+        got: list = []
+
+        def have_ack() -> bool:
+            try:
+                while True:
+                    got.extend(codec.decode_datagram(sock.recv(4096)))
+            except BlockingIOError:
+                pass
+            return any(m.get_type() == "COMMAND_ACK" for m in got)
+
+        await wait_for(have_ack)
+        ack = next(m for m in got if m.get_type() == "COMMAND_ACK")
+        assert (ack.command, ack.result, ack.target_system) == (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_DENIED, 255)
+        await wait_for(lambda: have_ack() and any(m.get_type() == "STATUSTEXT" and "denied" in m.text for m in got))
+        sock.close()
+
+    cfg = dataclasses.replace(make_cfg(), links=LinksConfig(autopilot="udpin://127.0.0.1:0", gcs="udpin://127.0.0.1:0"))
+    run(_scenario(cfg, body, camera=False))
