@@ -52,6 +52,8 @@ tracking:
   integrate_below_m: 0.5
   descent_rate_mps: 0.4
   descent_error_m: 0.3
+  low_height_m: 1.5
+  descent_error_low_m: 0.3
   blind_height_m: 0.8
   final_descent_rate_mps: 0.4
   touchdown_height_m: 0.08

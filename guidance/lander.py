@@ -410,14 +410,18 @@ class Lander:
             self._ramp.z_cmd_m = self._h_cmd
             ph = P.DESCENT
         if ph == P.DESCENT:
-            self._h_cmd = self._ramp.update(dt, err)
+            self._h_cmd = self._ramp.update(dt, err, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
             if h < tr.blind_height_m:
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 ph = P.FINAL
         if ph == P.FINAL:
-            self._h_cmd -= tr.final_descent_rate_mps * dt
-            self._dh_cmd = -tr.final_descent_rate_mps
+            # Blind (or nearly): keep descending on the prediction, but hold while it says we are off-centre.
+            if err < self._ramp.threshold(h):
+                self._h_cmd -= tr.final_descent_rate_mps * dt
+                self._dh_cmd = -tr.final_descent_rate_mps
+            else:
+                self._dh_cmd = 0.0
             if self._touched_down(t_s, h, dh):
                 self._sm.go(t_s, P.LANDED, f"touched down (predicted height {h:.2f} m)")
                 return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
@@ -436,8 +440,8 @@ class Lander:
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
         reason = self._sm.reason
-        if ph == P.DESCENT and self._ramp.frozen:
-            reason = f"descent frozen: horizontal error {err:.2f} m >= {tr.descent_error_m:.2f} m"
+        if ph in (P.DESCENT, P.FINAL) and not err < self._ramp.threshold(h):
+            reason = f"descent frozen: horizontal error {err:.2f} m >= {self._ramp.threshold(h):.2f} m"
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
 

@@ -91,6 +91,8 @@ class TrackingParams:
     integrate_below_m: float = param(0.5, min=0.0, max=100.0, unit="m", doc="integrate only while |e_r| is below (anti-windup)")
     descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="height-command ramp rate of the descent")
     descent_error_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="ramp the descent only while |horizontal error| is below")
+    low_height_m: float = param(1.5, min=0.0, max=50.0, unit="m", doc="below this height the tighter descent threshold applies")
+    descent_error_low_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="descent threshold below low_height_m (and in FINAL)")
     blind_height_m: float = param(0.8, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
     final_descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="descent rate in FINAL")
     touchdown_height_m: float = param(0.08, min=0.0, max=1.0, unit="m", doc="predicted height above the pad that counts as touched down")

@@ -53,9 +53,16 @@ class DescentRamp:
     z_cmd_m: float = 10.0
     frozen: bool = False
 
-    def update(self, dt_s: float, horiz_err_m: float, rate_mps: float | None = None) -> float:
+    def threshold(self, height_m: float | None) -> float:
+        """Error threshold for descending: tighter near the pad (no touchdown while off-centre)."""
+        p = self.params
+        if height_m is not None and height_m < p.low_height_m:
+            return min(p.descent_error_m, p.descent_error_low_m)
+        return p.descent_error_m
+
+    def update(self, dt_s: float, horiz_err_m: float, rate_mps: float | None = None, height_m: float | None = None) -> float:
         rate = self.params.descent_rate_mps if rate_mps is None else rate_mps
-        self.frozen = not (horiz_err_m < self.params.descent_error_m)
+        self.frozen = not (horiz_err_m < self.threshold(height_m))
         if not self.frozen:
             self.z_cmd_m -= rate * dt_s
         return self.z_cmd_m
