@@ -128,6 +128,8 @@ class CompanionConfig:
     ardupilot: ArduPilotConfig = field(default_factory=ArduPilotConfig)
     signing_key: str | None = param(None, doc="MAVLink 2 signing key file (mode 0600); null = no signing")
     record_dir: str | None = param(None, doc="flight records (.tlog + .jsonl) per landing; null = none")
+    record_idle_s: float = param(300.0, min=10.0, max=86400.0, unit="s",
+                                 doc="while idle, start a fresh core + record this often (idle-only records are deleted)")
     lander: str = param("lander", doc="config/NAME.yaml or a path; or an inline mapping in the YAML")
     log_level: Literal["debug", "info", "warning", "error"] = param("info")
     # Filled by load_companion_config from an inline ``lander:`` mapping (not a YAML key itself).

@@ -200,6 +200,8 @@ class Daemon:
         self._tick_late_s = 0.0
         self._t_landed: float | None = None
         self._skipped_last = False
+        self._core_created_s = 0.0
+        self._core_flew = False
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
 
@@ -254,6 +256,8 @@ class Daemon:
         if self.core is not None or self.flavour is None:
             return
         core = self.core_factory(self.cfg, self.flavour)
+        self._core_created_s = t_s
+        self._core_flew = False
         if self.cfg.record_dir:
             try:
                 from .flight_record import FlightRecorder, RecordingLander
@@ -274,10 +278,15 @@ class Daemon:
         self.core = core
 
     def _new_core_after_landing(self, t_s: float) -> None:
-        """A landing core (and its record) serves one landing; the next gets a fresh one."""
+        """A landing core (and its record) serves one landing; the next gets a fresh one.
+
+        Also called every ``record_idle_s`` while idle, so a daemon idling for hours keeps
+        neither an ever-growing record nor a core fed for hours; a record in which no
+        landing was started is deleted then.
+        """
         if self.recorder is not None:
             try:
-                self.recorder.close(t_s)
+                self.recorder.close(t_s, keep=self._core_flew)
             except Exception:  # noqa: BLE001
                 log.exception("closing the flight record failed")
             self.recorder = None
@@ -524,6 +533,7 @@ class Daemon:
             self._deny(src, cmd, why2 or "landing core refused")
             return
         assert self.adapter is not None
+        self._core_flew = True
         self.adapter.engage(t)
         self._record_thrust_mode(t)
         self.landing = True
@@ -666,6 +676,8 @@ class Daemon:
         log.info("%s", st)
         if self.notifier is not None:
             self.notifier.status(st)
+        if not self.landing and self.core is not None and t - self._core_created_s > self.cfg.record_idle_s:
+            self._new_core_after_landing(t)
         if self.recorder is not None:
             ts = self.timesync.status()
             # lets tools put record times (companion clock) beside autopilot / sitl times
@@ -851,7 +863,7 @@ class Daemon:
             self.camera.stop()
         if self.recorder is not None:
             try:
-                self.recorder.close(t)
+                self.recorder.close(t, keep=self._core_flew)
             except Exception:  # noqa: BLE001
                 pass
         for ep in self.endpoints:

@@ -429,3 +429,16 @@ def test_direct_gcs_link_gets_acks_and_statustext() -> None:
 
     cfg = dataclasses.replace(make_cfg(), links=LinksConfig(autopilot="udpin://127.0.0.1:0", gcs="udpin://127.0.0.1:0"))
     run(_scenario(cfg, body, camera=False))
+
+
+def test_idle_cores_rotate_and_idle_records_are_deleted(tmp_path) -> None:
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: d.core is not None)
+        first = d.core
+        d._core_created_s -= 1000.0  # pretend it has idled for long
+        await wait_for(lambda: d.core is not first, timeout_s=3.0)
+        await wait_for(lambda: len(list(tmp_path.glob("landing-*"))) == 1)  # the idle record is gone
+
+    cfg = dataclasses.replace(make_cfg(), record_dir=str(tmp_path))
+    run(_scenario(cfg, body))
+    assert list(tmp_path.glob("landing-*")) == []  # shut down idle: nothing kept

@@ -21,7 +21,8 @@ from companion import procs
 from companion.mavlink_codec import MavCodec, mavlink
 from e2e_util import LAND_TIMEOUT_S, assert_landed_on_pad, land, sitl_alt, sitl_mode, wait_phase, world
 
-pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
+# One worker runs all real-time worlds one after another: two at once on 2 cores starve each other.
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240), pytest.mark.xdist_group("e2e_realtime")]
 
 
 def _garbage_sender(port: int, stop: threading.Event, counts: dict[str, int]) -> None:

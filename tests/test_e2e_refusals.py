@@ -10,7 +10,7 @@ import pytest
 from companion import procs
 from e2e_util import sitl_mode, world
 
-pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120), pytest.mark.xdist_group("e2e_realtime")]
 
 
 def test_no_camera_landing_refused_with_reason(tmp_path: Path) -> None:
