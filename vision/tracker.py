@@ -121,8 +121,10 @@ class PadTracker:
     ) -> CameraPadPose | None:
         """Detection + pose in C only (no attitude compensation)."""
         win, dec, blur = None, self.cfg.detector.track_decimate, False
+        planned_dec = 1.0
         if predicted_p_c_m is not None and self._miss_streak < max(1, self.cfg.window_max_misses):
             size, dec, blur = self._plan(predicted_p_c_m)
+            planned_dec = dec
             win = compute_window(self.camera, predicted_p_c_m, self.cfg.window, size)
             if win is None:
                 self.stats.window_fallbacks += 1
@@ -141,6 +143,10 @@ class PadTracker:
                 return pose
         self.stats.search_frames += 1
         dec = self.detector.search_decimation(self.camera.width_px)
+        if predicted_p_c_m is not None and win is None and self._miss_streak < max(1, self.cfg.window_max_misses):
+            # (4.2.2) whole frame because the window was clamped away; the prediction still says how big
+            # the tags are, so no finer than needed (a 100 px tag near the edge does not need decimation 2)
+            dec = max(dec, planned_dec)
         self.last_mode, self.last_window, self.last_decimate = "search", None, dec
         dets = self.detector.detect(image, None, dec, prefilter=dec > 1.0)
         self.last_detections = dets
