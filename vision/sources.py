@@ -158,7 +158,10 @@ class SitlSocketSource:
         if enc != ENC_GREY8 or plen != w * h or (self.expected_size is not None and (w, h) != tuple(self.expected_size)):
             self.stats.dropped_bad_size += 1
             return None
-        t = self._map(int(t_us))
+        try:
+            t = self._map(int(t_us))
+        except Exception:  # noqa: BLE001 - the caller's clock mapping must not crash the reader
+            t = None
         if t is None or not _check_time(float(t), self._clock(), self.stats):
             if t is None:
                 self.stats.dropped_unmapped_time += 1
@@ -233,9 +236,14 @@ class VideoCaptureSource:
             if self.kind == "file":
                 self.eof = True
             return None
-        if img.ndim == 3:
-            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        if img.dtype != np.uint8:
+        try:
+            if img.ndim == 3 and img.shape[2] == 1:
+                img = img[:, :, 0]
+            elif img.ndim == 3:
+                img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+        except cv2.error:
+            img = None
+        if img is None or img.ndim != 2 or img.dtype != np.uint8:
             self.stats.dropped_bad_size += 1
             return None
         if self.expected_size is not None and (img.shape[1], img.shape[0]) != tuple(self.expected_size):
