@@ -308,8 +308,8 @@ class Daemon:
     def _h_heartbeat(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if not from_ap:
             return
-        first = self.ap_seen_s is None
         self.ap_seen_s = t
+        first = self.adapter is None
         if self.adapter is None:
             seen = flavour_from_heartbeat(msg)
             if self.flavour is None:
@@ -411,8 +411,9 @@ class Daemon:
             self.georef = ref
             log.info("home: %.7f %.7f %.1f m", ref.lat_deg, ref.lon_deg, ref.alt_m)
         elif ref != self.georef and not self.landing:
-            log.info("home moved; local frame follows (no landing active)")
+            log.info("home moved; local frame follows (no landing active), fresh landing core")
             self.georef = ref
+            self._new_core_after_landing(t)  # its filters hold positions in the old frame
 
     def _h_altitude(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if from_ap and self._synced():
