@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from .adapters import Adapter, AdapterState, flavour_from_heartbeat, make_adapter
 from .config import CompanionConfig
 from .frames import GeoRef
@@ -410,7 +412,7 @@ class Daemon:
         if self.georef is None:
             self.georef = ref
             log.info("home: %.7f %.7f %.1f m", ref.lat_deg, ref.lon_deg, ref.alt_m)
-        elif ref != self.georef and not self.landing:
+        elif not self.landing and float(np.linalg.norm(self.georef.to_enu(ref.lat_deg, ref.lon_deg, ref.alt_m))) > 0.5:
             log.info("home moved; local frame follows (no landing active), fresh landing core")
             self.georef = ref
             self._new_core_after_landing(t)  # its filters hold positions in the old frame
