@@ -18,7 +18,7 @@ from sitl_process import MavClient, run_sitl
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
 
-mavsdk_asyncio = pytest.importorskip("mavsdk.asyncio")
+import mavsdk.asyncio  # noqa: E402,F401 - a declared dependency: missing must fail, not skip
 
 
 async def _first(agen, timeout=5.0):
