@@ -25,6 +25,7 @@ hold:                       # AC_PosControl (LOITER)
 land:
   speed_mps: 0.5            # LAND_SPEED
   detect_time_s: 1.0
+  detect_vz_mps: 0.5        # LAND_DETECTOR vz: |vz| below this (0.5 m/s leaves room for a heaving deck)
   disarm_after_land_s: 0.5  # LAND mode disarms on touchdown
   disarm_preflight_s: 10.0  # DISARM_DELAY
 takeoff:

@@ -20,6 +20,7 @@ hold:                       # mc_pos_control
 land:
   speed_mps: 0.7            # MPC_LAND_SPEED
   detect_time_s: 1.0
+  detect_vz_mps: 0.5        # LNDMC_Z_VEL_MAX: |vz| below this (0.5 m/s leaves room for a heaving deck)
   disarm_after_land_s: 2.0  # COM_DISARM_LAND
   disarm_preflight_s: 10.0  # COM_DISARM_PRFLT
 takeoff:

@@ -59,7 +59,7 @@ class HoldParams:
 class LandParams:
     speed_mps: float = param(0.7, min=0.1, max=5.0, unit="m/s", doc="MPC_LAND_SPEED / LAND_SPEED")
     detect_time_s: float = param(1.0, min=0.05, max=10.0, unit="s", doc="land detector hysteresis")
-    detect_vz_mps: float = param(0.3, min=0.01, max=2.0, unit="m/s",
+    detect_vz_mps: float = param(0.5, min=0.01, max=2.0, unit="m/s",
                                  doc="landed if |vz estimate| below this ...")
     detect_thrust_frac: float = param(0.5, min=0.0, max=1.0,
                                       doc="... and thrust below this fraction of hover thrust")
