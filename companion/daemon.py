@@ -815,6 +815,8 @@ class Daemon:
             f"adapter={ad.state.value if ad else '-'}",
             f"tsync={'ok' if ts.converged else 'wait'}({ts.samples},{ts.sigma_s * 1e3:.2f}ms,{ts.drift_ppm:.0f}ppm)",
             f"att={self.rates.rates.get('ATTITUDE_QUATERNION', 0):.0f}Hz",
+            "streams=" + (("low:" + ",".join(k for k, v in self.streams_ok.items() if not v))
+                          if not all(self.streams_ok.values()) else ("ok" if self.streams_ok else "?")),
             f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}",
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
