@@ -12,8 +12,9 @@ The core is not thread-safe, so the two read-only queries are made under the
 lock is held for microseconds, never during detection.
 
 Drops are counted: frame ids that never arrived (the source or transport
-dropped them), frames older than the newest already processed, and frames
-the source refused.  Nothing raised inside the thread escapes it.
+dropped them), frames older than the newest already processed, frames already
+older than ``max_age_s`` when read (a backlog: skipped so latency stays
+bounded), and frames the source refused.  Nothing raised inside the thread escapes it.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ class CameraStats:
     dropped: int = 0  # frame ids skipped by the source / transport
     stale: int = 0  # older than a frame already processed
     no_attitude: int = 0  # no attitude at the capture instant (history gap)
+    too_old: int = 0  # older than max_age_s when read: skipped so a backlog cannot grow the latency
     errors: int = 0
     t_last_frame_s: float | None = None  # companion clock, when the last frame was processed
     process_ms_last: float = 0.0
@@ -63,6 +65,7 @@ class CameraWorker:
         clock: Callable[[], float] = time.monotonic,
         read_timeout_s: float = 0.5,
         reopen_s: float = 1.0,
+        max_age_s: float = 0.25,
     ) -> None:
         """``open_source()`` opens (and re-opens after a failure) the camera; ``core()``
         returns the current landing core (or None); ``deliver(result, frame, t_done)`` runs
@@ -75,6 +78,7 @@ class CameraWorker:
         self.clock = clock
         self.read_timeout_s = read_timeout_s
         self.reopen_s = reopen_s
+        self.max_age_s = max_age_s
         self.stats = CameraStats()
         self.source_error = ""
         self._stop = threading.Event()
@@ -150,6 +154,11 @@ class CameraWorker:
             self.stats.dropped += fid - self._last_id - 1
         self._last_id = fid if self._last_id is None else max(self._last_id, fid)
         self._last_t = t_cap
+        if self.clock() - t_cap > self.max_age_s:
+            # Behind (a loaded CPU, a slow detector): frames queued in the socket would each be
+            # processed later than the last.  Skip the old ones; the newest is read next.
+            self.stats.too_old += 1
+            return
         core = self.core()
         R = pred = None
         if core is not None:

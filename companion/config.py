@@ -84,7 +84,7 @@ class CameraConfig:
     calibration: str = param("thesis65", doc="config/cameras NAME or a path (OpenCV / ROS YAML)")
     pad: str = param("default", doc="config/pads NAME or a path")
     fixed_delay_s: float = param(0.0, min=0.0, max=1.0, unit="s", doc="capture -> driver timestamp (4.13)")
-    max_queue: int = param(2, min=1, max=64, doc="frames buffered before the oldest is dropped")
+    max_age_s: float = param(0.25, min=0.01, max=5.0, unit="s", doc="frames older than this when read are skipped (backlog)")
     connect_timeout_s: float = param(5.0, min=0.1, max=120.0, unit="s")
 
 

@@ -817,7 +817,8 @@ class Daemon:
             f"att={self.rates.rates.get('ATTITUDE_QUATERNION', 0):.0f}Hz",
             "streams=" + (("low:" + ",".join(k for k, v in self.streams_ok.items() if not v))
                           if not all(self.streams_ok.values()) else ("ok" if self.streams_ok else "?")),
-            f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}",
+            f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}"
+            + (f"(old {cam.too_old})" if cam and cam.too_old else ""),
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
             f"bad={sum(ep.codec.stats.bad_data for ep in self.endpoints)}",
@@ -890,7 +891,8 @@ class Daemon:
         def deliver(result: Any, frame: Any, t_done: float) -> None:
             loop.call_soon_threadsafe(self._on_detection, result)
 
-        self.camera = CameraWorker(open_source, make_tracker, lambda: self.core, self.core_lock, deliver, clock=self.clock)
+        self.camera = CameraWorker(open_source, make_tracker, lambda: self.core, self.core_lock, deliver, clock=self.clock,
+                                   max_age_s=self.cfg.camera.max_age_s)
         self.camera.start()
 
     def _on_detection(self, result: Any) -> None:

@@ -63,7 +63,7 @@ def test_worker_counts_and_delivers_with_capture_time_attitude() -> None:
     core, tracker = Core(), Tracker()
     delivered: list = []
     w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
-                     lambda res, fr, t: delivered.append(res))
+                     lambda res, fr, t: delivered.append(res), clock=lambda: 1.5)
     w.start()
     t_end = time.monotonic() + 3.0
     while time.monotonic() < t_end and len(delivered) < 5:
@@ -94,3 +94,17 @@ def test_worker_survives_a_source_that_cannot_open() -> None:
     assert tries["n"] >= 3
     assert "/dev/video9" in w.source_error
     assert not w.frames_recent(time.monotonic(), 1.0)
+
+
+def test_frames_already_too_old_are_skipped_not_processed() -> None:
+    now = time.monotonic()
+    frames = [F(1, now - 1.0), F(2, now - 0.9), F(3, now + 0.0)]
+    tracker = Tracker()
+    w = CameraWorker(lambda: ListSource(frames), tracker, lambda: Core(), threading.Lock(), lambda *a: None, max_age_s=0.25)
+    w.start()
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end and w.stats.frames < 1:
+        time.sleep(0.01)
+    w.stop()
+    assert [fid for fid, _ in tracker.seen] == [3]
+    assert w.stats.too_old == 2
