@@ -54,6 +54,7 @@ tracking:
   descent_error_m: 0.3
   low_height_m: 1.5
   descent_error_low_m: 0.3
+  descent_patience_s: 0.0
   blind_height_m: 0.8
   final_descent_rate_mps: 0.4
   touchdown_height_m: 0.08
@@ -125,6 +126,7 @@ height_filter:
   nis_gate_1dof: 10.83
   nis_gate_2dof: 13.82
   history_s: 0.5
+  capture_offsets: true
   sonar:
     jump_tol_m: 0.3
     max_rate_mps: 3.0

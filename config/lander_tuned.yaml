@@ -7,5 +7,6 @@ tracking:
   k_r_i: 1.0
   k_r_d: 3.2
   descent_error_low_m: 0.08   # below low_height_m (1.5 m): descend only while within 8 cm
+  descent_patience_s: 10.0    # a frozen descent relaxes its threshold (+100 % per 10 s frozen)
 wind:
   tau_s: 0.5

@@ -420,8 +420,10 @@ class Lander:
             if err < self._ramp.threshold(h):
                 self._h_cmd -= tr.final_descent_rate_mps * dt
                 self._dh_cmd = -tr.final_descent_rate_mps
+                self._ramp.frozen_s = max(0.0, self._ramp.frozen_s - 2.0 * dt)
             else:
                 self._dh_cmd = 0.0
+                self._ramp.frozen_s += dt
             if self._touched_down(t_s, h, dh):
                 self._sm.go(t_s, P.LANDED, f"touched down (predicted height {h:.2f} m)")
                 return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)

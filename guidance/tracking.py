@@ -52,17 +52,25 @@ class DescentRamp:
     params: TrackingParams
     z_cmd_m: float = 10.0
     frozen: bool = False
+    frozen_s: float = 0.0  # time frozen since the last descending step (for the patience rule)
 
     def threshold(self, height_m: float | None) -> float:
-        """Error threshold for descending: tighter near the pad (no touchdown while off-centre)."""
+        """Error threshold for descending: tighter near the pad (no touchdown while off-centre),
+        relaxed the longer the descent has been frozen when ``descent_patience_s`` > 0."""
         p = self.params
+        thr = p.descent_error_m
         if height_m is not None and height_m < p.low_height_m:
-            return min(p.descent_error_m, p.descent_error_low_m)
-        return p.descent_error_m
+            thr = min(p.descent_error_m, p.descent_error_low_m)
+        if p.descent_patience_s > 0.0:
+            thr *= 1.0 + self.frozen_s / p.descent_patience_s
+        return thr
 
     def update(self, dt_s: float, horiz_err_m: float, rate_mps: float | None = None, height_m: float | None = None) -> float:
         rate = self.params.descent_rate_mps if rate_mps is None else rate_mps
         self.frozen = not (horiz_err_m < self.threshold(height_m))
         if not self.frozen:
             self.z_cmd_m -= rate * dt_s
+            self.frozen_s = max(0.0, self.frozen_s - 2.0 * dt_s)
+        else:
+            self.frozen_s += dt_s
         return self.z_cmd_m
