@@ -63,7 +63,7 @@ def test_worker_counts_and_delivers_with_capture_time_attitude() -> None:
     core, tracker = Core(), Tracker()
     delivered: list = []
     w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
-                     lambda res, fr, t: delivered.append(res), clock=lambda: 1.5)
+                     lambda res, fr, t: delivered.append(res), clock=lambda: 1.6, max_age_s=10.0)
     w.start()
     t_end = time.monotonic() + 3.0
     while time.monotonic() < t_end and len(delivered) < 5:
