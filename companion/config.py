@@ -64,7 +64,7 @@ class StreamsConfig:
 class TimesyncConfig:
     """TIMESYNC with the autopilot (see :mod:`companion.timesync`)."""
 
-    request_hz: float = param(5.0, min=0.2, max=50.0, unit="Hz")
+    request_hz: float = param(10.0, min=0.2, max=50.0, unit="Hz")
     max_rtt_s: float = param(0.05, min=0.001, max=2.0, unit="s", doc="samples with a longer round trip are discarded")
     min_samples: int = param(5, min=2, max=1000, doc="samples before the estimate may converge")
     converged_sigma_s: float = param(0.002, min=1e-5, max=0.5, unit="s", doc="offset 1-sigma to call it converged")

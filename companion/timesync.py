@@ -12,7 +12,10 @@ at ``t_local`` with round trip ``rtt = t_local - ts1``, the remote clock read
 
 Two effects are filtered: jitter (samples with a long round trip are
 discarded, the rest averaged) and drift (crystal clocks differ by tens of
-ppm; over a landing of minutes that is milliseconds).  A two-state Kalman
+ppm; over a landing of minutes that is milliseconds).  Steps are followed:
+a lone outlier is ignored, a run of consistent ones moves the estimate at
+once (a simulator that slipped behind real time); a jump beyond
+``reset_jump_s`` (a reboot) restarts the filter and distrusts it again.  A two-state Kalman
 filter on (offset, drift rate) does both; it calls itself converged once it
 has enough samples and its offset sigma is small.  Until then no autopilot
 timestamp is trusted (:meth:`to_local` returns ``None``): a camera frame must
@@ -40,6 +43,7 @@ class TimeSyncStatus:
     rtt_s: float  # latest accepted round trip
     rejected: int
     resets: int
+    steps: int = 0
 
 
 class TimeSync:
@@ -56,18 +60,27 @@ class TimeSync:
         converged_sigma_s: float = 0.002,
         reset_jump_s: float = 1.0,
         drift_psd: float = 1e-14,  # (1/s)^2 per s: how fast the drift rate itself wanders
+        offset_psd: float = 1e-8,  # s^2 per s: offset random walk (0.1 ms / sqrt(s))
+        step_min_s: float = 0.005,  # outliers smaller than this are never a step
+        step_samples: int = 3,  # consistent outliers in a row that make a step
     ) -> None:
         self.max_rtt_s = max_rtt_s
         self.min_samples = min_samples
         self.converged_sigma_s = converged_sigma_s
         self.reset_jump_s = reset_jump_s
         self.drift_psd = drift_psd
+        self.offset_psd = offset_psd
+        self.step_min_s = step_min_s
+        self.step_samples = step_samples
+        self.steps = 0
+        self._outliers: list[tuple[float, float, float]] = []
         self.rejected = 0
         self.resets = 0
         self._last_rtt = math.nan
         self._reset()
 
     def _reset(self) -> None:
+        self._outliers = []
         self._x = np.zeros(2)  # offset at t_ref (s), drift (s/s)
         self._P = np.diag([1e6, (200e-6) ** 2])
         self._t_ref: float | None = None
@@ -114,6 +127,7 @@ class TimeSync:
         F = np.array([[1.0, dt], [0.0, 1.0]])
         x = F @ self._x
         Q = self.drift_psd * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+        Q[0, 0] += self.offset_psd * dt  # small wander of the offset itself (jittery time bases)
         P = F @ self._P @ F.T + Q
         # The true instant of the remote read is anywhere in the round trip: uniform -> var = rtt^2 / 12.
         R = rtt_s**2 / 12.0 + (50e-6) ** 2
@@ -125,6 +139,28 @@ class TimeSync:
             self._reset()
             self.add_sample(t_local_mid_s, t_remote_s, rtt_s)
             return
+        if self._n >= self.min_samples and abs(innov) > max(self.step_min_s, 6.0 * math.sqrt(S)):
+            # An outlier.  One alone (a packet held up one way only) is ignored; a run of them that
+            # agree with each other is a step of the remote clock against ours (a simulator that
+            # fell behind real time and slipped, a time-base change): follow it at once rather
+            # than average it in over hundreds of samples, and stay converged.
+            self._outliers.append((t_local_mid_s, z, R))
+            if len(self._outliers) < self.step_samples:
+                self.rejected += 1
+                return
+            zs = np.array([o[1] for o in self._outliers])
+            spread = float(np.ptp(zs))
+            if spread > max(self.step_min_s, 6.0 * math.sqrt(max(o[2] for o in self._outliers))):
+                self._outliers = self._outliers[1:]  # not consistent: keep looking
+                self.rejected += 1
+                return
+            self.steps += 1
+            self._x = np.array([float(zs[-1]), x[1]])
+            self._P = np.diag([max(spread**2, R), P[1, 1]])
+            self._t_ref = t_local_mid_s
+            self._outliers = []
+            return
+        self._outliers = []
         K = P[:, 0] / S
         self._x = x + K * innov
         self._P = P - np.outer(K, P[0, :])
@@ -170,4 +206,5 @@ class TimeSync:
             rtt_s=self._last_rtt,
             rejected=self.rejected,
             resets=self.resets,
+            steps=self.steps,
         )

@@ -82,3 +82,26 @@ def test_offset_jump_restarts_and_distrusts() -> None:
         exchange(ts, ap, t)
     assert ts.converged
     assert ts.to_local(ap.remote(t)) == pytest.approx(t, abs=2e-3)
+
+
+def test_a_lone_outlier_is_ignored_and_a_step_is_followed_while_converged() -> None:
+    rng = np.random.default_rng(11)
+    ap = FakeAutopilot(offset0=20.0, drift_ppm=0.0, rng=rng, delay_s=0.0005, jitter_s=0.0002)
+    ts = TimeSync(min_samples=5)
+    t = 100.0
+    for _ in range(200):
+        exchange(ts, ap, t)
+        t += 0.2
+    base = ts.offset_at(t)
+    # One answer whose remote read is 40 ms off (held up one way): no effect.
+    _, ts1 = ts.request(t)
+    ts.on_timesync(t + 0.001, int((ap.remote(t) + 0.040) * 1e9), ts1)
+    assert ts.offset_at(t) == pytest.approx(base, abs=1e-4)
+    # The remote clock slips 0.3 s behind (a starved simulator): followed within 3 samples, still converged.
+    ap.offset0 -= 0.3
+    for _ in range(3):
+        t += 0.2
+        exchange(ts, ap, t)
+        assert ts.converged
+    assert ts.status().steps == 1 and ts.status().resets == 0
+    assert ts.to_local(ap.remote(t)) == pytest.approx(t, abs=2e-3)
