@@ -48,10 +48,23 @@ class Ports:
         return cls(offboard=14540, gcs=14550, camera=5600, sitl_offboard_bind=14580, sitl_gcs_bind=18570)
 
 
+def _try_nice(pid: int, value: int) -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, value)
+    except OSError:  # not permitted: run at normal priority
+        pass
+
+
+REALTIME_NICE = -5  # for sitl and the companion in demo / e2e runs
+
+
 class Proc:
     """A child process with collected stdout / stderr lines."""
 
-    def __init__(self, name: str, argv: list[str], *, env: dict[str, str] | None = None, cwd: Path = ROOT, stdin: bool = False) -> None:
+    def __init__(self, name: str, argv: list[str], *, env: dict[str, str] | None = None, cwd: Path = ROOT, stdin: bool = False,
+                 nice: int = 0) -> None:
+        """``nice`` < 0 raises the child's priority where allowed (root / CAP_SYS_NICE), silently
+        ignored otherwise: the real-time processes should not starve behind batch jobs."""
         self.name = name
         self.argv = argv
         e = dict(os.environ)
@@ -69,6 +82,8 @@ class Proc:
             bufsize=1,
             start_new_session=True,  # its own process group: stop() ends its children too
         )
+        if nice:
+            _try_nice(self.p.pid, nice)
         self.t_start = time.monotonic()
         self.stdout: list[str] = []
         self.stderr: list[str] = []

@@ -21,9 +21,10 @@ def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool =
     rec = tmp_path / "records"
     with ExitStack() as st:
         sitl = st.enter_context(procs.Proc("sitl", procs.sitl_argv(flavour, scenario, seed, ports, truth_log=str(tmp_path / "truth.jsonl")),
-                                           stdin=sitl_stdin))
+                                           stdin=sitl_stdin, nice=procs.REALTIME_NICE))
         comp = st.enter_context(procs.Proc("companion", procs.companion_argv(
-            f"config/sitl-{flavour}.yaml", ports, record_dir=str(rec), camera=None if camera else "none")))
+            f"config/sitl-{flavour}.yaml", ports, record_dir=str(rec), camera=None if camera else "none"),
+                                           nice=procs.REALTIME_NICE))
         try:
             yield ports, sitl, comp
         except BaseException:
