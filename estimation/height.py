@@ -21,7 +21,10 @@ vertical acceleration as input (``vertical_accel_from_imu``: (R_Q^E f)_z - g);
 the biases are random walks.  Sonar goes through the 2.3.1 pre-filter
 (``estimation.sonar_prefilter``) with the filter's own prediction of the
 reading as the reference; sonar distance is tilt-corrected when the attitude
-is given.  Camera heights are late and fused at capture time by replay.
+is given.  In the relative variant the first barometer reading after the
+camera tied the filter to the pad captures b_baro, and the first sonar reading
+(and any new sonar level the pre-filter confirms) captures b_sonar: offsets of
+metres (a raised deck, a roof) are then learnt, not gated out.  Camera heights are late and fused at capture time by replay.
 
 API summary
 -----------
@@ -73,6 +76,7 @@ class HeightEstimatorConfig:
     nis_gate_1dof: float = param(10.83, min=1.0, max=1e6, doc="chi-square gate, 1 dof (10.83 = 99.9 %)")
     nis_gate_2dof: float = param(13.82, min=1.0, max=1e6, doc="chi-square gate, 2 dof (13.82 = 99.9 %)")
     history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late camera heights")
+    capture_offsets: bool = True  # relative variant: first baro / new sonar level set b_baro / b_sonar
     sonar: SonarPrefilterConfig = field(default_factory=SonarPrefilterConfig)
 
     @property
@@ -147,13 +151,13 @@ class HeightState:
 
 @dataclass(frozen=True)
 class HeightOutcome:
-    status: str  # accepted | initialised | rejected | too_old | invalid | prefiltered
+    status: str  # accepted | initialised | captured | rejected | too_old | invalid | prefiltered
     nis: float = float("nan")
     sonar: SonarVerdict | None = None
 
     @property
     def accepted(self) -> bool:
-        return self.status in ("accepted", "initialised")
+        return self.status in ("accepted", "initialised", "captured")
 
 
 class HeightEstimator:
@@ -164,6 +168,8 @@ class HeightEstimator:
         self._df = DelayedFusion(self._step, self.cfg.history_s)
         self.prefilter = SonarPrefilter(self.cfg.sonar)
         self.n_rejected = 0
+        self._baro_captured = False
+        self._sonar_captured = False
 
     def _step(self, x, P, dt, u):
         return height_step(x, P, dt, 0.0 if u is None else u, self.cfg)
@@ -212,9 +218,46 @@ class HeightEstimator:
             self.n_rejected += 1
         return HeightOutcome(status, value)
 
+    def _capture(self, t_s: float, idx: int, value: "callable", sigma: float, keep_sum_with: int | None = None) -> HeightOutcome:
+        """Set bias state ``idx`` to ``value(x)`` at ``t_s`` with variance sigma^2 (no fusion).
+
+        ``keep_sum_with``: another bias whose sum with this one must not change
+        (b_baro is measured relative to the sonar reference, so when b_sonar
+        jumps, b_baro jumps back and the barometer's offset to the pad stays).
+        """
+
+        def upd(x, P):
+            if x is None:
+                return None, None, False, ("rejected", float("nan"))
+            x2 = x.copy()
+            x2[idx] = value(x)
+            if keep_sum_with is not None:
+                x2[keep_sum_with] -= x2[idx] - x[idx]
+            P2 = P.copy()
+            P2[idx, :] = 0.0
+            P2[:, idx] = 0.0
+            P2[idx, idx] = sigma**2
+            return x2, P2, True, ("captured", float("nan"))
+
+        fs = self._df.fuse_at(t_s, upd)
+        if fs.status == "too_old":
+            return HeightOutcome("too_old")
+        return HeightOutcome(fs.info[0], fs.info[1])
+
     def on_baro(self, sample: BaroSample, climb_rate_mps: float | None = None) -> HeightOutcome:
-        """Barometric altitude (2.24), optionally with the autopilot's climb rate (3.23 row 2)."""
+        """Barometric altitude (2.24), optionally with the autopilot's climb rate (3.23 row 2).
+
+        Relative variant: the first barometer reading after the filter was tied
+        to the pad *captures* b_baro (= y - z - b_sonar) instead of being gated
+        against a zero-mean prior — the pad may sit metres above the barometer's
+        home (a deck, a roof) and must not lock the barometer out.
+        """
         v = self.cfg.variant
+        if (v == "relative" and self.cfg.capture_offsets and not self._baro_captured and self.initialised
+                and np.isfinite(sample.alt_m)):
+            self._baro_captured = True
+            y0 = float(sample.alt_m)
+            return self._capture(sample.t_s, 2, lambda x: y0 - x[0] - x[3], self.cfg.sigma_baro_m * 2.0)
         with_climb = climb_rate_mps is not None and np.isfinite(climb_rate_mps)
         C = C_baro(v, with_climb)
         if with_climb:
@@ -242,6 +285,15 @@ class HeightEstimator:
         if R_e_q is not None:
             # The beam lies along body -z: vertical distance = d * cos(tilt).
             d *= float(np.clip(R_e_q.apply([0.0, 0.0, 1.0])[2], 0.0, 1.0))
+        if self.cfg.variant == "relative" and self.cfg.capture_offsets and self.initialised and (
+            not self._sonar_captured or verdict.reason == "confirmed"
+        ):
+            # A confirmed new sonar level means the surface under the vehicle changed
+            # (beside / over the deck): b_sonar (3.22) jumps; capture it rather than gate it out.
+            self._sonar_captured = True
+            out = self._capture(sample.t_s, 3, lambda x: d - x[0], self.cfg.sigma_sonar_m * 3.0,
+                                keep_sum_with=2 if self._baro_captured else None)
+            return HeightOutcome(out.status, out.nis, verdict)
         out = self._fuse(
             sample.t_s, np.array([d]), C_sonar(self.cfg.variant), np.array([[self.cfg.sigma_sonar_m**2]]),
             self.cfg.nis_gate_1dof, init_z=d,

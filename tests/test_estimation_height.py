@@ -92,7 +92,7 @@ def test_false_sonar_readings_do_not_reach_the_filter():
 
 
 def test_class_matches_pure_functions():
-    cfg = HeightEstimatorConfig(variant="relative")
+    cfg = HeightEstimatorConfig(variant="relative", capture_offsets=False)
     est = HeightEstimator(cfg)
     est.initialise(0.0, 5.0)
     x = np.array([5.0, 0, 0, 0])
@@ -154,3 +154,27 @@ def test_prefilter_uses_expected_height_when_reference_is_stale():
     assert not v.accepted and v.reason == "short"
     _, v = sonar_prefilter_step(s, RangeSample(2.0, 5.1), 5.0, cfg)
     assert v.accepted
+
+
+def test_large_offsets_are_captured_not_gated_out():
+    """Pad on a 7 m roof: baro reads 12 m at 5 m above the pad; sonar first sees the ground 6.9 m
+    below the roof beside it, then the roof.  Without capture both would be gated out for good."""
+    rng = np.random.default_rng(6)
+    est = HeightEstimator(HeightEstimatorConfig(variant="relative"))
+    dt = 0.02
+    statuses = []
+    for k in range(1000):
+        t = k * dt
+        z = 5.0
+        est.propagate(t, 0.0)
+        if k % 3 == 0:
+            est.on_camera_height(t, z + rng.normal() * 0.02, 0.02**2)
+        if k % 5 == 0:
+            statuses.append(est.on_baro(BaroSample(t, z + 7.0 + rng.normal() * 0.1)).status)
+        beside = k < 400  # first beside the roof (sonar sees 6 m more), then over it
+        est.on_range(RangeSample(t, (6.9 if beside else 0.0) + z + rng.normal() * 0.01, max_m=20.0))
+    s = est.state
+    assert statuses[0] == "captured" and statuses.count("accepted") > 150
+    assert s.b_baro_m + s.b_sonar_m == pytest.approx(7.0, abs=0.1)
+    assert abs(s.b_sonar_m) < 0.05  # relearnt after the step to the roof
+    assert s.z_m == pytest.approx(5.0, abs=0.03)
