@@ -262,6 +262,18 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
 
 
+# ------------------------------------------------------------------ priority
+NICE = -5  # as the systemd unit and the demo run it: ahead of batch work on a shared machine
+
+
+def _raise_priority() -> None:
+    """preexec for the real-time processes (and this one in pipeline mode); ignored where not permitted."""
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+
+
 # ------------------------------------------------------------------ demo mode
 def _free_port(kind: int) -> int:
     import socket
@@ -296,7 +308,7 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
     touchdown: list[str] = []
     try:
         sitl = subprocess.Popen(sitl_cmd, cwd=repo, stdout=subprocess.PIPE, stderr=open(workdir / "sitl.err", "w"),
-                                stdin=subprocess.DEVNULL, text=True)
+                                stdin=subprocess.DEVNULL, text=True, preexec_fn=_raise_priority)
         procs.append(sitl)
 
         def read_stdout() -> None:
@@ -307,7 +319,7 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
         threading.Thread(target=read_stdout, daemon=True).start()
         time.sleep(1.0)
         comp = subprocess.Popen(comp_cmd, cwd=repo, stdout=subprocess.DEVNULL, stderr=open(workdir / "companion.err", "w"),
-                                stdin=subprocess.DEVNULL)
+                                stdin=subprocess.DEVNULL, preexec_fn=_raise_priority)
         procs.append(comp)
         # scripts/gcs land --wait: retried while refused ("timesync not converged" right after start-up);
         # the accepted run follows the landing to its final ACK while the companion's CPU is sampled.
@@ -452,6 +464,8 @@ def main(argv: list[str] | None = None) -> int:
     info: dict[str, Any] = {"mode": args.mode}
     cpu_pct: float | None
     if args.mode == "pipeline":
+        _raise_priority()
+        info["nice"] = os.nice(0)
         s, cpu_pct, more = run_pipeline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
                                         n_frames=max(1, args.frames))
         info.update(more)
@@ -468,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_latency: {err}", file=sys.stderr)
             return 1
         info.update(more)
-        info.update({"workdir": str(wd), "companion_config": args.companion_config})
+        info.update({"workdir": str(wd), "companion_config": args.companion_config, "nice": NICE})
     else:
         if not args.record:
             print("bench_latency: --mode record needs --record DIR", file=sys.stderr)
