@@ -75,9 +75,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-sim-s", type=float, default=None, help="cap each flight's simulated time")
     ap.add_argument("--plot-seeds", default="1", help="seeds whose flights are plotted into <out>/plots ('' = none)")
     ap.add_argument("--report-only", action="store_true", help="no flying: rebuild tables and report from runs.jsonl")
+    ap.add_argument("--nice", type=int, default=10,
+                    help="raise the niceness of this process and its local workers (batch work must not starve "
+                         "real-time processes on the same machine); 0 = unchanged")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
 
+    if a.nice > 0:
+        try:
+            os.nice(a.nice)
+        except OSError:
+            pass
     out = Path(a.out)
     command = "python scripts/campaign.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
     try:
