@@ -117,3 +117,15 @@ def test_window_plan_follows_range(setup):
     assert big_reach_px < mid_size[0] / 2 < 2 * big_reach_px
     _, close_dec, close_blur = trk._plan(np.array([0.0, 0.0, 0.4]))
     assert close_dec > 1.0 and close_blur
+
+
+def test_read_only_frames_from_the_socket_are_processed(setup):
+    """SitlSocketSource hands out read-only views of the received bytes."""
+    camera, ext, layout, sim = setup
+    img = sim.render_from_body(Rotation.identity(), np.array([0.0, 0.0, 5.0]), Rotation.identity(), np.zeros(3), t_s=0.0)
+    ro = np.frombuffer(img.tobytes(), np.uint8).reshape(img.shape)
+    assert not ro.flags.writeable
+    trk = _tracker(setup)
+    assert isinstance(trk.process(Frame(0, 0.0, ro), Rotation.identity(), None), PadObservation)
+    assert isinstance(trk.process(Frame(1, 0.0, ro), Rotation.identity(), np.array([0.0, 0.0, -5.0])), PadObservation)
+    assert trk.stats.errors == 0
