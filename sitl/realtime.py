@@ -113,6 +113,7 @@ class RealtimeSim:
         self._stop = asyncio.Event()
         self._touchdown_reported = False
         self.lag_s = 0.0
+        self.slips = 0
 
     # ------------------------------------------------------------------ control
     def stop(self) -> None:
@@ -160,9 +161,16 @@ class RealtimeSim:
         next_status = time.monotonic()
         while not self._stop.is_set():
             target = t_sim0 + (time.monotonic() - t_wall0) * self.speed
+            if target - self.world.t_s > 1.0:
+                # more than a second behind (machine overloaded, process stopped): slip instead
+                # of racing through it; counted on the status line
+                self.slips += 1
+                t_wall0 += (target - self.world.t_s) / self.speed
+                target = self.world.t_s
             n = 0
             while self.world.t_s + 1e-9 < target and n < 50:  # catch up, but stay responsive
                 self._step_once()
+                self._flush()  # send as produced: a catch-up must not turn into a burst after a gap
                 n += 1
             self.lag_s = max(0.0, target - self.world.t_s)
             self._flush()
@@ -206,6 +214,8 @@ class RealtimeSim:
         line = self.face.status_line()
         peers = " ".join(f"{n}@{p.peer[0]}:{p.peer[1]}" for n, p in self.protocols.items() if p.rx)
         extra = f" lag={self.lag_s:.2f}s" if self.lag_s > 0.05 else ""
+        if self.slips:
+            extra += f" slips={self.slips}"
         if self.hook_errors:
             extra += f" hook_errors={self.hook_errors}"
         return f"{line}{extra}" + (f" [{peers}]" if peers else "")
