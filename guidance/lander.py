@@ -416,14 +416,11 @@ class Lander:
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 ph = P.FINAL
         if ph == P.FINAL:
-            # Blind (or nearly): keep descending on the prediction, but hold while it says we are off-centre.
-            if err < self._ramp.threshold(h):
-                self._h_cmd -= tr.final_descent_rate_mps * dt
-                self._dh_cmd = -tr.final_descent_rate_mps
-                self._ramp.frozen_s = max(0.0, self._ramp.frozen_s - 2.0 * dt)
-            else:
-                self._dh_cmd = 0.0
-                self._ramp.frozen_s += dt
+            # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
+            # freezing here: hovering blind near the deck lets the prediction drift and the height
+            # loop sag into the deck.
+            self._h_cmd -= tr.final_descent_rate_mps * dt
+            self._dh_cmd = -tr.final_descent_rate_mps
             if self._touched_down(t_s, h, dh):
                 self._sm.go(t_s, P.LANDED, f"touched down (predicted height {h:.2f} m)")
                 return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
@@ -442,7 +439,7 @@ class Lander:
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
         reason = self._sm.reason
-        if ph in (P.DESCENT, P.FINAL) and not err < self._ramp.threshold(h):
+        if ph == P.DESCENT and self._ramp.frozen:
             reason = f"descent frozen: horizontal error {err:.2f} m >= {self._ramp.threshold(h):.2f} m"
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
@@ -568,8 +565,9 @@ class Lander:
         if h <= tr.touchdown_height_m or rng_low:
             return True
         # Contact: descending was commanded but the vehicle has stopped moving down for 0.5 s.
+        # (Not while the descent is frozen: hovering low on purpose is not a touchdown.)
         _, v_q = self._veh.at(t_s)
-        if h < 0.5 and v_q[2] > -0.05:
+        if h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0:
             if self._touch_s is None:
                 self._touch_s = t_s
             return t_s - self._touch_s > 0.5

@@ -92,7 +92,7 @@ class TrackingParams:
     descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="height-command ramp rate of the descent")
     descent_error_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="ramp the descent only while |horizontal error| is below")
     low_height_m: float = param(1.5, min=0.0, max=50.0, unit="m", doc="below this height the tighter descent threshold applies")
-    descent_error_low_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="descent threshold below low_height_m (and in FINAL)")
+    descent_error_low_m: float = param(0.30, min=0.01, max=10.0, unit="m", doc="descent threshold below low_height_m (above the blind height; FINAL never freezes)")
     descent_patience_s: float = param(0.0, min=0.0, max=600.0, unit="s", doc="0 = freeze as the thesis; else the threshold grows by 100 % per this many seconds frozen (no endless stall)")
     blind_height_m: float = param(0.8, min=0.0, max=10.0, unit="m", doc="below this height the pad leaves the view: final descent on prediction")
     final_descent_rate_mps: float = param(0.4, min=0.01, max=5.0, unit="m/s", doc="descent rate in FINAL")
