@@ -301,6 +301,9 @@ class SerialTransport:
         self._fd: int | None = None
         self._on_bytes: Receiver | None = None
         self.dropped_sends = 0
+        self.reopens = 0
+        self._closed_by_user = False
+        self._reopen_task: asyncio.Task[None] | None = None
 
     async def open(self, on_bytes: Receiver) -> None:
         import termios
@@ -336,10 +339,32 @@ class SerialTransport:
         except (BlockingIOError, InterruptedError):
             return
         except OSError as err:
-            log.warning("serial %s read error: %s", self.url.device, err)
+            # Unplugged USB adapter, EIO: stop reading (a dead fd is always "readable" and would
+            # spin the loop) and try to reopen every second.
+            log.warning("serial %s read error: %s; reopening", self.url.device, err)
+            self._drop_and_reopen()
             return
-        if data and self._on_bytes is not None:
+        if not data:  # EOF on a tty: the device went away
+            self._drop_and_reopen()
+            return
+        if self._on_bytes is not None:
             self._on_bytes(data, self.url.device)
+
+    def _drop_and_reopen(self) -> None:
+        self.close()
+        self.reopens += 1
+        loop = asyncio.get_running_loop()
+
+        async def again() -> None:
+            while self._fd is None and not self._closed_by_user:
+                await asyncio.sleep(1.0)
+                try:
+                    await self.open(self._on_bytes)  # type: ignore[arg-type]
+                    log.info("serial %s reopened", self.url.device)
+                except OSError:
+                    continue
+
+        self._reopen_task = loop.create_task(again())
 
     def send(self, data: bytes) -> bool:
         if self._fd is None:
@@ -361,8 +386,17 @@ class SerialTransport:
                 asyncio.get_running_loop().remove_reader(self._fd)
             except RuntimeError:
                 pass
-            os.close(self._fd)
+            try:
+                os.close(self._fd)
+            except OSError:
+                pass
             self._fd = None
+
+    def shutdown(self) -> None:
+        self._closed_by_user = True
+        if self._reopen_task is not None:
+            self._reopen_task.cancel()
+        self.close()
 
     @property
     def connected(self) -> bool:
@@ -457,4 +491,4 @@ class MavEndpoint:
         return ok
 
     def close(self) -> None:
-        self.transport.close()
+        getattr(self.transport, "shutdown", self.transport.close)()

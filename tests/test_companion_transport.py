@@ -70,9 +70,10 @@ def test_udpin_answers_the_latest_sender_and_survives_garbage() -> None:
         peer.sendto(good, ("127.0.0.1", port))
         for _ in range(50):
             await asyncio.sleep(0.01)
-            if got:
+            if "HEARTBEAT" in got:
                 break
-        assert got == ["HEARTBEAT"]
+        # pymavlink cannot CRC-check ids it does not know: random bytes occasionally parse as UNKNOWN_nn
+        assert [g for g in got if not g.startswith("UNKNOWN_")] == ["HEARTBEAT"]
         assert ep.codec.stats.bad_data >= 1
         assert ep.send(_hb())
         await asyncio.sleep(0.05)
@@ -167,5 +168,24 @@ def test_udpin_reply_address_is_not_stolen_by_garbage_or_strangers() -> None:
         ep.close()
         ap.close()
         bad.close()
+
+    asyncio.run(asyncio.wait_for(run(), 5))
+
+
+def test_serial_device_gone_stops_reading_and_reopens() -> None:
+    import pty
+
+    async def run() -> None:
+        master, slave = pty.openpty()
+        name = os.ttyname(slave)
+        got: list[str] = []
+        ep = MavEndpoint("ser", f"serial://{name}:115200", MavCodec(1, 191), lambda m, t: got.append(m.get_type()))
+        await ep.open()
+        os.close(master)  # the far end vanishes: reads now fail with EIO
+        await asyncio.sleep(0.3)
+        tr = ep.transport
+        assert tr.reopens >= 1 and not tr.connected  # not spinning on a dead fd
+        ep.close()
+        os.close(slave)
 
     asyncio.run(asyncio.wait_for(run(), 5))
