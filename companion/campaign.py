@@ -370,6 +370,10 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             outcomes[r.get("outcome", "?")] = outcomes.get(r.get("outcome", "?"), 0) + 1
             if not r.get("success"):
                 why = reason_class(r.get("reason", "?"))
+                ph = r.get("phases") or []
+                if r.get("outcome") == "timeout" and ph and isinstance(ph[-1], (list, tuple)) and len(ph[-1]) >= 4:
+                    # Where it was stuck and why it went there (e.g. "no intercept: v_m <= target speed").
+                    why += f" — last: {ph[-1][1]} -> {ph[-1][2]}: {reason_class(ph[-1][3])}"
                 reasons[why] = reasons.get(why, 0) + 1
         lag = [_f(r.get("velocity_lag_s")) for r in g]
         out.append({
