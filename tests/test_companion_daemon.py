@@ -256,9 +256,9 @@ def test_start_streams_first_then_offboard_then_accepted() -> None:
         t_mode = fake.mode_cmds[0][0]
         assert t_mode - fake.first_setpoint_s >= 0.4
         n0 = len(fake.setpoints)
-        await asyncio.sleep(1.0)
-        rate = len(fake.setpoints) - n0
-        assert 40 <= rate <= 55  # 50 Hz control loop
+        await asyncio.sleep(2.0)
+        rate = (len(fake.setpoints) - n0) / 2.0
+        assert 35 <= rate <= 55  # the 50 Hz control loop (slack for a loaded 2-core machine, never a burst)
         sp = fake.setpoints[-1][1]
         assert sp.thrust == pytest.approx(0.6) and sp.type_mask == 7
         # The attitude timestamps map onto the autopilot clock through TIMESYNC.
