@@ -176,6 +176,13 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
     errors = [r for r in rows if r.get("outcome") == "error"]
     if errors:
         L.append(f" {len(errors)} runs crashed (outcome `error`, counted as failures; see runs.json).")
+    L.append("\n\nSuccess = touchdown on the pad surface without an abort. Touchdown error = horizontal "
+             "distance of the vehicle's centre of gravity from the pad centre; v_rel = horizontal speed relative "
+             "to the deck. Tracking RMS = true relative position during TRACKING/DESCENT/FINAL (Table 4.2); "
+             "est. err = relative estimator minus truth over the same span; vel. lag = cross-correlation lag of "
+             "estimated behind true relative velocity. `synthetic` vision = the thesis's measurement model (2.27): "
+             "truth levelled with the *estimated* attitude plus 3 cm noise, delivered after the camera delay; "
+             "`--vision rendered` flies rendered frames through the AprilTag tracker instead.")
     L.append("\n\n## Per scenario\n")
     L.append("| scenario | runs | success | touchdown err p50 / p95 / max [m] | touchdown v_rel p50 [m/s] "
              "| time to land p50 [s] | tracking RMS x / y [m] | est. err RMS x / y [m] | vel. lag p50 [s] |")
