@@ -101,7 +101,7 @@ def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], ou
         ax.scatter(p[:, 1], p[:, 0], s=12, color=cmap(i % 20), label=sc)
     th = np.linspace(0, 2 * np.pi, 100)
     ax.plot(0.1 * np.cos(th), 0.1 * np.sin(th), "k--", lw=0.8, label="0.10 m goal")
-    ax.plot([-0.5, 0.5, 0.5, -0.5, -0.5], [-0.5, -0.5, 0.5, 0.5, -0.5], "k-", lw=0.8, label="1 m deck")
+    ax.plot([-0.5, 0.5, 0.5, -0.5, -0.5], [-0.5, -0.5, 0.5, 0.5, -0.5], "k-", lw=0.8, label="1 m square (deck sizes vary)")
     ax.set_xlabel("pad y (left) [m]")
     ax.set_ylabel("pad x (forward) [m]")
     ax.set_aspect("equal")
