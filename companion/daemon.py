@@ -204,6 +204,9 @@ class Daemon:
         self._skipped_last = False
         self._core_created_s = 0.0
         self._core_flew = False
+        self._t_altitude_msg: float | None = None
+        self._p_ref_hpa: float | None = None
+        self._rel_alt_m: float | None = None
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
 
@@ -376,6 +379,7 @@ class Daemon:
     def _h_global(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         src = msg.get_srcSystem()
         if from_ap:
+            self._rel_alt_m = msg.relative_alt * 1e-3
             if self._georef_fallback is None:
                 self._georef_fallback = tm.georef_from_global(msg)
             ref = self._ref(t)
@@ -419,7 +423,25 @@ class Daemon:
 
     def _h_altitude(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if from_ap and self._synced():
+            self._t_altitude_msg = t
             self._feed("baro", "on_baro", tm.baro_from_altitude(msg, self._to_local), t)
+
+    def _h_scaled_pressure(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
+        """Barometer from raw pressure when the autopilot sends no ALTITUDE (ArduPilot's default).
+
+        The reference (home-level) pressure is fixed once, from the first pressure and the
+        autopilot's height above home at that moment; after that the barometer drifts on its
+        own, as (2.24) models it.
+        """
+        if not from_ap or not self._synced():
+            return
+        if self._t_altitude_msg is not None and t - self._t_altitude_msg < 2.0:
+            return  # ALTITUDE is there: use it
+        if self._p_ref_hpa is None:
+            if self._rel_alt_m is None or not (100.0 < float(msg.press_abs) < 1200.0):
+                return
+            self._p_ref_hpa = tm.reference_pressure_hpa(float(msg.press_abs), self._rel_alt_m)
+        self._feed("baro", "on_baro", tm.baro_from_scaled_pressure(msg, self._p_ref_hpa, self._to_local), t)
 
     def _h_distance(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if from_ap and self._synced():
@@ -912,6 +934,7 @@ _HANDLERS: dict[str, Callable[[Daemon, MAVLinkMessage, float, bool], None]] = {
     "FOLLOW_TARGET": Daemon._h_follow_target,
     "HOME_POSITION": Daemon._h_home,
     "ALTITUDE": Daemon._h_altitude,
+    "SCALED_PRESSURE": Daemon._h_scaled_pressure,
     "DISTANCE_SENSOR": Daemon._h_distance,
     "COMMAND_ACK": Daemon._h_command_ack,
     "PARAM_VALUE": Daemon._h_param_value,

@@ -171,6 +171,11 @@ def pressure_altitude_m(p_hpa: float, p_ref_hpa: float) -> float:
     return _ISA_T0_K / _ISA_L_KPM * (1.0 - (p_hpa / p_ref_hpa) ** _ISA_EXP)
 
 
+def reference_pressure_hpa(p_hpa: float, alt_above_ref_m: float) -> float:
+    """The pressure at the reference level, given pressure ``p`` measured ``alt`` above it (inverse of the above)."""
+    return p_hpa / (1.0 - alt_above_ref_m * _ISA_L_KPM / _ISA_T0_K) ** (1.0 / _ISA_EXP)
+
+
 def baro_from_scaled_pressure(msg: MAVLinkMessage, p_ref_hpa: float, to_local: ToLocal) -> BaroSample | None:
     """SCALED_PRESSURE (hPa) -> altitude above the reference pressure's level (home, on the ground)."""
     p = float(msg.press_abs)

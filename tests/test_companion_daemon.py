@@ -442,3 +442,22 @@ def test_idle_cores_rotate_and_idle_records_are_deleted(tmp_path) -> None:
     cfg = dataclasses.replace(make_cfg(), record_dir=str(tmp_path))
     run(_scenario(cfg, body))
     assert list(tmp_path.glob("landing-*")) == []  # shut down idle: nothing kept
+
+
+def test_baro_from_scaled_pressure_when_no_altitude_stream() -> None:
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        assert not d.core.samples.get("baro")  # the fake sends no ALTITUDE
+        baro: list = []
+        orig = d.core.on_baro
+        d.core.on_baro = lambda s: (baro.append(s), orig(s))
+        p_ref = 1013.0
+        for h in (8.0, 8.0, 9.0):  # the fake's GLOBAL_POSITION_INT says 8 m above home
+            p = p_ref * (1.0 - h * 0.0065 / 288.15) ** 5.25588
+            fake._send(fake.ap, mavlink.MAVLink_scaled_pressure_message(fake.now_ms(), p, 0.0, 2000, 0))
+            await asyncio.sleep(0.05)
+        await wait_for(lambda: len(baro) == 3)
+        assert [round(s.alt_m, 2) for s in baro] == [8.0, 8.0, 9.0]
+        assert d._p_ref_hpa == pytest.approx(p_ref, abs=0.01)  # home-level pressure recovered from the first sample
+
+    run(_scenario(make_cfg(), body))

@@ -130,3 +130,9 @@ def test_setpoint_thrust_as_climb_rate_and_nan_safety() -> None:
     assert all(math.isfinite(c) for c in bad.q) and bad.thrust == 0.0
     over = tm.set_attitude_target(_sp(thrust_norm=1.7), time_boot_ms=1, target_system=1, target_component=1, yaw_enu_rad=0.0)
     assert over.thrust == 1.0
+
+
+def test_reference_pressure_inverts_pressure_altitude() -> None:
+    p_ref = tm.reference_pressure_hpa(1000.0, 12.0)
+    assert tm.pressure_altitude_m(1000.0, p_ref) == pytest.approx(12.0, abs=1e-6)
+    assert p_ref > 1000.0  # the reference level is below: higher pressure
