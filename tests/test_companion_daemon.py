@@ -221,6 +221,7 @@ async def _scenario(cfg: CompanionConfig, body, *, camera=True, **fake_kw) -> tu
         feed.cancel()
         stop.set()
         await asyncio.wait_for(run, 5)
+        await asyncio.sleep(0.1)  # let the fake read the daemon's last datagrams
         fake.tr.close()
     return d, fake
 
@@ -461,3 +462,21 @@ def test_baro_from_scaled_pressure_when_no_altitude_stream() -> None:
         assert d._p_ref_hpa == pytest.approx(p_ref, abs=0.01)  # home-level pressure recovered from the first sample
 
     run(_scenario(make_cfg(), body))
+
+
+def test_clean_stop_mid_landing_hands_the_vehicle_to_hold() -> None:
+    holder: dict = {}
+
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        fake.gcs_command(MAV_CMD_USER_1)
+        await wait_for(lambda: fake.mode == OFFBOARD)
+        holder["fake"] = fake  # _scenario stops the daemon (SIGTERM's path) right after this body
+
+    async def main() -> None:
+        await _scenario(make_cfg(), body)
+        fake = holder["fake"]
+        assert fake.mode_cmds[-1][1:] == (4.0, 3.0)  # AUTO.LOITER asked on the way out
+        assert any("daemon stopping" in t for t in fake.texts())
+
+    run(main())
