@@ -98,6 +98,11 @@ class MavCodec:
             return ok
 
         s.allow_unsigned_callback = _allow
+        # pymavlink records a stream's timestamp before checking the HMAC: one forged
+        # frame with a future timestamp would block every later signed command.
+        from companion.signing import harden_signature_check
+
+        harden_signature_check(self.mav)
 
     @property
     def signing(self) -> bool:

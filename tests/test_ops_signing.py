@@ -135,10 +135,26 @@ def _forged_future_command():
 
 def test_stock_pymavlink_is_blocked_by_one_forged_future_frame():
     """Documents the pymavlink weakness harden_signature_check fixes (if this starts failing, pymavlink fixed it)."""
-    companion = MavCodec(1, 191, signing_key=KEY)
+    from companion.mavlink_codec import mavlink
+
+    stock = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)  # pymavlink as shipped
+    stock.robust_parsing = True
+    stock.signing.secret_key = KEY
+    stock.signing.allow_unsigned_callback = lambda _mav, _msg_id: False
+    gcs = MavCodec(255, 190, signing_key=KEY)
+
+    def good_messages(data):
+        return [m for m in (stock.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+
+    assert good_messages(_forged_future_command()) == []
+    assert good_messages(gcs.encode(_land_cmd())) == []  # legit command now refused
+
+
+def test_codec_with_signing_is_immune_to_the_forged_future_frame():
+    companion = MavCodec(1, 191, signing_key=KEY)  # enable_signing hardens the check itself
     gcs = MavCodec(255, 190, signing_key=KEY)
     assert companion.decode_datagram(_forged_future_command()) == []
-    assert companion.decode_datagram(gcs.encode(_land_cmd())) == []  # legit command now refused
+    assert len(companion.decode_datagram(gcs.encode(_land_cmd()))) == 1
 
 
 def test_hardened_check_ignores_forgeries_and_still_refuses_replays():
