@@ -69,7 +69,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from companion.mavlink_codec import MavCodec, MAVLinkMessage
+from companion.mavlink_codec import MavCodec, MAVLinkMessage, frame_crc_ok, frame_length
 from estimation import measurements as meas
 
 SCHEMA_VERSION = 1
@@ -140,29 +140,9 @@ def _json_default(v: Any) -> Any:
     return out
 
 
-def _one_frame_length(data: bytes) -> int:
-    """Length of the MAVLink frame starting at data[0] from its header (0 if no frame starts there)."""
-    if len(data) >= 3 and data[0] == 0xFD:
-        return 10 + data[1] + 2 + (13 if data[2] & 0x01 else 0)
-    if len(data) >= 2 and data[0] == 0xFE:
-        return 6 + data[1] + 2
-    return 0
-
-
-def _crc_ok(frame: bytes) -> bool:
-    """MAVLink checksum (X.25 + the message's CRC_EXTRA) of one whole frame."""
-    from companion.mavlink_codec import mavlink
-
-    if frame[0] == 0xFD:
-        n, hdr, msgid = frame[1], 10, frame[7] | frame[8] << 8 | frame[9] << 16
-    else:
-        n, hdr, msgid = frame[1], 6, frame[5]
-    cls = mavlink.mavlink_map.get(msgid)
-    if cls is None:
-        return False
-    crc = mavlink.x25crc(frame[1 : hdr + n])
-    crc.accumulate(bytes([cls.crc_extra]))
-    return crc.crc == (frame[hdr + n] | frame[hdr + n + 1] << 8)
+# Frame splitting is the codec's (one checksum implementation).
+_one_frame_length = frame_length
+_crc_ok = frame_crc_ok
 
 
 # ------------------------------------------------------------------ recorder

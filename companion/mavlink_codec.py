@@ -132,9 +132,40 @@ class MavCodec:
         """
         self.stats.datagrams += 1
         self.stats.bytes_in += len(data)
+        bad_before = self.stats.bad_data
         out = self._feed(data)
         self.reset_parser()
+        if self.stats.bad_data != bad_before:
+            out.extend(self._resync(data, out))
         return out
+
+    def _resync(self, data: bytes, already: list[MAVLinkMessage]) -> list[MAVLinkMessage]:
+        """Intact frames the first pass lost behind garbage.
+
+        pymavlink's robust parser takes a stray 0xFD in garbage for a frame
+        start, reads a "frame" that spans the next real one, fails its CRC and
+        skips it all: a valid command after junk in the same datagram is lost.
+        Here every magic byte is tried as a start, and only frames whose
+        checksum holds (and that the first pass did not already decode) are
+        decoded.  Runs only for datagrams that held bad data.
+        """
+        seen = {bytes(m.get_msgbuf()) for m in already}
+        found: list[MAVLinkMessage] = []
+        i, n = 0, len(data)
+        while i < n:
+            if data[i] not in (0xFD, 0xFE):
+                i += 1
+                continue
+            length = frame_length(data[i:])
+            frame = data[i : i + length]
+            if length and len(frame) == length and frame_crc_ok(frame):
+                if frame not in seen:
+                    found.extend(self._feed(frame))
+                    self.reset_parser()
+                i += length
+            else:
+                i += 1
+        return found
 
     def decode_stream(self, data: bytes) -> list[MAVLinkMessage]:
         """For byte streams (TCP, serial): keep partial frames between calls."""
@@ -166,6 +197,33 @@ class MavCodec:
         self.mav.buf_index = 0
         self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
         self.mav.have_prefix_error = False
+
+
+def frame_length(data: bytes) -> int:
+    """Length of the MAVLink frame whose header starts at ``data[0]`` (0 if none starts there)."""
+    if len(data) >= 3 and data[0] == 0xFD:
+        return 10 + data[1] + 2 + (13 if data[2] & 0x01 else 0)
+    if len(data) >= 2 and data[0] == 0xFE:
+        return 6 + data[1] + 2
+    return 0
+
+
+def frame_crc_ok(frame: bytes) -> bool:
+    """MAVLink checksum (X.25 + the message's CRC_EXTRA) of one whole frame; unknown ids fail."""
+    if len(frame) < 8:
+        return False
+    if frame[0] == 0xFD:
+        n, hdr, msgid = frame[1], 10, frame[7] | frame[8] << 8 | frame[9] << 16
+    else:
+        n, hdr, msgid = frame[1], 6, frame[5]
+    if len(frame) < hdr + n + 2:
+        return False
+    cls = mavlink.mavlink_map.get(msgid)
+    if cls is None:
+        return False
+    crc = mavlink.x25crc(frame[1 : hdr + n])
+    crc.accumulate(bytes([cls.crc_extra]))
+    return crc.crc == (frame[hdr + n] | frame[hdr + n + 1] << 8)
 
 
 def is_for(msg: MAVLinkMessage, system_id: int, component_id: int) -> bool:

@@ -51,3 +51,19 @@ def test_signing_accepts_signed_and_refuses_unsigned_and_wrong_key():
     assert rx.decode_datagram(plain_tx.encode(_heartbeat())) == []
     assert rx.decode_datagram(wrong_tx.encode(_heartbeat())) == []
     assert rx.stats.unsigned_rejected >= 1
+
+
+def test_valid_frame_after_junk_with_stray_magic_is_not_swallowed():
+    # A stray 0xFD in garbage makes pymavlink read a bogus frame spanning the real one;
+    # the codec re-syncs and still delivers the command that followed.
+    tx, rx = MavCodec(255, 190), MavCodec(1, 191)
+    cmd = mavlink.MAVLink_command_long_message(1, 191, mavlink.MAV_CMD_NAV_LAND, 0, 0, 2, 0, 0, 0, 0, 0)
+    good = tx.encode(cmd)
+    junk = bytes([0x01, 0xFD, 0x30, 0x00, 0x07])  # magic + a 48-byte payload length
+    msgs = rx.decode_datagram(junk + good)
+    assert [m.get_type() for m in msgs] == ["COMMAND_LONG"]
+    assert msgs[0].param2 == 2
+    # two good frames around junk: both, once each
+    hb = tx.encode(_heartbeat())
+    msgs = rx.decode_datagram(hb + junk + good)
+    assert sorted(m.get_type() for m in msgs) == ["COMMAND_LONG", "HEARTBEAT"]
