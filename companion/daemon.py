@@ -58,6 +58,7 @@ log = logging.getLogger("precland.daemon")
 MAV_CMD_USER_1 = 31010
 MAV_CMD_USER_2 = 31011
 PRECISION_LAND_REQUIRED = 2  # PRECISION_LAND_MODE_REQUIRED, NAV_LAND param2
+MAX_FUTURE_STAMP_S = 0.2  # a sample may not claim to be from later than its arrival (+ mapping noise)
 MAV_RESULT_CANCELLED = getattr(mavlink, "MAV_RESULT_CANCELLED", 6)  # common.xml; missing from older pymavlink
 
 # Streams we ask for: config field -> message id / name.
@@ -83,6 +84,7 @@ class StartupError(RuntimeError):
 class Counters:
     samples: dict[str, int] = field(default_factory=dict)
     rejected_samples: int = 0
+    future_samples: int = 0
     unsynced_samples: int = 0
     setpoints: int = 0
     late_ticks: int = 0
@@ -205,6 +207,7 @@ class Daemon:
         self._core_flew = False
         self._t_altitude_msg: float | None = None
         self._p_ref_hpa: float | None = None
+        self._mono_ref_m: float | None = None  # ALTITUDE.altitude_monotonic at home level
         self._rel_alt_m: float | None = None
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
@@ -346,6 +349,13 @@ class Daemon:
         if sample is None:
             self.counters.rejected_samples += 1
             return
+        t_sample = getattr(sample, "t_s", None)
+        if t_sample is None or not math.isfinite(t_sample) or t_sample > t_rx + MAX_FUTURE_STAMP_S:
+            # A sample stamped after its own arrival is a corrupt time_boot_ms / time_usec
+            # (or a timesync step): the filters only move forward in time, so one such
+            # sample would make them refuse every later, correct one.  Drop it, count it.
+            self.counters.future_samples += 1
+            return
         self.last_rx[kind] = t_rx
         self.counters.sample(kind)
         core = self.core
@@ -423,7 +433,13 @@ class Daemon:
     def _h_altitude(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if from_ap and self._synced():
             self._t_altitude_msg = t
-            self._feed("baro", "on_baro", tm.baro_from_altitude(msg, self._to_local), t)
+            if self._mono_ref_m is None:
+                # Fixed once: the barometer's reading at home level, so it then drifts on its own (2.24).
+                mono, rel = float(msg.altitude_monotonic), float(msg.altitude_relative)
+                if not (math.isfinite(mono) and math.isfinite(rel)):
+                    return
+                self._mono_ref_m = mono - rel
+            self._feed("baro", "on_baro", tm.baro_from_altitude(msg, self._to_local, self._mono_ref_m), t)
 
     def _h_scaled_pressure(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         """Barometer from raw pressure when the autopilot sends no ALTITUDE (ArduPilot's default).
@@ -469,6 +485,9 @@ class Daemon:
         cmd = int(msg.command)
         if self.recorder is not None:
             self.recorder.event(t, "gcs_command", command=cmd, src=list(src), param2=float(msg.param2))
+        if not all(math.isfinite(float(getattr(msg, f"param{i}", 0.0))) for i in (1, 2)):
+            self._deny(src, cmd, "command with a NaN / infinite parameter")
+            return
         if cmd == MAV_CMD_USER_1 or (cmd == mavlink.MAV_CMD_NAV_LAND and int(round(msg.param2)) == PRECISION_LAND_REQUIRED):
             self.start_landing(t, src, cmd)
         elif cmd == mavlink.MAV_CMD_NAV_LAND:
@@ -842,6 +861,7 @@ class Daemon:
             + (f"(old {cam.too_old})" if cam and cam.too_old else ""),
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
+            f"future={self.counters.future_samples}",
             f"bad={sum(ep.codec.stats.bad_data for ep in self.endpoints)}",
             f"late={self.counters.late_ticks}/{self.counters.max_tick_late_ms:.0f}ms",
             f"skip={self.counters.skipped_ticks}",

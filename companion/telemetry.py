@@ -155,9 +155,15 @@ def georef_from_global(msg: MAVLinkMessage) -> GeoRef | None:
     return GeoRef(lat, lon, alt - msg.relative_alt * 1e-3)
 
 
-def baro_from_altitude(msg: MAVLinkMessage, to_local: ToLocal) -> BaroSample | None:
-    """ALTITUDE.altitude_relative (m above home) -> BaroSample."""
-    a = float(msg.altitude_relative)
+def baro_from_altitude(msg: MAVLinkMessage, to_local: ToLocal, mono_ref_m: float = 0.0) -> BaroSample | None:
+    """ALTITUDE.altitude_monotonic (the barometric altitude) - ``mono_ref_m`` -> BaroSample.
+
+    ``altitude_relative`` would be the autopilot's *fused* height, which already
+    reaches the core through GLOBAL_POSITION_INT; the height filter (3.20)-(3.25)
+    wants the raw, drifting barometer (2.24) so that its b_baro state means what
+    it says.  ``mono_ref_m`` (fixed once by the caller) makes it height above home.
+    """
+    a = float(msg.altitude_monotonic) - mono_ref_m
     if not _finite(a) or abs(a) > 1e5:
         return None
     t = to_local(msg.time_usec * 1e-6)

@@ -480,3 +480,31 @@ def test_clean_stop_mid_landing_hands_the_vehicle_to_hold() -> None:
         assert any("daemon stopping" in t for t in fake.texts())
 
     run(main())
+
+
+def test_future_stamped_attitude_is_dropped_and_later_samples_still_reach_the_core() -> None:
+    # One corrupt time_boot_ms (an hour ahead) must not reach the core: its filters only
+    # move forward, so it would make them refuse every later, correctly stamped sample.
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        seen: list = []
+        orig = d.core.on_attitude
+        d.core.on_attitude = lambda s: (seen.append(s.t_s), orig(s))
+        fake._send(fake.ap, mavlink.MAVLink_attitude_quaternion_message(fake.now_ms() + 3_600_000, 1, 0, 0, 0, 0, 0, 0))
+        await wait_for(lambda: d.counters.future_samples >= 1)
+        n = len(seen)
+        await wait_for(lambda: len(seen) > n + 3)  # the fake's normal stream keeps arriving
+        assert max(seen) < time.monotonic() + 0.2
+
+    run(_scenario(make_cfg(), body))
+
+
+def test_nan_command_parameters_are_denied_not_raised() -> None:
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=float("nan"))
+        await wait_for(lambda: fake.acks())
+        assert fake.acks() == [(mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_DENIED, 0)]
+        assert not d.landing
+
+    run(_scenario(make_cfg(), body))

@@ -85,9 +85,10 @@ def test_follow_target_with_and_without_velocity() -> None:
 
 
 def test_baro_and_range() -> None:
-    alt = mavlink.MAVLink_altitude_message(3_000_000, 500.0, 500.0, 12.0, 12.5, 0.0, 0.0)
-    b = tm.baro_from_altitude(alt, shift(1.0))
-    assert b.alt_m == 12.5 and b.t_s == pytest.approx(2.0)
+    # monotonic (raw baro) 511.0, relative (fused) 12.5: the barometer is what the height filter gets
+    alt = mavlink.MAVLink_altitude_message(3_000_000, 511.0, 500.0, 12.0, 12.5, 0.0, 0.0)
+    b = tm.baro_from_altitude(alt, shift(1.0), mono_ref_m=498.0)
+    assert b.alt_m == pytest.approx(13.0) and b.t_s == pytest.approx(2.0)
     assert tm.pressure_altitude_m(1013.25 - 1.2, 1013.25) == pytest.approx(10.0, rel=0.03)
     sp = mavlink.MAVLink_scaled_pressure_message(1000, 1000.0, 0.0, 2000, 0)
     assert tm.baro_from_scaled_pressure(sp, 1000.0, shift(0)).alt_m == pytest.approx(0.0)
