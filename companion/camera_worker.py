@@ -20,6 +20,7 @@ bounded), and frames the source refused.  Nothing raised inside the thread escap
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -147,6 +148,10 @@ class CameraWorker:
     def _process(self, frame: Any) -> None:
         fid = int(getattr(frame, "frame_id", 0))
         t_cap = float(frame.t_capture_s)
+        if not math.isfinite(t_cap) or t_cap > self.clock() + 0.2:
+            # A NaN or future stamp would poison _last_t and turn the stale check off for good.
+            self.stats.stale += 1
+            return
         if self._last_t is not None and t_cap <= self._last_t:
             self.stats.stale += 1
             return

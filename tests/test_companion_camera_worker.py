@@ -108,3 +108,18 @@ def test_frames_already_too_old_are_skipped_not_processed() -> None:
     w.stop()
     assert [fid for fid, _ in tracker.seen] == [3]
     assert w.stats.too_old == 2
+
+
+def test_nan_or_future_capture_time_is_dropped_and_does_not_disable_the_stale_check() -> None:
+    frames = [F(1, float("nan")), F(2, 99.0), F(3, 1.0), F(4, 1.0), F(5, 1.2)]
+    core, tracker = Core(), Tracker()
+    delivered: list = []
+    w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
+                     lambda res, fr, t: delivered.append(res), clock=lambda: 1.6, max_age_s=10.0)
+    w.start()
+    t_end = time.monotonic() + 3.0
+    while time.monotonic() < t_end and len(delivered) < 2:
+        time.sleep(0.01)
+    w.stop()
+    assert [fid for fid, _ in tracker.seen] == [3, 5]  # NaN, future (t=99 > now 1.6) and repeat dropped
+    assert w.stats.stale == 3
