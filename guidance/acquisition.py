@@ -36,12 +36,22 @@ def expanding_square(s_m: float, spacing_m: float) -> np.ndarray:
         k += 1
 
 
+def _spiral_arc(theta: float, b: float) -> float:
+    """Exact arc length of r = b theta from the centre."""
+    return 0.5 * b * (theta * math.sqrt(1.0 + theta * theta) + math.asinh(theta))
+
+
 def spiral(s_m: float, spacing_m: float) -> np.ndarray:
-    """Archimedean spiral r = spacing * theta / 2 pi, parametrised (approximately) by arc length."""
+    """Archimedean spiral r = spacing * theta / 2 pi, parametrised by its exact arc length."""
     if spacing_m <= 0 or s_m <= 0:
         return np.zeros(2)
     b = spacing_m / (2 * math.pi)
-    theta = math.sqrt(2.0 * s_m / b)  # arc length ~ b theta^2 / 2 for theta >> 1
+    theta = math.sqrt(2.0 * s_m / b)  # large-theta guess, then Newton on the exact length
+    for _ in range(30):
+        f = _spiral_arc(theta, b) - s_m
+        theta = max(0.0, theta - f / (b * math.sqrt(1.0 + theta * theta)))
+        if abs(f) < 1e-9:
+            break
     r = b * theta
     return np.array([r * math.cos(theta), r * math.sin(theta)])
 
@@ -52,8 +62,7 @@ def pattern_radius_length(pattern: str, spacing_m: float, radius_m: float) -> fl
         return math.inf
     if pattern == "spiral":
         b = spacing_m / (2 * math.pi)
-        theta = radius_m / b
-        return 0.5 * b * theta * theta
+        return _spiral_arc(radius_m / b, b)
     n = max(1, int(math.ceil(2 * radius_m / spacing_m)))
     return spacing_m * n * (n + 1)  # legs 1,1,2,2,...,n,n
 
