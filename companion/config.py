@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Optional
 
 from config.loader import ConfigError, from_dict, load_yaml, param, resolve
 
@@ -84,6 +84,12 @@ class CameraConfig:
     calibration: str = param("thesis65", doc="config/cameras NAME or a path (OpenCV / ROS YAML)")
     pad: str = param("default", doc="config/pads NAME or a path")
     fixed_delay_s: float = param(0.0, min=0.0, max=1.0, unit="s", doc="capture -> driver timestamp (4.13)")
+    # T_C^Q (4.12) for a bare OpenCV / ROS calibration file, which carries no mount.  A
+    # config/cameras file has its own; a calibration file without these is refused, since
+    # a guessed mount would give a wrong relative position with no warning.
+    R_q_c_rows: Optional[tuple[float, float, float, float, float, float, float, float, float]] = param(
+        None, doc="camera -> body rotation, 9 values row by row (thesis: 0 -1 0 -1 0 0 0 0 -1)")
+    p_q_c_m: Optional[tuple[float, float, float]] = param(None, unit="m", doc="camera position in the body frame (thesis: 0.06 0 -0.09)")
     max_age_s: float = param(0.25, min=0.01, max=5.0, unit="s", doc="frames older than this when read are skipped (backlog)")
     connect_timeout_s: float = param(5.0, min=0.1, max=120.0, unit="s")
 

@@ -13,21 +13,34 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
+from config.loader import ConfigError
+
 from .config import CompanionConfig
 
 
 def load_camera_model(cfg: CompanionConfig) -> tuple[Any, Any]:
     """(CameraModel, Extrinsic) from a config/cameras name/path, or an OpenCV / ROS calibration file."""
-    import vision
-    from vision.camera_model import THESIS_EXTRINSIC
+    import numpy as np
+    from scipy.spatial.transform import Rotation
 
-    cal = cfg.camera.calibration
-    p = Path(cal)
+    import vision
+    from vision.camera_model import Extrinsic
+
+    cam = cfg.camera
+    p = Path(cam.calibration)
     if p.exists() and not _is_camera_config(p):
         from vision.calibration import load_calibration
 
-        return load_calibration(p), THESIS_EXTRINSIC
-    return vision.load_camera(cal)
+        if cam.R_q_c_rows is None or cam.p_q_c_m is None:
+            raise ConfigError(
+                cam.calibration, "camera.R_q_c_rows / camera.p_q_c_m",
+                "a bare calibration file carries no camera mount: set both (T_C^Q, thesis (4.12))",
+            )
+        M = np.array(cam.R_q_c_rows, dtype=float).reshape(3, 3)
+        if not np.allclose(M @ M.T, np.eye(3), atol=1e-6) or np.linalg.det(M) < 0.999:
+            raise ConfigError(cam.calibration, "camera.R_q_c_rows", "a rotation matrix (orthonormal, det +1), row by row")
+        return load_calibration(p), Extrinsic(R_q_c=Rotation.from_matrix(M), p_q_c_m=np.array(cam.p_q_c_m, dtype=float))
+    return vision.load_camera(cam.calibration)
 
 
 def make_tracker(cfg: CompanionConfig) -> Any:
