@@ -3,12 +3,10 @@
 import time
 
 import numpy as np
-import pytest
 
+from sitl.scenario import Scenario
+from sitl.world import World
 from vision.sources import SitlSocketSource
-
-World = pytest.importorskip("sitl.world").World
-Scenario = pytest.importorskip("sitl.scenario").Scenario
 
 
 def test_streamer_publishes_delayed_frames_with_boot_time_stamps():
