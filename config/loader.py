@@ -38,6 +38,10 @@ class ConfigError(ValueError):
         where = f"{source}: {key}" if key else source
         super().__init__(f"{where}: {expected}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
+        # Rebuild from the three parts, so the error crosses process pools (campaigns).
+        return (type(self), (self.source, self.key, self.expected))
+
 
 def param(
     default: Any = dataclasses.MISSING,

@@ -59,3 +59,11 @@ def test_bad_files_name_file_key_expectation(tmp_path, text, key, words):
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_config(tmp_path / "nope.yaml", Outer)
+
+
+def test_config_error_survives_pickling():
+    import pickle
+
+    err = ConfigError("f.yaml", "a.b", "expected a number")
+    back = pickle.loads(pickle.dumps(err))
+    assert isinstance(back, ConfigError) and str(back) == str(err) and back.key == "a.b"
