@@ -29,6 +29,7 @@ class AttitudeHistoryStats:
     miss_too_old: int = 0
     miss_too_new: int = 0
     miss_gap: int = 0
+    resets: int = 0
 
 
 class AttitudeHistory:
@@ -45,6 +46,11 @@ class AttitudeHistory:
         self.max_hold_s = float(max_hold_s)
         self.max_gap_s = float(max_gap_s)
         self.stats = AttitudeHistoryStats()
+        # A lone sample stamped in the future (a corrupt time_boot_ms) would make every later,
+        # correct sample "out of order" for good; this many rejects in a row, all older than
+        # the newest by more than max_gap_s, mean the newest was the bad one: start afresh.
+        self.reset_after = 5
+        self._stale_run = 0
 
     def __len__(self) -> int:
         return self._n
@@ -61,7 +67,14 @@ class AttitudeHistory:
             return False
         if self._n and t <= self.newest_s:
             self.stats.rejected_out_of_order += 1
+            if self.newest_s - t > self.max_gap_s:
+                self._stale_run += 1
+                if self._stale_run >= self.reset_after:
+                    self.clear()
+                    self.stats.resets += 1
+                    return self.add_rotation(t, R_e_q)
             return False
+        self._stale_run = 0
         if self._n:  # keep successive quaternions in one hemisphere so slerp takes the short way
             prev = self._q[(self._head - 1) % self.capacity]
             if float(prev @ q) < 0.0:
@@ -72,6 +85,12 @@ class AttitudeHistory:
         self._n = min(self._n + 1, self.capacity)
         self.stats.added += 1
         return True
+
+    def clear(self) -> None:
+        self._t[:] = np.nan
+        self._n = 0
+        self._head = 0
+        self._stale_run = 0
 
     @property
     def oldest_s(self) -> float:

@@ -115,8 +115,9 @@ class Lander:
     def on_attitude(self, s: AttitudeSample) -> None:
         if not _finite_time(s.t_s):
             return
-        self._att.add(s)
-        if self._last_att is None or s.t_s >= self._last_att.t_s:
+        # Only what the history accepted: a rejected (e.g. future-stamped) sample must not
+        # become the control attitude; the history itself recovers from such a sample.
+        if self._att.add(s):
             self._last_att = s
 
     def on_imu(self, s: ImuSample) -> None:

@@ -64,3 +64,19 @@ def test_hold_tolerance_gap_and_order():
     h.add_rotation(2.0, _yaw(10))
     assert h.at(1.5) is None and h.stats.miss_gap == 1  # 1 s gap: do not interpolate across it
     assert not h.add_rotation(float("nan"), _yaw(0))
+
+
+def test_one_future_stamped_sample_does_not_freeze_the_history():
+    from scipy.spatial.transform import Rotation
+
+    from estimation.attitude_history import AttitudeHistory
+
+    h = AttitudeHistory()
+    for i in range(10):
+        h.add_rotation(i * 0.01, Rotation.identity())
+    h.add_rotation(4000.0, Rotation.from_euler("z", 1.0))  # corrupt stamp, an hour ahead
+    accepted = [h.add_rotation(0.1 + i * 0.01, Rotation.from_euler("z", 0.2)) for i in range(8)]
+    assert accepted[:4] == [False] * 4 and all(accepted[4:])  # a few refused, then it starts afresh
+    assert h.stats.resets == 1
+    assert h.at(0.16).as_euler("ZYX")[0] == pytest.approx(0.2)
+    assert h.newest_s < 1.0
