@@ -12,5 +12,5 @@ camera:
 target:
   system_id: 2
   source: GLOBAL_POSITION_INT
-lander: lander
+lander: lander_tuned   # config/lander_tuned.yaml: Table 4.1 with the 50 Hz tracking gains
 record_dir: null
