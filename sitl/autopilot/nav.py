@@ -3,11 +3,14 @@
 What the simulated autopilot *believes*, and therefore what it reports over
 MAVLink and flies its own modes on.  It never reads ground truth.
 
-- Attitude: a Mahony complementary filter (gyro integration, accelerometer
-  tilt correction, gyro-bias integral, magnetometer yaw correction).  Because
-  yaw is pulled to the magnetometer, the estimate carries the magnetometer
-  yaw bias of (2.22); roll / pitch carry the small transient errors an
-  accelerometer-levelled filter has while the vehicle accelerates.
+- Attitude: gyro integration with a GPS-velocity-aided tilt correction (a
+  velocity-aided attitude observer: the tilt coupling an EKF2 / EKF3 gets from
+  fusing GPS velocity, as a fixed-gain loop) and a gyro-bias integral;
+  Mahony accelerometer levelling on gravity only as the fallback without GPS
+  velocity.  Yaw is pulled to the magnetometer alone, so the estimate carries
+  the magnetometer yaw bias of (2.22); roll / pitch stay within a degree or so
+  in manoeuvring flight (GPS velocity noise and gyro bias), as a real
+  autopilot's do -- the accelerometer alone cannot tell tilt from acceleration.
 - Position / velocity: accelerometer-driven prediction in E, fixed-gain
   corrections from GPS position / velocity (so it carries the GPS random-walk
   bias of (2.23), as a real EKF does: fine for rendezvous, not for the last metre).
@@ -153,9 +156,23 @@ class NavEstimator:
         self.gps_rejected = 0  # fixes outside the innovation gate
         self.gps_resets = 0
         self._gps_reject_since: float | None = None
-        self.level_start = False
-        self._a_ref = [0.0, 0.0, 0.0]  # own acceleration (E) from GPS velocity, low-passed
-        self._v_gps_prev: tuple[float, float, float] | None = None  # initialise roll / pitch to level instead of from the accelerometer
+        self.level_start = False  # initialise roll / pitch to level instead of from the accelerometer
+        # GPS-velocity-aided tilt (see on_gps): an inertial velocity integrated from the
+        # accelerometer on the estimated attitude, the specific force (E) summed over the
+        # current GPS interval, and the tilt correction rate (E x, y) held until the next fix.
+        self._va: list[float] | None = None
+        self._fsum = [0.0, 0.0, 0.0]
+        self._fsum_t = 0.0
+        self._wc = (0.0, 0.0)
+        self._t_vel_aid: float | None = None
+        # Heading offset of the tilt observer's frame from the reported (magnetometer) yaw,
+        # learnt from GPS velocity in accelerations. Never applied to the reported attitude
+        # (yaw keeps the magnetometer bias of (2.22)); without it a 10 deg yaw bias times a
+        # 3 m/s^2 manoeuvre would read as 3 deg of tilt error.
+        self.heading_offset_rad = 0.0
+        self._heading_var = params.heading_sigma0_rad ** 2
+        self._hc, self._hs = 1.0, 0.0
+        self.vel_aid_rejected = 0  # GPS velocity fixes too far from the prediction to steer the tilt
 
     # ---------------------------------------------------------------- inputs
     def on_imu(self, t_s: float, accel_q: np.ndarray, gyro_q: np.ndarray) -> None:
@@ -178,16 +195,14 @@ class NavEstimator:
         bx, by, bz = self.bias
         cx = cy = cz = 0.0
         fn = math.sqrt(ax * ax + ay * ay + az * az)
-        # Reference: the specific force the vehicle should feel, a + g e_z in E, with its own
-        # acceleration a from the GPS velocity (ArduPilot DCM / EKF style GPS aiding). Without
-        # it, a multirotor's accelerometer (thrust along body z) says "level" whenever it
-        # accelerates, and the estimate would lag the true tilt by degrees.
-        rx, ry, rz = self._a_ref[0], self._a_ref[1], self._a_ref[2] + G_MPS2
-        rn = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if fn > 1e-3 and rn > 1e-3 and abs(fn - rn) < p.accel_gate_frac * rn:
-            # Mahony: error = measured x predicted reference direction (both in body axes).
+        aided = self._t_vel_aid is not None and t_s - self._t_vel_aid < p.vel_aid_timeout_s
+        if not aided and fn > 1e-3 and abs(fn - G_MPS2) < p.accel_gate_frac * G_MPS2:
+            # Fallback without GPS velocity (before the first fix, GPS lost): Mahony levelling on
+            # gravity alone. A multirotor's accelerometer (thrust along body z) says "level"
+            # whenever it accelerates, so this is only right in steady flight; the gate keeps
+            # it out of hard manoeuvres.
             mx, my, mz = ax / fn, ay / fn, az / fn
-            ux, uy, uz = _e_to_body(self.q, (rx / rn, ry / rn, rz / rn))
+            ux, uy, uz = _up_in_body(self.q)
             ex = my * uz - mz * uy
             ey = mz * ux - mx * uz
             ez = mx * uy - my * ux
@@ -197,6 +212,18 @@ class NavEstimator:
             by -= p.att_ki * ey * dt
             bz -= p.att_ki * ez * dt
             self.bias = [bx, by, bz]
+        elif aided:
+            # GPS-aided tilt correction (rate in E, horizontal axes: yaw stays the magnetometer's).
+            wcx, wcy = self._wc
+            if wcx != 0.0 or wcy != 0.0:
+                h = 0.5 * dt
+                self.q = _qnorm(_qmul((1.0, wcx * h, wcy * h, 0.0), self.q))
+                kb = p.att_vel_ki * dt  # gyro bias learns from the same correction (Mahony integral)
+                cbx, cby, cbz = _e_to_body(self.q, (wcx, wcy, 0.0))
+                bx -= kb * cbx
+                by -= kb * cby
+                bz -= kb * cbz
+                self.bias = [bx, by, bz]
         wx, wy, wz = gx - bx, gy - by, gz - bz
         self.rates = (wx, wy, wz)
         self.q = _qnorm(_qmul(self.q, _qexp(wx + cx, wy + cy, wz + cz, dt)))
@@ -204,6 +231,19 @@ class NavEstimator:
         fx, fy, fz = _rot_body_to_e(self.q, (ax, ay, az))
         acc = (fx, fy, fz - G_MPS2)
         self.acc = acc
+        va = self._va
+        if va is not None:
+            # the tilt observer integrates in its own heading (reported yaw + learnt offset)
+            hc, hs = self._hc, self._hs
+            hx, hy = hc * fx - hs * fy, hs * fx + hc * fy
+            va[0] += hx * dt
+            va[1] += hy * dt
+            va[2] += acc[2] * dt
+            fs = self._fsum
+            fs[0] += hx * dt
+            fs[1] += hy * dt
+            fs[2] += fz * dt
+            self._fsum_t += dt
         if self.horizontal_valid or self.vertical_valid:
             pos, vel = self.pos, self.vel
             for i in range(3):
@@ -263,7 +303,7 @@ class NavEstimator:
         dt = min(max(t_s - (self._t_gps or t_s), 0.0), 1.0)
         self._t_gps = t_s
         p = self.p
-        self._update_accel_ref(vv, dt)
+        self._vel_aid(t_s, vv)
         innov = math.hypot(px - self.pos[0], py - self.pos[1])
         if innov > p.gps_gate_m:
             # a glitch (or a jump of the bias): not fused; after gps_reset_s of rejections the
@@ -291,20 +331,85 @@ class NavEstimator:
         if vv is not None:
             self.vel[2] += p.gps_vz_gain * (vv[2] - self.vel[2])
 
-    def _update_accel_ref(self, vv: tuple[float, float, float] | None, dt: float) -> None:
-        tau = self.p.accel_ref_tau_s
-        if tau <= 0.0 or dt <= 0.0:
+    def _vel_aid(self, t_s: float, vv: tuple[float, float, float] | None) -> None:
+        """Tilt from GPS velocity: a velocity-aided attitude observer (the INS/GPS coupling of an EKF).
+
+        ``_va`` is integrated from the accelerometer rotated by the estimated attitude, so a tilt
+        error phi (R_est = exp([phi]x) R) makes it drift at phi x f_e. The innovation
+        e_v = v_gps - v_a over one GPS interval is therefore -(phi x f_e) T, and
+        f_e x e_v / |f_e|^2 points along -phi (its part normal to f_e): the correction rate
+        k (f_e x e_v) / |f_e|^2 rotates the estimate back, in step with the accelerometer
+        (no lagging "GPS acceleration" reference). Error dynamics per axis:
+        s^2 + att_vel_kv s + att_vel_kp = 0 (0.84 rad/s, damping 1.3 by default: GPS velocity noise, not the gyro, limits tilt).
+        Only the E x / y components are applied: yaw stays on the magnetometer (its bias (2.22)).
+        """
+        p = self.p
+        if vv is None or p.att_vel_kp <= 0.0:
             return
-        if vv is None or self._v_gps_prev is None:
-            self._v_gps_prev = vv
+        last = self._t_vel_aid
+        va = self._va
+        T = self._fsum_t
+        self._t_vel_aid = t_s
+        if va is None or last is None or t_s - last > p.vel_aid_timeout_s or T <= 0.0:
+            self._va = list(vv)  # (re)start: GPS gap, first fix
+            self._fsum = [0.0, 0.0, 0.0]
+            self._fsum_t = 0.0
+            self._wc = (0.0, 0.0)
             return
-        k = dt / (tau + dt)
-        a = self._a_ref
-        for i in range(3):
-            a_i = (vv[i] - self._v_gps_prev[i]) / dt
-            a_i = min(max(a_i, -30.0), 30.0)  # a velocity glitch must not tip the attitude over
-            a[i] += k * (a_i - a[i])
-        self._v_gps_prev = vv
+        ex, ey, ez = vv[0] - va[0], vv[1] - va[1], vv[2] - va[2]
+        fx, fy, fz = self._fsum[0] / T, self._fsum[1] / T, self._fsum[2] / T
+        self._fsum = [0.0, 0.0, 0.0]
+        self._fsum_t = 0.0
+        if ex * ex + ey * ey + ez * ez > p.vel_aid_gate_mps ** 2:
+            # a velocity glitch (or a reset) must not tip the attitude over: restart from GPS
+            self.vel_aid_rejected += 1
+            self._va = list(vv)
+            self._wc = (0.0, 0.0)
+            return
+        # Heading offset first (a scalar Kalman step): a heading error h of the observer's frame
+        # makes v_a drift at h e_z x f_h, i.e. along u = e_z x f_h / |f_h|, by about
+        # tau |f_h| h (tau = 1 / att_vel_kv, the memory of v_a). Tilt errors move v_a in any
+        # horizontal direction, so along u the innovation is shared by their variances: while
+        # the heading is uncertain (start, no manoeuvres yet) it goes to the heading, not into
+        # a wrong tilt; in steady flight (f_h = 0: acceleration is what makes heading visible)
+        # the heading stays put and its variance grows.
+        self._heading_var = min(self._heading_var + p.heading_q_rad2ps * T, p.heading_sigma0_rad ** 2)
+        fh = math.hypot(fx, fy)
+        if fh > 0.05 and p.heading_sigma0_rad > 0.0:
+            ux, uy = -fy / fh, fx / fh
+            e_par = ex * ux + ey * uy
+            H = fh / p.att_vel_kv
+            P = self._heading_var
+            R = p.vel_aid_noise_mps ** 2 + (G_MPS2 * p.tilt_sigma_rad / p.att_vel_kv) ** 2
+            S = H * H * P + R
+            K = P * H / S
+            dh = max(-0.05, min(0.05, K * e_par))  # one fix never swings the heading far
+            h = max(-p.heading_max_rad, min(p.heading_max_rad, self.heading_offset_rad + dh))
+            self.heading_offset_rad = h
+            self._hc, self._hs = math.cos(h), math.sin(h)
+            self._heading_var = max(P * R / S, 1e-6)
+            # what the heading explained is not a tilt error
+            rem = e_par * (1.0 - K * H)
+            ex += (rem - e_par) * ux
+            ey += (rem - e_par) * uy
+        k = 1.0 - math.exp(-p.att_vel_kv * T)  # rate gain: the same loop at any GPS rate
+        va[0] += k * ex
+        va[1] += k * ey
+        va[2] += k * ez
+        f2 = fx * fx + fy * fy + fz * fz
+        if f2 < 1.0:  # free fall: no direction to steer by
+            self._wc = (0.0, 0.0)
+            return
+        kk = p.att_vel_kp / f2
+        wcx = kk * (fy * ez - fz * ey)
+        wcy = kk * (fz * ex - fx * ez)
+        lim = p.att_vel_max_rate_radps
+        n = math.hypot(wcx, wcy)
+        if n > lim:
+            wcx, wcy = wcx * lim / n, wcy * lim / n
+        # back from the observer's heading into the reported attitude's E axes
+        hc, hs = self._hc, self._hs
+        self._wc = (hc * wcx + hs * wcy, -hs * wcx + hc * wcy)
 
     def on_baro(self, t_s: float, alt_m: float) -> None:
         a = float(alt_m)

@@ -78,16 +78,35 @@ class TakeoffParams:
 
 @dataclass(frozen=True)
 class NavParams:
-    """The autopilot's own estimator: a Mahony complementary filter + fixed-gain GPS/baro fusion."""
+    """The autopilot's own estimator: GPS-velocity-aided complementary attitude filter + fixed-gain GPS/baro fusion."""
 
     att_kp: float = param(0.3, min=0.0, max=10.0, unit="1/s", doc="accelerometer tilt correction gain")
     att_ki: float = param(0.02, min=0.0, max=5.0, unit="1/s^2", doc="gyro bias integral gain")
     mag_kp: float = param(0.2, min=0.0, max=10.0, unit="1/s", doc="magnetometer yaw correction gain")
     accel_gate_frac: float = param(0.15, min=0.0, max=1.0,
                                    doc="skip tilt correction while |f| differs from |a_ref + g| by more than this fraction")
-    accel_ref_tau_s: float = param(0.3, min=0.0, max=10.0, unit="s",
-                                   doc="low-pass of the GPS-velocity derivative that corrects the accelerometer "
-                                       "reference for the vehicle's own acceleration (0 = no GPS aiding)")
+    att_vel_kp: float = param(0.7, min=0.0, max=50.0, unit="1/s^2",
+                              doc="GPS-velocity-aided tilt correction gain (0 = accelerometer levelling only)")
+    att_vel_kv: float = param(2.2, min=0.1, max=50.0, unit="1/s",
+                              doc="velocity innovation gain of the tilt observer's own velocity")
+    att_vel_ki: float = param(0.1, min=0.0, max=10.0, unit="1/s",
+                              doc="gyro bias learning from the GPS-aided tilt correction")
+    att_vel_max_rate_radps: float = param(0.2, min=0.0, max=5.0, unit="rad/s",
+                                          doc="cap on the GPS-aided tilt correction rate")
+    heading_sigma0_rad: float = param(0.2, min=0.0, max=3.2, unit="rad",
+                                      doc="tilt observer's own heading offset (never reported: the reported yaw "
+                                          "stays the magnetometer's): prior std, also its ceiling; 0 = off")
+    heading_q_rad2ps: float = param(1e-5, min=0.0, max=1.0, unit="rad^2/s",
+                                    doc="its variance growth (magnetometer bias drift, yaw-loop wander)")
+    heading_max_rad: float = param(0.6, min=0.0, max=3.2, unit="rad", doc="cap on that heading offset")
+    tilt_sigma_rad: float = param(0.005, min=1e-5, max=0.5, unit="rad",
+                                  doc="tilt uncertainty the heading update assumes (shares the innovation)")
+    vel_aid_noise_mps: float = param(0.15, min=0.001, max=10.0, unit="m/s",
+                                     doc="GPS velocity noise the heading update assumes")
+    vel_aid_timeout_s: float = param(0.6, min=0.05, max=10.0, unit="s",
+                                     doc="no GPS velocity this long -> accelerometer levelling, observer restarts")
+    vel_aid_gate_mps: float = param(3.0, min=0.1, max=100.0, unit="m/s",
+                                    doc="GPS velocity innovation above this does not steer the tilt (glitch)")
     gps_pos_gain: float = param(0.25, min=0.0, max=1.0, doc="per-fix position innovation gain")
     gps_vel_gain: float = param(0.4, min=0.0, max=1.0, doc="per-fix velocity innovation gain")
     gps_pos_to_vel_gain: float = param(0.1, min=0.0, max=5.0, unit="1/s", doc="position innovation into velocity")
