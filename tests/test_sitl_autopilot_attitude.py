@@ -39,11 +39,11 @@ def _target(yaw_deg: float, roll_deg: float = 0.0, pitch_deg: float = 0.0) -> Ro
     return Rotation.from_euler("ZYX", [math.radians(yaw_deg), math.radians(pitch_deg), math.radians(roll_deg)])
 
 
-def _fly_manoeuvres(params=None):
+def _fly_manoeuvres(params=None, scenario=None):
     """Thesis world, hold 12 s, then OFFBOARD: 15 deg bank 4 s, reverse 15 deg bank 4 s, 15 deg pitch
     while yawing 90 deg in 5 s (a banked turn), then level. Returns per-step (tilt err, yaw err,
     true tilt, mag bias), all in degrees, for the offboard part."""
-    w = World(load_scenario("thesis"), SEED)
+    w = World(scenario or load_scenario("thesis"), SEED)
     ap = Autopilot(w, "px4", params)
     ht = w.hover_thrust_norm
     ap.step(12.0)  # holding on its own estimate
@@ -102,6 +102,17 @@ def test_the_case_defeats_accelerometer_levelling_alone():
     p = dataclasses.replace(p, nav=dataclasses.replace(p.nav, att_vel_kp=0.0, accel_gate_frac=1.0))
     d, _ = _fly_manoeuvres(p)
     assert d[:, 0].max() > 3.0
+
+
+def test_delayed_gps_is_fused_against_the_delayed_state():
+    """A receiver with 0.2 s latency (GpsConfig.delay_s) and the matching EKF2_GPS_DELAY-like
+    parameter: the tilt bound still holds (velocity compared with the observer 0.2 s ago)."""
+    sc = load_scenario("thesis").with_settings({"sensors.gps.delay_s": 0.2})
+    p = default_params("px4")
+    p = dataclasses.replace(p, nav=dataclasses.replace(p.nav, gps_delay_s=0.2))
+    d, _ = _fly_manoeuvres(p, sc)
+    assert np.percentile(d[:, 0], 95) < 1.0
+    assert d[:, 0].max() < 3.0
 
 
 @pytest.mark.parametrize("gap_s", [3.0])

@@ -11,6 +11,8 @@ MAVLink and flies its own modes on.  It never reads ground truth.
   the magnetometer yaw bias of (2.22); roll / pitch stay within a degree or so
   in manoeuvring flight (GPS velocity noise and gyro bias), as a real
   autopilot's do -- the accelerometer alone cannot tell tilt from acceleration.
+  GPS velocity is fused against the observer's state ``gps_delay_s`` ago
+  (EKF2_GPS_DELAY-style delayed fusion) for receivers with latency.
 - Position / velocity: accelerometer-driven prediction in E, fixed-gain
   corrections from GPS position / velocity (so it carries the GPS random-walk
   bias of (2.23), as a real EKF does: fine for rendezvous, not for the last metre).
@@ -24,6 +26,7 @@ sample): scipy ``Rotation`` is built only when a :class:`NavState` is asked for.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,8 +164,14 @@ class NavEstimator:
         # accelerometer on the estimated attitude, the specific force (E) summed over the
         # current GPS interval, and the tilt correction rate (E x, y) held until the next fix.
         self._va: list[float] | None = None
-        self._fsum = [0.0, 0.0, 0.0]
-        self._fsum_t = 0.0
+        self._F = [0.0, 0.0, 0.0]  # running integral of the specific force (E, observer heading)
+        self._Ft = 0.0
+        # (t, v_a - shift, F, Ft) per IMU sample, so a fix is compared with the observer as it
+        # was gps_delay_s ago (EKF2_GPS_DELAY-style delayed fusion); ``shift`` = the corrections
+        # since, so one correction moves the whole history in O(1)
+        self._hist: deque[tuple[float, ...]] = deque(maxlen=4096)
+        self._shift = [0.0, 0.0, 0.0]
+        self._F_fix = (0.0, 0.0, 0.0, 0.0)  # F, Ft at the previous fused (delayed) instant
         self._wc = (0.0, 0.0)
         self._t_vel_aid: float | None = None
         # Heading offset of the tilt observer's frame from the reported (magnetometer) yaw,
@@ -239,11 +248,13 @@ class NavEstimator:
             va[0] += hx * dt
             va[1] += hy * dt
             va[2] += acc[2] * dt
-            fs = self._fsum
-            fs[0] += hx * dt
-            fs[1] += hy * dt
-            fs[2] += fz * dt
-            self._fsum_t += dt
+            F = self._F
+            F[0] += hx * dt
+            F[1] += hy * dt
+            F[2] += fz * dt
+            self._Ft += dt
+            sh = self._shift
+            self._hist.append((t_s, va[0] - sh[0], va[1] - sh[1], va[2] - sh[2], F[0], F[1], F[2], self._Ft))
         if self.horizontal_valid or self.vertical_valid:
             pos, vel = self.pos, self.vel
             for i in range(3):
@@ -348,23 +359,28 @@ class NavEstimator:
             return
         last = self._t_vel_aid
         va = self._va
-        T = self._fsum_t
         self._t_vel_aid = t_s
-        if va is None or last is None or t_s - last > p.vel_aid_timeout_s or T <= 0.0:
-            self._va = list(vv)  # (re)start: GPS gap, first fix
-            self._fsum = [0.0, 0.0, 0.0]
-            self._fsum_t = 0.0
-            self._wc = (0.0, 0.0)
+        # the observer as it was when the fix was measured (gps_delay_s ago)
+        hist = self._hist
+        t_meas = t_s - p.gps_delay_s
+        while len(hist) > 1 and hist[1][0] <= t_meas + 1e-9:
+            hist.popleft()
+        then = hist[0] if hist else None
+        if va is None or last is None or t_s - last > p.vel_aid_timeout_s:
+            self._restart_vel_aid(vv, then)  # first fix, GPS gap
             return
-        ex, ey, ez = vv[0] - va[0], vv[1] - va[1], vv[2] - va[2]
-        fx, fy, fz = self._fsum[0] / T, self._fsum[1] / T, self._fsum[2] / T
-        self._fsum = [0.0, 0.0, 0.0]
-        self._fsum_t = 0.0
+        if then is None or abs(then[0] - t_meas) > 0.05 or then[7] <= self._F_fix[3]:
+            return  # not gps_delay_s of history yet: keep integrating, fuse a later fix
+        T = then[7] - self._F_fix[3]
+        sh = self._shift
+        ex, ey, ez = vv[0] - (then[1] + sh[0]), vv[1] - (then[2] + sh[1]), vv[2] - (then[3] + sh[2])
+        fx, fy, fz = ((then[4] - self._F_fix[0]) / T, (then[5] - self._F_fix[1]) / T,
+                      (then[6] - self._F_fix[2]) / T)
+        self._F_fix = (then[4], then[5], then[6], then[7])
         if ex * ex + ey * ey + ez * ez > p.vel_aid_gate_mps ** 2:
             # a velocity glitch (or a reset) must not tip the attitude over: restart from GPS
             self.vel_aid_rejected += 1
-            self._va = list(vv)
-            self._wc = (0.0, 0.0)
+            self._restart_vel_aid(vv, then)
             return
         # Heading offset first (a scalar Kalman step): a heading error h of the observer's frame
         # makes v_a drift at h e_z x f_h, i.e. along u = e_z x f_h / |f_h|, by about
@@ -393,9 +409,9 @@ class NavEstimator:
             ex += (rem - e_par) * ux
             ey += (rem - e_par) * uy
         k = 1.0 - math.exp(-p.att_vel_kv * T)  # rate gain: the same loop at any GPS rate
-        va[0] += k * ex
-        va[1] += k * ey
-        va[2] += k * ez
+        for i, e in enumerate((ex, ey, ez)):
+            va[i] += k * e
+            sh[i] += k * e
         f2 = fx * fx + fy * fy + fz * fz
         if f2 < 1.0:  # free fall: no direction to steer by
             self._wc = (0.0, 0.0)
@@ -410,6 +426,21 @@ class NavEstimator:
         # back from the observer's heading into the reported attitude's E axes
         hc, hs = self._hc, self._hs
         self._wc = (hc * wcx + hs * wcy, -hs * wcx + hc * wcy)
+
+    def _restart_vel_aid(self, vv: tuple[float, float, float], then: tuple[float, ...] | None) -> None:
+        """v_a := the fix (it describes the vehicle gps_delay_s ago: close enough to start from);
+        the history moves with it (the same jump through ``shift``), so fusion resumes at once."""
+        if self._va is None:
+            self._va = list(vv)
+            self._hist.clear()
+            self._shift = [0.0, 0.0, 0.0]
+        else:
+            for i in range(3):
+                d = vv[i] - self._va[i]
+                self._va[i] += d
+                self._shift[i] += d
+        self._F_fix = then[4:8] if then is not None else (self._F[0], self._F[1], self._F[2], self._Ft)
+        self._wc = (0.0, 0.0)
 
     def on_baro(self, t_s: float, alt_m: float) -> None:
         a = float(alt_m)

@@ -84,7 +84,7 @@ class NavParams:
     att_ki: float = param(0.02, min=0.0, max=5.0, unit="1/s^2", doc="gyro bias integral gain")
     mag_kp: float = param(0.2, min=0.0, max=10.0, unit="1/s", doc="magnetometer yaw correction gain")
     accel_gate_frac: float = param(0.15, min=0.0, max=1.0,
-                                   doc="skip tilt correction while |f| differs from |a_ref + g| by more than this fraction")
+                                   doc="fallback levelling (no GPS velocity) skipped while |f| differs from g by more than this fraction")
     att_vel_kp: float = param(0.7, min=0.0, max=50.0, unit="1/s^2",
                               doc="GPS-velocity-aided tilt correction gain (0 = accelerometer levelling only)")
     att_vel_kv: float = param(2.2, min=0.1, max=50.0, unit="1/s",
@@ -103,6 +103,9 @@ class NavParams:
                                   doc="tilt uncertainty the heading update assumes (shares the innovation)")
     vel_aid_noise_mps: float = param(0.15, min=0.001, max=10.0, unit="m/s",
                                      doc="GPS velocity noise the heading update assumes")
+    gps_delay_s: float = param(0.0, min=0.0, max=1.0, unit="s",
+                               doc="EKF2_GPS_DELAY / EK3_GPS_DELAY: GPS velocity is fused against the attitude "
+                                   "observer's state this long ago (set it to the receiver's latency)")
     vel_aid_timeout_s: float = param(0.6, min=0.05, max=10.0, unit="s",
                                      doc="no GPS velocity this long -> accelerometer levelling, observer restarts")
     vel_aid_gate_mps: float = param(3.0, min=0.1, max=100.0, unit="m/s",
