@@ -11,7 +11,6 @@ ROS camera_info files load through ``vision.calibration``.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -20,6 +19,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from config.camera_fov import focal_from_fov
 from config.loader import ConfigError, from_dict, load_yaml, param, resolve
 
 _INTRINSIC_KEYS = ("name", "model", "width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "dist")
@@ -176,35 +176,9 @@ def load_camera(name_or_path: str | Path) -> tuple[CameraModel, Extrinsic]:
     """Read a ``config/cameras`` file: (CameraModel, Extrinsic). ConfigError on any problem."""
     path = resolve(name_or_path, "cameras")
     src = str(path)
-    data = _focal_from_fov(load_yaml(path), src)
+    data = focal_from_fov(load_yaml(path), src)
     cam = from_dict(CameraModel, {k: data[k] for k in _INTRINSIC_KEYS if k in data}, source=src)
     return cam, extrinsic_from_dict(data, src)
-
-
-def _focal_from_fov(data: dict, source: str) -> dict:
-    """``hfov_deg`` instead of focal lengths (same rule as sitl/camera/config.py:focal_from_fov)."""
-    if "hfov_deg" not in data:
-        return data
-    d = dict(data)
-    hfov = d.pop("hfov_deg")
-    if isinstance(hfov, bool) or not isinstance(hfov, (int, float)) or not 1.0 <= hfov <= 240.0:
-        raise ConfigError(source, "hfov_deg", f"expected a number in [1, 240] deg, got {hfov!r}")
-    if "fx_px" in d or "fy_px" in d:
-        raise ConfigError(source, "hfov_deg", "give either hfov_deg or fx_px/fy_px, not both")
-    w, h = d.get("width_px", 752), d.get("height_px", 480)
-    if not isinstance(w, int) or not isinstance(h, int) or w <= 0 or h <= 0:
-        raise ConfigError(source, "width_px", "expected positive integers width_px / height_px with hfov_deg")
-    half = math.radians(float(hfov)) / 2.0
-    if d.get("model", "pinhole") == "fisheye":
-        f = (w / 2.0) / half
-    else:
-        if hfov >= 179.0:
-            raise ConfigError(source, "hfov_deg", "a pinhole camera needs hfov_deg < 179 (use model: fisheye)")
-        f = (w / 2.0) / math.tan(half)
-    d["fx_px"] = d["fy_px"] = f
-    d.setdefault("cx_px", (w - 1) / 2.0)
-    d.setdefault("cy_px", (h - 1) / 2.0)
-    return d
 
 
 def extrinsic_from_dict(data: dict, source: str) -> Extrinsic:

@@ -21,7 +21,8 @@ from typing import Literal
 
 import numpy as np
 
-from config.loader import ConfigError, from_dict, load_yaml, param, resolve
+from config.camera_fov import focal_from_fov
+from config.loader import from_dict, load_yaml, param, resolve
 
 # (4.12): camera x right -> body -y, camera y down -> body -x, optical axis -> body -z.
 R_Q_C_THESIS = (0.0, -1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0)
@@ -131,38 +132,6 @@ class PadConfig:
             e = hw * (c + s)
             if t.x_m - e < x0 - 1e-9 or t.x_m + e > x1 + 1e-9 or t.y_m - e < y0 - 1e-9 or t.y_m + e > y1 + 1e-9:
                 raise ValueError(f"tags: tag {t.id} (with its white border) does not fit on deck_m")
-
-
-def focal_from_fov(data: dict, source: str) -> dict:
-    """Optional ``hfov_deg`` (horizontal field of view) instead of ``fx_px`` / ``fy_px``.
-
-    Pinhole: fx = (W / 2) / tan(hfov / 2); fisheye (equidistant): fx = (W / 2) / (hfov / 2).
-    ``cx_px`` / ``cy_px`` default to the image centre ((W - 1) / 2, OpenCV pixel centres).
-    The same rule is in vision/camera_model.py (sitl and vision do not import each other).
-    """
-    if "hfov_deg" not in data:
-        return data
-    d = dict(data)
-    hfov = d.pop("hfov_deg")
-    if isinstance(hfov, bool) or not isinstance(hfov, (int, float)) or not 1.0 <= hfov <= 240.0:
-        raise ConfigError(source, "hfov_deg", f"expected a number in [1, 240] deg, got {hfov!r}")
-    if "fx_px" in d or "fy_px" in d:
-        raise ConfigError(source, "hfov_deg", "give either hfov_deg or fx_px/fy_px, not both")
-    w = d.get("width_px", 752)
-    h = d.get("height_px", 480)
-    if not isinstance(w, int) or not isinstance(h, int) or w <= 0 or h <= 0:
-        raise ConfigError(source, "width_px", "expected positive integers width_px / height_px with hfov_deg")
-    half = math.radians(float(hfov)) / 2.0
-    if d.get("model", "pinhole") == "fisheye":
-        f = (w / 2.0) / half
-    else:
-        if hfov >= 179.0:
-            raise ConfigError(source, "hfov_deg", "a pinhole camera needs hfov_deg < 179 (use model: fisheye)")
-        f = (w / 2.0) / math.tan(half)
-    d["fx_px"] = d["fy_px"] = f
-    d.setdefault("cx_px", (w - 1) / 2.0)
-    d.setdefault("cy_px", (h - 1) / 2.0)
-    return d
 
 
 def load_camera_config(name_or_path: str | Path) -> CameraConfig:
