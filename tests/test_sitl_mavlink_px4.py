@@ -89,7 +89,9 @@ def test_px4_offboard_denied_without_stream_then_failsafe_on_loss(px4):
     dt = time.monotonic() - t_stop
     assert hb is not None and hb.custom_mode == LOITER
     assert 0.5 < dt < 1.5  # COM_OF_LOSS_T = 1 s (wall clock; the sim may catch up a little)
-    assert any(m.get_type() == "STATUSTEXT" and "Failsafe" in m.text for m in cl.seen)
+    failsafe_text = lambda m: m.get_type() == "STATUSTEXT" and "Failsafe" in m.text  # noqa: E731
+    # The text may come in the datagram after the heartbeat that showed the mode change.
+    assert any(failsafe_text(m) for m in cl.seen) or cl.wait_for("STATUSTEXT", 1.0, failsafe_text) is not None
 
 
 def test_px4_pilot_console_mode_change_takes_control(px4):
