@@ -1,0 +1,114 @@
+"""Camera frames for the lockstep harness: rendered + PadTracker, or synthetic from truth (thesis 2.27).
+
+The harness's one camera: at each capture instant it records what the camera
+would see (an image from the sitl renderer, or the thesis simulation's
+truth snapshot), and when that frame is delivered it turns it into the
+PadObservation / FrameMiss the Lander consumes.  Ground truth enters only
+through the renderer / the synthetic measurement model here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from estimation.measurements import FrameMiss, PadObservation
+from guidance.lander import Lander
+from sitl.scenario import Scenario
+from sitl.world import World
+
+
+class HarnessCamera:
+    """Camera frames -> PadObservation / FrameMiss, rendered+PadTracker or synthetic (2.27)."""
+
+    def __init__(self, mode: str, scenario: Scenario, world: World, rng: np.random.Generator) -> None:
+        from sitl.camera import load_camera_config, load_pad_config
+
+        self.mode = mode
+        self.world = world
+        self.rng = rng
+        self.cam = load_camera_config(scenario.camera)
+        self.pad = load_pad_config(scenario.pad)
+        self.R_q_c = Rotation.from_matrix(self.cam.R_q_c_matrix)
+        self.p_q_c = np.asarray(self.cam.t_q_c_m, dtype=float)
+        self.dropouts = tuple(scenario.vision_dropouts)
+        self.noise_m = 0.03  # thesis 4.3.1: 3 cm
+        self.frame_id = 0
+        # Tag corners in M (4 per tag) for the thesis sim's rule "the four corners of the target in view",
+        # applied per tag: a multi-tag pad is seen when any one of its tags is whole in the image.
+        pts = []
+        for tg in self.pad.tags:
+            h = tg.size_m / 2
+            c, s = math.cos(math.radians(tg.yaw_deg)), math.sin(math.radians(tg.yaw_deg))
+            for dx, dy in ((-h, -h), (h, -h), (h, h), (-h, h)):
+                pts.append([tg.x_m + c * dx - s * dy, tg.y_m + s * dx + c * dy, 0.0])
+        self.corners_m = np.array(pts)
+        if mode == "rendered":
+            from sitl.camera import CameraSim
+            import vision
+
+            self.sim = CameraSim(self.cam, self.pad, world.rng("harness_render"), vision_dropouts=self.dropouts)
+            cam_model, extr = vision.load_camera(scenario.camera)
+            layout = vision.load_pad_layout(scenario.pad)
+            self.tracker = vision.PadTracker(cam_model, layout, None, extr.R_q_c, extr.p_q_c_m)
+
+    def in_dropout(self, t: float) -> bool:
+        return any(t0 <= t < t0 + d for t0, d in self.dropouts)
+
+    def capture(self, t_cap: float) -> Any:
+        """Everything the camera records at t_cap (an image, or the synthetic truth snapshot)."""
+        self.frame_id += 1
+        R_e_c, p_e_c = self.world.camera_pose(self.R_q_c, self.p_q_c, t_cap)
+        R_e_m, p_e_m = self.world.pad_pose(t_cap)
+        if self.mode == "rendered":
+            img = self.sim.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
+            return ("img", self.frame_id, t_cap, img)
+        R_e_q, p_cg = self.world.vehicle_pose(t_cap)
+        visible = not self.in_dropout(t_cap) and self._pad_in_view(R_e_c, p_e_c, R_e_m, p_e_m)
+        return ("syn", self.frame_id, t_cap, (visible, R_e_q, p_cg, R_e_m, p_e_m))
+
+    def _pad_in_view(self, R_e_c: Rotation, p_e_c: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray) -> bool:
+        from sitl.camera import project_points
+
+        pts_e = R_e_m.apply(self.corners_m) + p_e_m
+        pts_c = R_e_c.inv().apply(pts_e - p_e_c)
+        front = pts_c[:, 2] > 0.05
+        uv = np.full((len(pts_c), 2), np.nan)
+        if np.any(front):
+            uv[front] = project_points(self.cam, pts_c[front])
+        inside = (np.isfinite(uv).all(axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] <= self.cam.width_px - 1)
+                  & (uv[:, 1] >= 0) & (uv[:, 1] <= self.cam.height_px - 1))
+        return bool(np.any(inside.reshape(-1, 4).all(axis=1)))
+
+    def process(self, item: Any, lander: Lander) -> PadObservation | FrameMiss:
+        kind, fid, t_cap, data = item
+        R_est = lander.attitude_at(t_cap)
+        if kind == "img":
+            import vision
+
+            frame = vision.Frame(fid, t_cap, data)
+            return self.tracker.process(frame, R_est, lander.predict_p_rel_q0(t_cap))
+        visible, R_e_q, p_cg, R_e_m, p_e_m = data
+        if not visible or R_est is None:
+            return FrameMiss(t_cap, fid)
+        # The thesis simulation's measurement (4.3.1, 2.27): the TRUE relative position in the body-planar
+        # frame Q0 (the vehicle's actual heading) plus 3 cm Gaussian noise, when the whole pad is in view.
+        # (Rendered frames instead go through the real chain, with the autopilot's attitude error.)
+        yaw = R_e_q.as_euler("ZYX")[0]
+        R_q0_e = Rotation.from_euler("z", -yaw)
+        p_r = R_q0_e.apply(p_e_m - p_cg) + self.rng.normal(0.0, self.noise_m, 3)
+        R_q0_m = R_q0_e * R_e_m
+        return PadObservation(t_cap, p_r, np.eye(3) * self.noise_m**2, R_q0_m, len(self.pad.tags), fid)
+
+
+def vision_available() -> bool:
+    """True when vision.PadTracker exists (rendered frames can be processed)."""
+    try:
+        import vision
+
+        return hasattr(vision, "PadTracker") and hasattr(vision, "Frame")
+    except Exception:  # noqa: BLE001 - any import problem means "not available"
+        return False
