@@ -9,7 +9,8 @@ restarted campaign skips every spec already there (resumable).
 
 API summary
 -----------
-- ``RunSpec(scenario, seed, vision="synthetic", control_hz=50.0, flavour="px4", max_sim_s=None)``;
+- ``RunSpec(scenario, seed, vision="synthetic", control_hz=50.0, flavour="px4", max_sim_s=None,
+  lander="lander_tuned")``;
   ``spec.key``.
 - ``campaign_scenarios() -> list[str]`` (the "all" set), ``resolve_scenarios("all" | "a,b")``,
   ``parse_seeds("1-50" | "1,3,5-7") -> list[int]``, ``expand(scenarios, seeds, **opts) -> list[RunSpec]``.
@@ -62,6 +63,9 @@ CAMPAIGN_SCENARIOS = (
     "campaign_gps_glitch",
 )
 
+#: The lander config campaigns fly unless told otherwise (what the daemon's sitl presets use).
+DEFAULT_LANDER = "lander_tuned"
+
 #: Keys that depend on the machine, not on the seed.
 WALL_CLOCK_KEYS = ("wall_time_s", "worker", "plot_path", "code_version")
 
@@ -74,11 +78,14 @@ class RunSpec:
     control_hz: float | str = 50.0
     flavour: str = "px4"
     max_sim_s: float | None = None
+    #: The companion's landing-core config (a name under config/ or a path): by default the 50 Hz
+    #: gains the daemon presets fly, so a campaign measures what a user would fly.
+    lander: str = DEFAULT_LANDER
 
     @property
     def key(self) -> str:
         cap = "" if self.max_sim_s is None else f"|max{self.max_sim_s:g}"
-        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}{cap}"
+        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander}{cap}"
 
 
 def campaign_scenarios() -> list[str]:
@@ -133,18 +140,31 @@ def expand(scenarios: Iterable[str], seeds: Iterable[int], *, seed_major: bool =
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """The git commit of the code this process flies (``+dirty`` with uncommitted edits), or ''."""
+    """The git commit of the code this process flies (``+dirty`` with uncommitted edits), or ''.
+
+    Edits under docs/ do not count: a campaign regenerated into docs/campaign rewrites its own
+    tracked runs.jsonl while it flies, which is not a change to the code being flown.
+    """
     import subprocess
 
     root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+                                ".", ":(exclude)docs"],
                                capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
     return f"{rev}+dirty" if rev and dirty else rev
+
+
+@lru_cache(maxsize=8)
+def _lander_config(name_or_path: str) -> Any:
+    """The LanderConfig for a spec (parsed once per process; frozen, so sharing it is safe)."""
+    from guidance.params import load_lander_config
+
+    return load_lander_config(name_or_path)
 
 
 def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, ...] = ()) -> dict[str, Any]:
@@ -161,7 +181,8 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
 
         pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
         res = fly(spec.scenario, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
-                  flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd)  # type: ignore[arg-type]
+                  flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
+                  lander_cfg=_lander_config(spec.lander))
         row = res.to_dict()
         row.update(base)
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently

@@ -163,11 +163,13 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
     facts = {s["scenario"]: _scenario_facts(s["scenario"]) for s in summary}
     figs = _plots(rows, summary, out, facts) if summary else []
     visions = sorted({str(r.get("vision")) for r in rows})
+    landers = sorted({str(r.get("lander")) for r in rows if r.get("lander")})
     L: list[str] = []
     L.append("# precland campaign report\n")
     if command:
         L.append(f"Regenerate with:\n\n```\n{command}\n```\n")
-    L.append(f"{len(rows)} lockstep landings over {len(summary)} scenarios; vision: {', '.join(visions)}. "
+    L.append(f"{len(rows)} lockstep landings over {len(summary)} scenarios; vision: {', '.join(visions)}; "
+             f"landing-core config: {', '.join(landers) or 'lander (Table 4.1)'}. "
              "Every run is deterministic for its seed (`runs.json` holds each run; `summary.json` the rows below).")
     if code_version:
         L.append(f" Code: commit {code_version} (`+dirty`: flown with uncommitted edits).")

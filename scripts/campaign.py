@@ -24,6 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.campaign import (  # noqa: E402
+    DEFAULT_LANDER,
     ResultStore,
     expand,
     parse_seeds,
@@ -72,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vision", default="synthetic", choices=("synthetic", "rendered", "auto"))
     ap.add_argument("--control-hz", default="50", help="control rate in Hz, or 'thesis' (10/20 Hz)")
     ap.add_argument("--flavour", default="px4", choices=("px4", "ardupilot"))
+    ap.add_argument("--lander", default=DEFAULT_LANDER,
+                    help=f"landing-core config, a name under config/ or a path (default {DEFAULT_LANDER}: the 50 Hz "
+                         "gains the daemon presets fly; 'lander' = thesis Table 4.1)")
     ap.add_argument("--max-sim-s", type=float, default=None, help="cap each flight's simulated time")
     ap.add_argument("--plot-seeds", default="1", help="seeds whose flights are plotted into <out>/plots ('' = none)")
     ap.add_argument("--report-only", action="store_true", help="no flying: rebuild tables and report from runs.jsonl")
@@ -96,13 +100,21 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"campaign: {err}", file=sys.stderr)
         return 2
+    try:
+        from config.loader import ConfigError
+        from guidance.params import load_lander_config
+
+        load_lander_config(a.lander)  # a broken or missing config fails here, not in every run
+    except (ConfigError, OSError, ValueError) as err:
+        print(f"campaign: --lander {a.lander}: {err}", file=sys.stderr)
+        return 2
     vision = a.vision
     if vision == "auto":
         from companion.harness import vision_available
 
         vision = "rendered" if vision_available() else "synthetic"
     specs = expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz, flavour=a.flavour,
-                   max_sim_s=a.max_sim_s)
+                   max_sim_s=a.max_sim_s, lander=a.lander)
 
     t0 = time.perf_counter()
     if a.report_only:

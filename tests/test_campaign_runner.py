@@ -124,6 +124,30 @@ def test_run_one_turns_an_exception_into_an_error_row():
     assert row["outcome"] == "error" and "vision" in row["reason"] and row["success"] is False
 
 
+def test_the_lander_config_is_part_of_a_run_and_of_its_key(tmp_path):
+    from companion.campaign import DEFAULT_LANDER, run_one
+
+    assert RunSpec("stationary", 1).lander == DEFAULT_LANDER == "lander_tuned"
+    # Rows flown with other gains must never be taken for finished runs of the default ones.
+    assert RunSpec("stationary", 1, lander="lander").key != RunSpec("stationary", 1).key
+    bad = tmp_path / "broken_lander.yaml"
+    bad.write_text("tracking: {k_r_p: -3}\n")
+    row = run_one(RunSpec("stationary", 1, max_sim_s=2.0, lander=str(bad)))
+    assert row["outcome"] == "error" and "k_r_p" in row["reason"]
+    a = run_one(RunSpec("stationary", 1, max_sim_s=6.0, lander="lander"))
+    b = run_one(RunSpec("stationary", 1, max_sim_s=6.0, lander="lander_tuned"))
+    assert a["outcome"] != "error" and b["outcome"] != "error"
+    assert a["rms"] != b["rms"]  # the gains really reached the flight
+
+
+def test_cli_refuses_a_missing_lander_config(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "campaign.py"), "--scenarios", "stationary",
+                        "--seeds", "1", "--out", str(tmp_path / "c"), "--lander", "no_such_lander"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "no_such_lander" in r.stderr
+    assert not (tmp_path / "c" / "runs.jsonl").exists()
+
+
 @pytest.mark.timeout(300)
 def test_cli_writes_summary_and_report(tmp_path):
     out = tmp_path / "c"
