@@ -17,6 +17,11 @@ and to score the run (Table 4.2 layout, touchdown, velocity lag).
 
 ``control_hz`` is a rate in Hz, or "thesis" for 10 Hz in the inertial stages
 and 20 Hz in the relative stages (thesis 4.3.1).
+
+``render_padless_frames`` (rendered vision only): by default a frame the
+renderer's geometry proves shows no pad is not rendered nor searched; the
+tracker gets the same miss a padless image gives (simulator shortcut,
+see companion/harness_vision.py).  True renders and searches every frame.
 """
 
 from __future__ import annotations
@@ -152,6 +157,7 @@ def fly(
     max_sim_s: float | None = None,
     link: LinkRates = LinkRates(),
     pad: str | None = None,
+    render_padless_frames: bool = False,
     _debug: dict | None = None,
 ) -> FlightResult:
     """Fly one landing in lockstep and score it (see module docstring)."""
@@ -176,7 +182,7 @@ def fly(
         cfg = dataclasses.replace(cfg, height=dataclasses.replace(cfg.height, max_climb_rate_mps=g.speed_up_mps,
                                                                     max_descent_rate_mps=g.speed_down_mps))
     lander = Lander(cfg, flavour)
-    cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"))
+    cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"), render_padless_frames=render_padless_frames)
     rec = _Recorder(world, lander)
 
     base_dt = 0.01

@@ -5,6 +5,18 @@ would see (an image from the sitl renderer, or the thesis simulation's
 truth snapshot), and when that frame is delivered it turns it into the
 PadObservation / FrameMiss the Lander consumes.  Ground truth enters only
 through the renderer / the synthetic measurement model here.
+
+Simulator shortcut (rendered mode, on unless ``render_padless_frames=True``):
+a frame for which the renderer's own geometry says no pad pixel would be drawn
+(``CameraSim.pad_in_frame``: pad outside the view or behind the camera, a
+vision dropout) is neither rendered nor searched.  The renderer still draws
+that frame's random numbers (``CameraSim.skip``), so every rendered frame is
+bit-identical to a full render, and the tracker gets a ``vision.BlankImage``:
+it plans its window / search exactly as for a real image and the detector
+returns no tag, the same FrameMiss and tracker state as a padless image
+(the ground texture gave 0 false detections in 1000 padless frames,
+``scripts/bench_vision.py``).  In the thesis scenario that is the ~20 s of
+approach before the pad enters the view: 45 % of the frames.
 """
 
 from __future__ import annotations
@@ -24,10 +36,17 @@ from sitl.world import World
 class HarnessCamera:
     """Camera frames -> PadObservation / FrameMiss, rendered+PadTracker or synthetic (2.27)."""
 
-    def __init__(self, mode: str, scenario: Scenario, world: World, rng: np.random.Generator) -> None:
+    def __init__(
+        self, mode: str, scenario: Scenario, world: World, rng: np.random.Generator, *,
+        render_padless_frames: bool = False,
+    ) -> None:
+        """``render_padless_frames``: render and search frames that provably show no pad too (slower,
+        same results; see the module docstring)."""
         from sitl.camera import load_camera_config, load_pad_config
 
         self.mode = mode
+        self.render_padless_frames = render_padless_frames
+        self.frames_skipped = 0
         self.world = world
         self.rng = rng
         self.cam = load_camera_config(scenario.camera)
@@ -64,6 +83,12 @@ class HarnessCamera:
         R_e_c, p_e_c = self.world.camera_pose(self.R_q_c, self.p_q_c, t_cap)
         R_e_m, p_e_m = self.world.pad_pose(t_cap)
         if self.mode == "rendered":
+            if not self.render_padless_frames and not self.sim.pad_in_frame(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap):
+                import vision
+
+                self.sim.skip(t_s=t_cap)
+                self.frames_skipped += 1
+                return ("img", self.frame_id, t_cap, vision.BlankImage(self.sim.shape))
             img = self.sim.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
             return ("img", self.frame_id, t_cap, img)
         R_e_q, p_cg = self.world.vehicle_pose(t_cap)

@@ -5,13 +5,14 @@
 
 from .camera_model import CameraModel, Extrinsic, load_camera
 from .compensation import compensate, predicted_in_camera
-from .detector import DetectorConfig, TagDetection, TagDetector
+from .detector import BlankImage, DetectorConfig, TagDetection, TagDetector
 from .pad_layout import PadLayout, TagSpec, load_pad_layout
 from .pose import CameraPadPose, solve_pad_pose
 from .tracker import Frame, PadTracker, TrackerConfig, TrackerStats
 from .window import WindowConfig, compute_window
 
 __all__ = [
+    "BlankImage",
     "CameraModel",
     "CameraPadPose",
     "DetectorConfig",

@@ -60,6 +60,15 @@ class DetectorConfig:
     )
 
 
+@dataclass(frozen=True)
+class BlankImage:
+    """Stands in for an image its source knows shows no tag, e.g. a simulated frame whose pad is out
+    of view (``companion.harness_vision``'s shortcut).  ``detect`` returns no tag for it without
+    looking, so a tracker fed one takes exactly the code path of a frame where nothing was found."""
+
+    shape: tuple[int, int]  # (height, width), as the image it replaces
+
+
 @dataclass(frozen=True, eq=False)
 class TagDetection:
     """One decoded tag; ``corners_px`` (4, 2) in full-image OpenCV pixel coordinates, IPPE_SQUARE order."""
@@ -106,12 +115,15 @@ class TagDetector:
         return inst
 
     def detect(
-        self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None,
+        self, image: np.ndarray | BlankImage, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None,
         prefilter: bool = False,
     ) -> list[TagDetection]:
-        """Detect in ``image`` (uint8 HxW) or its window ``roi`` = (x0, y0, x1, y1), end-exclusive.
+        """Detect in ``image`` (uint8 HxW, or a :class:`BlankImage`: no tags) or its window ``roi`` =
+        (x0, y0, x1, y1), end-exclusive.
 
         ``prefilter``: blur by ``prefilter_sigma_px`` first (symmetric, so corners stay unbiased)."""
+        if isinstance(image, BlankImage):
+            return []
         dec = snap_decimation(self.cfg.search_decimate if decimate is None else decimate)
         x0 = y0 = 0
         sub = image

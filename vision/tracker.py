@@ -29,7 +29,7 @@ from estimation.measurements import FrameMiss, PadObservation
 
 from .camera_model import CameraModel
 from .compensation import compensate, matrix_to_quat_xyzw, predicted_in_camera
-from .detector import DetectorConfig, TagDetection, TagDetector
+from .detector import BlankImage, DetectorConfig, TagDetection, TagDetector
 from .pad_layout import PadLayout
 from .pose import CameraPadPose, solve_pad_pose
 from .window import Window, WindowConfig, compute_window
@@ -43,7 +43,7 @@ class Frame:
 
     frame_id: int
     t_capture_s: float
-    image: np.ndarray
+    image: np.ndarray  # uint8 H x W; or a detector.BlankImage (a frame known to show no tag)
 
 
 @dataclass(frozen=True)
@@ -214,10 +214,12 @@ class PadTracker:
             self.stats.dropped_bad_time += 1
             return miss
         img = getattr(frame, "image", None)
-        if (
-            not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 2
-            or img.shape != (self.camera.height_px, self.camera.width_px)
-        ):
+        shape = (self.camera.height_px, self.camera.width_px)
+        if isinstance(img, BlankImage):
+            ok = tuple(img.shape) == shape  # a known-empty frame: the detector returns nothing for it
+        else:
+            ok = isinstance(img, np.ndarray) and img.dtype == np.uint8 and img.ndim == 2 and img.shape == shape
+        if not ok:
             self.stats.dropped_bad_frame += 1
             return miss
         if R_e_q_at_capture is None:

@@ -144,6 +144,7 @@ class CameraSim:
             for _ in range(_NOISE_BANK)
         ]
         self.frames_rendered = 0
+        self.frames_skipped = 0  # captured but not rendered (see skip)
 
     @classmethod
     def from_scenario(cls, scenario: object, rng: np.random.Generator, **kw: object) -> "CameraSim":
@@ -201,6 +202,32 @@ class CameraSim:
             img = self._motion_blur(img, motion, depth)
         return self._finish(img)
 
+    def pad_in_frame(
+        self, R_e_c: Rotation | np.ndarray, p_e_c_m: np.ndarray, R_e_m: Rotation | np.ndarray, p_e_m: np.ndarray,
+        *, t_s: float,
+    ) -> bool:
+        """Whether :meth:`render` with these poses would draw any pad pixel.
+
+        False exactly when ``render`` skips the pad: a vision dropout, the camera at or below the deck
+        plane, or the pad's region of interest (the same coarse-grid test ``render`` uses, with its
+        margins) empty.  Motion blur cannot bring an undrawn pad in: it only smears drawn pixels.
+        A frame for which this is False shows only ground (or is black).
+        """
+        if self.in_dropout(t_s):
+            return False
+        Rec = _as_matrix(R_e_c)
+        p = np.asarray(p_e_c_m, dtype=np.float64).reshape(3)
+        return self._pad_roi(Rec, p, _as_matrix(R_e_m), np.asarray(p_e_m, dtype=np.float64).reshape(3)) is not None
+
+    def skip(self, *, t_s: float) -> None:
+        """Account for a frame captured at ``t_s`` but not rendered (the caller knows it shows no pad).
+
+        Draws the same per-frame random numbers :meth:`render` would, so the frames rendered after a
+        skipped one are bit-identical to those of a CameraSim that rendered every frame.
+        """
+        self._photometric(self.in_dropout(t_s) and self.dropout_mode == "black")
+        self.frames_skipped += 1
+
     def render_from_body(
         self, R_e_q: Rotation, p_e_q_m: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray, *, t_s: float,
         motion: CameraMotion | None = None,
@@ -256,8 +283,10 @@ class CameraSim:
         rows[1] = rows[1] * s + (0.5 * s - 0.5) * rows[2]
         return rows @ Rme @ Rec
 
-    def _render_pad(self, img: np.ndarray, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> float | None:
-        """Composite the pad into ``img`` in place; returns the camera-to-pad depth (for blur) or None."""
+    def _pad_roi(
+        self, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray
+    ) -> tuple[int, int, int, int, np.ndarray] | None:
+        """The image rows r0:r1, cols c0:c1 that may show the pad, and its level-0 map M0; None = no pad."""
         M0 = self._pad_matrix(Rec, p, Rem, pm, 0)
         if M0 is None:
             return None
@@ -283,6 +312,14 @@ class CameraSim:
         c1 = min(max(b[3] for b in boxes) * _COARSE, W)
         if r1 <= r0 or c1 <= c0:
             return None
+        return int(r0), int(r1), int(c0), int(c1), M0
+
+    def _render_pad(self, img: np.ndarray, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> float | None:
+        """Composite the pad into ``img`` in place; returns the camera-to-pad depth (for blur) or None."""
+        box = self._pad_roi(Rec, p, Rem, pm)
+        if box is None:
+            return None
+        r0, r1, c0, c1, M0 = box
         rays = self._rays[r0:r1, c0:c1]
         # mip level from the pixel footprint (texels per pixel) at the ROI's middle
         ri, ci = (r1 - r0) // 2, (c1 - c0) // 2
@@ -337,10 +374,14 @@ class CameraSim:
         ker /= ker.sum()
         return cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
 
-    def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
+    def _photometric(self, blackout: bool) -> tuple[float, np.ndarray]:
+        """This frame's exposure gain and noise image: the only per-frame random draws of a render."""
         s = self.cam.sensor
         gain = 0.0 if blackout else max(0.0, s.gain * (1.0 + s.gain_jitter * float(self._gain_rng.standard_normal())))
-        noise = self._noise[int(self._pick_rng.integers(0, _NOISE_BANK))]
+        return gain, self._noise[int(self._pick_rng.integers(0, _NOISE_BANK))]
+
+    def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
+        gain, noise = self._photometric(blackout)
         out = cv2.scaleAdd(img, gain, noise)
         if self._valid_mask is not None:
             out = cv2.multiply(out, self._valid_mask)
