@@ -83,13 +83,15 @@ class HarnessCamera:
         R_e_c, p_e_c = self.world.camera_pose(self.R_q_c, self.p_q_c, t_cap)
         R_e_m, p_e_m = self.world.pad_pose(t_cap)
         if self.mode == "rendered":
-            if not self.render_padless_frames and not self.sim.pad_in_frame(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap):
-                import vision
+            if self.render_padless_frames:
+                img = self.sim.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
+            else:
+                img = self.sim.render_if_pad(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
+                if img is None:  # the renderer proved the frame padless and skipped it (module docstring)
+                    import vision
 
-                self.sim.skip(t_s=t_cap)
-                self.frames_skipped += 1
-                return ("img", self.frame_id, t_cap, vision.BlankImage(self.sim.shape))
-            img = self.sim.render(R_e_c, p_e_c, R_e_m, p_e_m, t_s=t_cap)
+                    self.frames_skipped += 1
+                    img = vision.BlankImage(self.sim.shape)
             return ("img", self.frame_id, t_cap, img)
         R_e_q, p_cg = self.world.vehicle_pose(t_cap)
         visible = not self.in_dropout(t_cap) and self._pad_in_view(R_e_c, p_e_c, R_e_m, p_e_m)

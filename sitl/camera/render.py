@@ -183,21 +183,38 @@ class CameraSim:
         motion: CameraMotion | None = None,
     ) -> np.ndarray:
         """One frame (H x W uint8) seen from camera pose (R_e_c, p_e_c_m) with the pad at (R_e_m, p_e_m)."""
-        H, W = self.shape
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
         dropout = self.in_dropout(t_s)
+        return self._render(Rec, p, None if dropout else self._pad_roi(Rec, p, Rem, pm), Rem, pm, dropout, motion)
+
+    def render_if_pad(
+        self, R_e_c: Rotation | np.ndarray, p_e_c_m: np.ndarray, R_e_m: Rotation | np.ndarray, p_e_m: np.ndarray,
+        *, t_s: float, motion: CameraMotion | None = None,
+    ) -> np.ndarray | None:
+        """:meth:`render` when :meth:`pad_in_frame`, else :meth:`skip` and None (the pad test done once)."""
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
+        box = None if self.in_dropout(t_s) else self._pad_roi(Rec, p, Rem, pm)
+        if box is None:
+            self.skip(t_s=t_s)
+            return None
+        return self._render(Rec, p, box, Rem, pm, False, motion)
+
+    @staticmethod
+    def _poses(R_e_c, p_e_c_m, R_e_m, p_e_m) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # noqa: ANN001
+        return (_as_matrix(R_e_c), np.asarray(p_e_c_m, dtype=np.float64).reshape(3),
+                _as_matrix(R_e_m), np.asarray(p_e_m, dtype=np.float64).reshape(3))
+
+    def _render(
+        self, Rec: np.ndarray, p: np.ndarray, box: tuple | None, Rem: np.ndarray, pm: np.ndarray, dropout: bool,
+        motion: CameraMotion | None,
+    ) -> np.ndarray:
+        """Ground, the pad in ``box`` (from :meth:`_pad_roi`; None = no pad), blur, photometry."""
         if dropout and self.dropout_mode == "black":
-            img = np.zeros((H, W), np.float32)
-            return self._finish(img, blackout=True)
-        Rec = _as_matrix(R_e_c)
-        p = np.asarray(p_e_c_m, dtype=np.float64).reshape(3)
+            return self._finish(np.zeros(self.shape, np.float32), blackout=True)
         img = self._render_ground(Rec, p)
         depth = max(p[2], 0.05)
-        if not dropout:
-            Rem = _as_matrix(R_e_m)
-            pm = np.asarray(p_e_m, dtype=np.float64).reshape(3)
-            d = self._render_pad(img, Rec, p, Rem, pm)
-            if d is not None:
-                depth = d
+        if box is not None:
+            depth = self._render_pad(img, box, Rec, p, Rem, pm)
         if motion is not None:
             img = self._motion_blur(img, motion, depth)
         return self._finish(img)
@@ -215,9 +232,8 @@ class CameraSim:
         """
         if self.in_dropout(t_s):
             return False
-        Rec = _as_matrix(R_e_c)
-        p = np.asarray(p_e_c_m, dtype=np.float64).reshape(3)
-        return self._pad_roi(Rec, p, _as_matrix(R_e_m), np.asarray(p_e_m, dtype=np.float64).reshape(3)) is not None
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
+        return self._pad_roi(Rec, p, Rem, pm) is not None
 
     def skip(self, *, t_s: float) -> None:
         """Account for a frame captured at ``t_s`` but not rendered (the caller knows it shows no pad).
@@ -260,12 +276,14 @@ class CameraSim:
     @staticmethod
     def _plane_map(rays: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Texture coordinates of rays hitting a plane: homogeneous transform, divide, reject upward rays."""
-        h = cv2.transform(rays, M)
+        h = cv2.transform(rays, M)  # float32, like rays and M
         w = h[..., 2]
-        down = w < -1e-7
-        wsafe = np.where(down, w, -1.0)
-        mx = np.where(down, h[..., 0] / wsafe, _OUTSIDE).astype(np.float32)
-        my = np.where(down, h[..., 1] / wsafe, _OUTSIDE).astype(np.float32)
+        up = w >= -1e-7
+        w[up] = -1.0  # in place: h is ours; the divisions below are then safe
+        mx = np.divide(h[..., 0], w)
+        my = np.divide(h[..., 1], w)
+        mx[up] = _OUTSIDE
+        my[up] = _OUTSIDE
         np.clip(mx, _OUTSIDE, -_OUTSIDE, out=mx)
         np.clip(my, _OUTSIDE, -_OUTSIDE, out=my)
         return mx, my
@@ -314,11 +332,12 @@ class CameraSim:
             return None
         return int(r0), int(r1), int(c0), int(c1), M0
 
-    def _render_pad(self, img: np.ndarray, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> float | None:
-        """Composite the pad into ``img`` in place; returns the camera-to-pad depth (for blur) or None."""
-        box = self._pad_roi(Rec, p, Rem, pm)
-        if box is None:
-            return None
+    def _render_pad(
+        self, img: np.ndarray, box: tuple[int, int, int, int, np.ndarray], Rec: np.ndarray, p: np.ndarray,
+        Rem: np.ndarray, pm: np.ndarray,
+    ) -> float:
+        """Composite the pad into ``img`` in place inside ``box`` (:meth:`_pad_roi`); returns the
+        camera-to-pad depth (for blur)."""
         r0, r1, c0, c1, M0 = box
         rays = self._rays[r0:r1, c0:c1]
         # mip level from the pixel footprint (texels per pixel) at the ROI's middle
