@@ -354,9 +354,8 @@ class CameraSim:
         pmx, pmy = self._plane_map(rays, M.astype(np.float32))
         padv = cv2.remap(self._pad_levels[level], pmx, pmy, cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
-        roi = img[r0:r1, c0:c1]
-        on = padv >= 0.0
-        roi[on] = padv[on] * 255.0
+        # deck texels are >= 0; rays off the deck sample the -1 border (also blended at the deck's edge)
+        np.copyto(img[r0:r1, c0:c1], padv * 255.0, where=padv >= 0.0)
         depth = float(np.linalg.norm(pm - p))
         return depth
 
