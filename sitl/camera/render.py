@@ -15,6 +15,11 @@ per-frame jitter, black level and sensor noise (a pre-drawn seeded bank).
 
 ``t_s`` passed to :meth:`CameraSim.render` is the capture instant: the middle
 of the exposure (blur is symmetric about it).
+
+A caller that only needs frames showing the pad (the lockstep harness) uses
+:meth:`CameraSim.render_if_pad`: it returns None, and skips the frame while
+still drawing its random numbers, when :meth:`CameraSim.pad_in_frame` (the
+same pad region test ``render`` applies) says no pad pixel would be drawn.
 """
 
 from __future__ import annotations
