@@ -15,6 +15,11 @@ per-frame jitter, black level and sensor noise (a pre-drawn seeded bank).
 
 ``t_s`` passed to :meth:`CameraSim.render` is the capture instant: the middle
 of the exposure (blur is symmetric about it).
+
+A caller that only needs frames showing the pad (the lockstep harness) uses
+:meth:`CameraSim.render_if_pad`: it returns None, and skips the frame while
+still drawing its random numbers, when :meth:`CameraSim.pad_in_frame` (the
+same pad region test ``render`` applies) says no pad pixel would be drawn.
 """
 
 from __future__ import annotations
@@ -144,6 +149,7 @@ class CameraSim:
             for _ in range(_NOISE_BANK)
         ]
         self.frames_rendered = 0
+        self.frames_skipped = 0  # captured but not rendered (see skip)
 
     @classmethod
     def from_scenario(cls, scenario: object, rng: np.random.Generator, **kw: object) -> "CameraSim":
@@ -182,24 +188,66 @@ class CameraSim:
         motion: CameraMotion | None = None,
     ) -> np.ndarray:
         """One frame (H x W uint8) seen from camera pose (R_e_c, p_e_c_m) with the pad at (R_e_m, p_e_m)."""
-        H, W = self.shape
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
         dropout = self.in_dropout(t_s)
+        return self._render(Rec, p, None if dropout else self._pad_roi(Rec, p, Rem, pm), Rem, pm, dropout, motion)
+
+    def render_if_pad(
+        self, R_e_c: Rotation | np.ndarray, p_e_c_m: np.ndarray, R_e_m: Rotation | np.ndarray, p_e_m: np.ndarray,
+        *, t_s: float, motion: CameraMotion | None = None,
+    ) -> np.ndarray | None:
+        """:meth:`render` when :meth:`pad_in_frame`, else :meth:`skip` and None (the pad test done once)."""
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
+        box = None if self.in_dropout(t_s) else self._pad_roi(Rec, p, Rem, pm)
+        if box is None:
+            self.skip(t_s=t_s)
+            return None
+        return self._render(Rec, p, box, Rem, pm, False, motion)
+
+    @staticmethod
+    def _poses(R_e_c, p_e_c_m, R_e_m, p_e_m) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # noqa: ANN001
+        return (_as_matrix(R_e_c), np.asarray(p_e_c_m, dtype=np.float64).reshape(3),
+                _as_matrix(R_e_m), np.asarray(p_e_m, dtype=np.float64).reshape(3))
+
+    def _render(
+        self, Rec: np.ndarray, p: np.ndarray, box: tuple | None, Rem: np.ndarray, pm: np.ndarray, dropout: bool,
+        motion: CameraMotion | None,
+    ) -> np.ndarray:
+        """Ground, the pad in ``box`` (from :meth:`_pad_roi`; None = no pad), blur, photometry."""
         if dropout and self.dropout_mode == "black":
-            img = np.zeros((H, W), np.float32)
-            return self._finish(img, blackout=True)
-        Rec = _as_matrix(R_e_c)
-        p = np.asarray(p_e_c_m, dtype=np.float64).reshape(3)
+            return self._finish(np.zeros(self.shape, np.float32), blackout=True)
         img = self._render_ground(Rec, p)
         depth = max(p[2], 0.05)
-        if not dropout:
-            Rem = _as_matrix(R_e_m)
-            pm = np.asarray(p_e_m, dtype=np.float64).reshape(3)
-            d = self._render_pad(img, Rec, p, Rem, pm)
-            if d is not None:
-                depth = d
+        if box is not None:
+            depth = self._render_pad(img, box, Rec, p, Rem, pm)
         if motion is not None:
             img = self._motion_blur(img, motion, depth)
         return self._finish(img)
+
+    def pad_in_frame(
+        self, R_e_c: Rotation | np.ndarray, p_e_c_m: np.ndarray, R_e_m: Rotation | np.ndarray, p_e_m: np.ndarray,
+        *, t_s: float,
+    ) -> bool:
+        """Whether :meth:`render` with these poses would draw any pad pixel.
+
+        False exactly when ``render`` skips the pad: a vision dropout, the camera at or below the deck
+        plane, or the pad's region of interest (the same coarse-grid test ``render`` uses, with its
+        margins) empty.  Motion blur cannot bring an undrawn pad in: it only smears drawn pixels.
+        A frame for which this is False shows only ground (or is black).
+        """
+        if self.in_dropout(t_s):
+            return False
+        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
+        return self._pad_roi(Rec, p, Rem, pm) is not None
+
+    def skip(self, *, t_s: float) -> None:
+        """Account for a frame captured at ``t_s`` but not rendered (the caller knows it shows no pad).
+
+        Draws the same per-frame random numbers :meth:`render` would, so the frames rendered after a
+        skipped one are bit-identical to those of a CameraSim that rendered every frame.
+        """
+        self._photometric(self.in_dropout(t_s) and self.dropout_mode == "black")
+        self.frames_skipped += 1
 
     def render_from_body(
         self, R_e_q: Rotation, p_e_q_m: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray, *, t_s: float,
@@ -233,12 +281,14 @@ class CameraSim:
     @staticmethod
     def _plane_map(rays: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Texture coordinates of rays hitting a plane: homogeneous transform, divide, reject upward rays."""
-        h = cv2.transform(rays, M)
+        h = cv2.transform(rays, M)  # float32, like rays and M
         w = h[..., 2]
-        down = w < -1e-7
-        wsafe = np.where(down, w, -1.0)
-        mx = np.where(down, h[..., 0] / wsafe, _OUTSIDE).astype(np.float32)
-        my = np.where(down, h[..., 1] / wsafe, _OUTSIDE).astype(np.float32)
+        up = w >= -1e-7
+        w[up] = -1.0  # in place: h is ours; the divisions below are then safe
+        mx = np.divide(h[..., 0], w)
+        my = np.divide(h[..., 1], w)
+        mx[up] = _OUTSIDE
+        my[up] = _OUTSIDE
         np.clip(mx, _OUTSIDE, -_OUTSIDE, out=mx)
         np.clip(my, _OUTSIDE, -_OUTSIDE, out=my)
         return mx, my
@@ -256,8 +306,10 @@ class CameraSim:
         rows[1] = rows[1] * s + (0.5 * s - 0.5) * rows[2]
         return rows @ Rme @ Rec
 
-    def _render_pad(self, img: np.ndarray, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> float | None:
-        """Composite the pad into ``img`` in place; returns the camera-to-pad depth (for blur) or None."""
+    def _pad_roi(
+        self, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray
+    ) -> tuple[int, int, int, int, np.ndarray] | None:
+        """The image rows r0:r1, cols c0:c1 that may show the pad, and its level-0 map M0; None = no pad."""
         M0 = self._pad_matrix(Rec, p, Rem, pm, 0)
         if M0 is None:
             return None
@@ -283,6 +335,15 @@ class CameraSim:
         c1 = min(max(b[3] for b in boxes) * _COARSE, W)
         if r1 <= r0 or c1 <= c0:
             return None
+        return int(r0), int(r1), int(c0), int(c1), M0
+
+    def _render_pad(
+        self, img: np.ndarray, box: tuple[int, int, int, int, np.ndarray], Rec: np.ndarray, p: np.ndarray,
+        Rem: np.ndarray, pm: np.ndarray,
+    ) -> float:
+        """Composite the pad into ``img`` in place inside ``box`` (:meth:`_pad_roi`); returns the
+        camera-to-pad depth (for blur)."""
+        r0, r1, c0, c1, M0 = box
         rays = self._rays[r0:r1, c0:c1]
         # mip level from the pixel footprint (texels per pixel) at the ROI's middle
         ri, ci = (r1 - r0) // 2, (c1 - c0) // 2
@@ -298,9 +359,8 @@ class CameraSim:
         pmx, pmy = self._plane_map(rays, M.astype(np.float32))
         padv = cv2.remap(self._pad_levels[level], pmx, pmy, cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
-        roi = img[r0:r1, c0:c1]
-        on = padv >= 0.0
-        roi[on] = padv[on] * 255.0
+        # deck texels are >= 0; rays off the deck sample the -1 border (also blended at the deck's edge)
+        np.copyto(img[r0:r1, c0:c1], padv * 255.0, where=padv >= 0.0)
         depth = float(np.linalg.norm(pm - p))
         return depth
 
@@ -337,10 +397,14 @@ class CameraSim:
         ker /= ker.sum()
         return cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
 
-    def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
+    def _photometric(self, blackout: bool) -> tuple[float, np.ndarray]:
+        """This frame's exposure gain and noise image: the only per-frame random draws of a render."""
         s = self.cam.sensor
         gain = 0.0 if blackout else max(0.0, s.gain * (1.0 + s.gain_jitter * float(self._gain_rng.standard_normal())))
-        noise = self._noise[int(self._pick_rng.integers(0, _NOISE_BANK))]
+        return gain, self._noise[int(self._pick_rng.integers(0, _NOISE_BANK))]
+
+    def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
+        gain, noise = self._photometric(blackout)
         out = cv2.scaleAdd(img, gain, noise)
         if self._valid_mask is not None:
             out = cv2.multiply(out, self._valid_mask)
