@@ -153,8 +153,14 @@ def fly(
     link: LinkRates = LinkRates(),
     pad: str | None = None,
     _debug: dict | None = None,
+    _part_cpu_s: dict[str, float] | None = None,
 ) -> FlightResult:
-    """Fly one landing in lockstep and score it (see module docstring)."""
+    """Fly one landing in lockstep and score it (see module docstring).
+
+    ``_part_cpu_s`` (a dict, for scripts/bench_landing.py) turns on per-part CPU timers and
+    receives the CPU seconds (process_time) spent in each part of the loop: see :class:`_PartClock`.
+    Off (None) the loop runs untimed.
+    """
     wall0 = time.perf_counter()
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if pad is not None:
@@ -178,6 +184,11 @@ def fly(
     lander = Lander(cfg, flavour)
     cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"))
     rec = _Recorder(world, lander)
+    if _part_cpu_s is not None:  # the loop below then calls timing proxies instead of the objects themselves
+        clock = _PartClock()
+        ap, lander, cam, rec = (clock.wrap(ap, "world+autopilot"), clock.wrap(lander, "lander"),
+                                clock.wrap(cam, "camera", {"capture": "camera capture", "process": "camera process"}),
+                                clock.wrap(rec, "recorder"))
 
     base_dt = 0.01
     t_end = min(sc.duration_s, max_sim_s) if max_sim_s else sc.duration_s
@@ -264,6 +275,10 @@ def fly(
             break
 
     wall = time.perf_counter() - wall0
+    if _part_cpu_s is not None:
+        ap, lander, cam, rec = (o._obj for o in (ap, lander, cam, rec))  # type: ignore[attr-defined]
+        _part_cpu_s.update(clock.exclusive_s)
+        _part_cpu_s["harness loop"] = time.process_time() - clock.t0 - sum(clock.exclusive_s.values())
     if _debug is not None:
         _debug.update(recorder=rec, lander=lander, world=world, autopilot=ap)
     res = rec.result(sc, seed, flavour, control_hz, vision, end_reason, wall)
@@ -272,6 +287,55 @@ def fly(
         rec.plot(path, res)
         res = dataclasses.replace(res, plot_path=str(path))
     return res
+
+
+class _PartClock:
+    """Exclusive CPU time (process_time) per part of the lockstep loop, for benchmarking only.
+
+    ``wrap(obj, part)`` returns a proxy whose method calls are timed and charged to ``part``;
+    a timed call made inside another (the camera asking the Lander for the attitude at the
+    capture time) is charged to the inner part only, so the parts add up to the total.
+    Attribute reads (``ap.nav``, ``lander.phase``) pass through untimed.
+    """
+
+    def __init__(self) -> None:
+        self.exclusive_s: dict[str, float] = {}
+        self._stack: list[list] = []  # [part, t_start, time charged to nested calls]
+        self.t0 = time.process_time()
+
+    def wrap(self, obj: Any, part: str, per_method: dict[str, str] | None = None) -> Any:
+        return _TimedProxy(obj, self, part, per_method or {})
+
+    def call(self, part: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        self.exclusive_s.setdefault(part, 0.0)
+        frame = [part, time.process_time(), 0.0]
+        self._stack.append(frame)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            self._stack.pop()
+            total = time.process_time() - frame[1]
+            self.exclusive_s[part] += total - frame[2]
+            if self._stack:
+                self._stack[-1][2] += total
+
+
+class _TimedProxy:
+    """Forwards to ``_obj``; bound methods come back wrapped in the clock (see _PartClock)."""
+
+    def __init__(self, obj: Any, clock: _PartClock, part: str, per_method: dict[str, str]) -> None:
+        self._obj, self._clock, self._part, self._per_method = obj, clock, part, per_method
+        self._wrapped: dict[str, Any] = {}
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self._obj, name)
+        if not callable(attr) or name.startswith("__"):
+            return attr
+        w = self._wrapped.get(name)
+        if w is None:
+            part, clock = self._per_method.get(name, self._part), self._clock
+            w = self._wrapped[name] = lambda *a, **k: clock.call(part, getattr(self._obj, name), *a, **k)
+        return w
 
 
 class _Recorder:

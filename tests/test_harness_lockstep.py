@@ -85,3 +85,26 @@ def test_ardupilot_thrust_as_climb_rate_lands():
     r = fly("stationary", 2, control_hz=20, vision="synthetic", flavour="ardupilot", ardupilot_thrust="climb_rate")
     assert r.success, r.reason
     assert r.flavour == "ardupilot"
+
+
+def test_part_timers_do_not_change_the_flight_and_account_for_the_cpu():
+    a = fly("stationary", 3, control_hz=50, vision="synthetic", max_sim_s=8).to_dict()
+    parts: dict[str, float] = {}
+    b = fly("stationary", 3, control_hz=50, vision="synthetic", max_sim_s=8, _part_cpu_s=parts).to_dict()
+    for d in (a, b):
+        d.pop("wall_time_s")
+    assert a == b
+    for p in ("world+autopilot", "lander", "camera capture", "camera process", "recorder", "harness loop"):
+        assert p in parts and parts[p] >= 0.0, parts
+    assert parts["world+autopilot"] > 0.0 and parts["lander"] > 0.0
+
+
+def test_bench_landing_script_ends_with_one_json_line():
+    cmd = [sys.executable, str(ROOT / "scripts" / "bench_landing.py"), "--scenario", "stationary", "--seeds", "1",
+           "--vision", "synthetic"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["realtime_factor_synthetic"] > 0 and "realtime_factor_rendered" not in summary
+    assert set(summary["parts_cpu_s_synthetic"]) >= {"world+autopilot", "lander", "recorder"}
+    assert summary["rows"][0]["seed"] == 1
