@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from companion.harness_vision import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
 from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
@@ -39,6 +38,7 @@ from guidance.lander import Lander
 from guidance.params import LanderConfig, load_lander_config
 from sitl.autopilot import Autopilot, default_params
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import quat_yaw
 from sitl.world import World
 
 
@@ -223,12 +223,14 @@ def fly(
                 rc = sc.sensors.range
                 lander.on_range(RangeSample(r.t_s, r.distance_m, getattr(rc, "min_m", 0.2), getattr(rc, "max_m", 7.0)))
             rec.on_reading(r)
-        nav = ap.nav
-        if t >= next_t["att"] - 1e-9:
+        att_due, nav_due = t >= next_t["att"] - 1e-9, t >= next_t["nav"] - 1e-9
+        if att_due or nav_due:
+            nav = ap.nav  # only when a stream is due: each new NavState builds a scipy Rotation
+        if att_due:
             next_t["att"] = t + 1.0 / link.attitude_hz
             if nav.attitude_valid:
                 lander.on_attitude(AttitudeSample(t, nav.R_e_q, np.asarray(nav.rates_q_radps)))
-        if t >= next_t["nav"] - 1e-9:
+        if nav_due:
             next_t["nav"] = t + 1.0 / link.nav_hz
             if nav.position_valid:
                 lander.on_nav(VehicleNavSample(t, np.asarray(nav.p_e_m), np.asarray(nav.v_e_mps)))
@@ -287,6 +289,12 @@ def fly(
         rec.plot(path, res)
         res = dataclasses.replace(res, plot_path=str(path))
     return res
+
+
+def _rot_z_inv(yaw: float, v: np.ndarray) -> np.ndarray:
+    """R_z(-yaw) v: an E vector in the frame E rotated by ``yaw`` about z (Q0 for the vehicle's yaw)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
 
 
 class _PartClock:
@@ -355,19 +363,19 @@ class _Recorder:
                 _, p = self.world.vehicle_pose(r.t_s)
                 self.gps_err.append(np.asarray(r.p_e_m)[:2] - p[:2])
             elif k == "MagReading":
-                R, _ = self.world.vehicle_pose(r.t_s)
-                yaw = R.as_euler("ZYX")[0]
+                yaw = self.world.vehicle_yaw(r.t_s)
                 self.mag_err.append(math.remainder(float(r.yaw_enu_rad) - yaw, 2 * math.pi))
         except ValueError:
             pass
 
     def on_control(self, t: float, sp) -> None:
         tr = self.world.truth()
-        yaw = tr.R_e_q.as_euler("ZYX")[0]
-        Rz = Rotation.from_euler("z", -yaw)
+        # True Q0 = E rotated by the true yaw, straight from the quaternion (no scipy Rotation: this
+        # runs at the control rate and the Rotation round trip cost more than the rest of the row).
+        yaw = quat_yaw(tr.q_e_q_wxyz)
         rel_e = tr.pad_p_e_m - tr.p_e_m
-        rel_q0 = Rz.apply(rel_e)
-        vrel_q0 = Rz.apply(tr.pad_v_e_mps - tr.v_e_mps)
+        rel_q0 = _rot_z_inv(yaw, rel_e)
+        vrel_q0 = _rot_z_inv(yaw, tr.pad_v_e_mps - tr.v_e_mps)
         st = self.lander.status()
         est = self.lander.rel.state if self.lander.rel.initialised else None
         est_p = est.p_rel_q0_m if est is not None else np.full(3, np.nan)

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .measurements import AttitudeSample
+from .rotations import quat_to_matrix
 
 
 @dataclass
@@ -33,7 +34,7 @@ class AttitudeHistoryStats:
 
 
 class AttitudeHistory:
-    """Ring buffer of (t_s, quaternion). ``at(t_s) -> Rotation | None``."""
+    """Ring buffer of (t_s, quaternion). ``at(t_s) -> Rotation | None`` (``matrix_at`` / ``quat_at``: the same, unwrapped)."""
 
     def __init__(self, capacity: int = 1024, max_hold_s: float = 0.0, max_gap_s: float = 0.5) -> None:
         if capacity < 2:
@@ -62,7 +63,7 @@ class AttitudeHistory:
         """Append; samples not strictly newer than the newest are rejected (counted)."""
         t = float(t_s)
         q = np.asarray(R_e_q.as_quat(), dtype=float)
-        if not math.isfinite(t) or not np.all(np.isfinite(q)):
+        if not math.isfinite(t) or not np.isfinite(q).all():
             self.stats.rejected_bad += 1
             return False
         if self._n and t <= self.newest_s:
@@ -107,12 +108,18 @@ class AttitudeHistory:
         i = (self._head - 1) % self.capacity
         return float(self._t[i]), Rotation.from_quat(self._q[i])
 
-    def _ordered(self) -> tuple[np.ndarray, np.ndarray]:
-        idx = (np.arange(self._n) + self._head - self._n) % self.capacity
-        return self._t[idx], self._q[idx]
-
     def at(self, t_s: float) -> Rotation | None:
         """Attitude R_e_q at ``t_s`` (slerp between neighbours), or None outside the buffer."""
+        q = self.quat_at(t_s)
+        return None if q is None else Rotation.from_quat(q)
+
+    def matrix_at(self, t_s: float) -> np.ndarray | None:
+        """As :meth:`at`, as the 3x3 matrix of R_e_q: the IMU-rate fast path (no scipy Rotation is built)."""
+        q = self.quat_at(t_s)
+        return None if q is None else quat_to_matrix(q)
+
+    def quat_at(self, t_s: float) -> np.ndarray | None:
+        """As :meth:`at`, as a quaternion (x, y, z, w); the hits / misses are counted here."""
         t = float(t_s)
         if self._n == 0 or not math.isfinite(t):
             self.stats.miss_too_old += 1
@@ -124,17 +131,29 @@ class AttitudeHistory:
         if t >= newest:
             if t - newest <= self.max_hold_s:
                 self.stats.hits += 1
-                return Rotation.from_quat(self._q[(self._head - 1) % self.capacity])
+                return self._q[(self._head - 1) % self.capacity].copy()
             self.stats.miss_too_new += 1
             return None
-        ts, qs = self._ordered()
-        i = int(np.searchsorted(ts, t, side="right"))  # ts[i-1] <= t < ts[i]
-        t0, t1 = ts[i - 1], ts[i]
+        i1 = self._index_after(t)  # ring index of the first sample newer than t; the one before is <= t
+        i0 = (i1 - 1) % self.capacity
+        t0, t1 = self._t[i0], self._t[i1]
         if t1 - t0 > self.max_gap_s:
             self.stats.miss_gap += 1
             return None
         self.stats.hits += 1
-        return Rotation.from_quat(_slerp(qs[i - 1], qs[i], (t - t0) / (t1 - t0)))
+        return _slerp(self._q[i0], self._q[i1], (t - t0) / (t1 - t0))
+
+    def _index_after(self, t: float) -> int:
+        """Ring index of the oldest sample stamped after ``t`` (oldest_s <= t < newest_s).
+
+        Searches the one or two contiguous runs of the ring in place: copying the
+        buffer into time order on every query cost more than the interpolation.
+        """
+        cap, start = self.capacity, (self._head - self._n) % self.capacity
+        if start + self._n <= cap or t < self._t[cap - 1]:  # in the run [start, end of buffer)
+            stop = min(start + self._n, cap)
+            return start + int(np.searchsorted(self._t[start:stop], t, side="right"))
+        return int(np.searchsorted(self._t[: self._head], t, side="right"))  # in the wrapped run [0, head)
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:

@@ -43,6 +43,7 @@ API summary
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -52,6 +53,7 @@ from config.loader import param
 from estimation import kalman
 from estimation.delayed import DelayedFusion
 from estimation.measurements import BaroSample, PadObservation, RangeSample
+from estimation.rotations import as_matrix
 from estimation.sonar_prefilter import SonarPrefilter, SonarPrefilterConfig, SonarVerdict
 
 G_MPS2 = 9.80665
@@ -109,14 +111,20 @@ def C_camera(variant: str) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0, 0.0]])
 
 
-def vertical_accel_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> float:
-    """z component of (2.2) from the accelerometer: (R_Q^E f)_z - g."""
-    return float(R_e_q.apply(np.asarray(accel_q_mps2, dtype=float))[2] - G_MPS2)
+def vertical_accel_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray) -> float:
+    """z component of (2.2) from the accelerometer: (R_Q^E f)_z - g (``R_e_q`` a Rotation or its matrix)."""
+    return float((as_matrix(R_e_q) @ np.asarray(accel_q_mps2, dtype=float))[2] - G_MPS2)
 
 
 def height_step(x: np.ndarray, P: np.ndarray, dt: float, a_z_mps2: float, cfg: HeightEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
     """z += dz dt + a dt^2/2, dz += a dt; biases random walks."""
-    n = x.shape[0]
+    F, B, Q = _height_model(float(dt), x.shape[0], cfg)
+    return kalman.predict(x, P, F, Q, B, np.array([float(a_z_mps2)]))
+
+
+@lru_cache(maxsize=256)
+def _height_model(dt: float, n: int, cfg: HeightEstimatorConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, B, Q) of :func:`height_step` for one dt; cached (read-only) because IMU periods repeat exactly."""
     F = np.eye(n)
     F[0, 1] = dt
     B = np.zeros((n, 1))
@@ -127,7 +135,9 @@ def height_step(x: np.ndarray, P: np.ndarray, dt: float, a_z_mps2: float, cfg: H
     Q[2, 2] = cfg.q_b_baro * dt
     if n == 4:
         Q[3, 3] = cfg.q_b_sonar * dt
-    return kalman.predict(x, P, F, Q, B, np.array([float(a_z_mps2)]))
+    for a in (F, B, Q):
+        a.setflags(write=False)
+    return F, B, Q
 
 
 def height_update(
@@ -196,7 +206,7 @@ class HeightEstimator:
         self._df.propagate(t_s, a)
 
     def _fuse(self, t_s: float, y: np.ndarray, C: np.ndarray, R: np.ndarray, gate: float, init_z: float | None) -> HeightOutcome:
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(R))):
+        if not (np.isfinite(y).all() and np.isfinite(R).all()):
             return HeightOutcome("invalid")
         cfg = self.cfg
 
@@ -276,15 +286,15 @@ class HeightEstimator:
             return None
         return float((C_sonar(self.cfg.variant) @ x)[0])
 
-    def on_range(self, sample: RangeSample, R_e_q: Rotation | None = None) -> HeightOutcome:
+    def on_range(self, sample: RangeSample, R_e_q: Rotation | np.ndarray | None = None) -> HeightOutcome:
         """Sonar (2.25) behind the 2.3.1 pre-filter; tilt-corrected with the attitude if given."""
         verdict = self.prefilter.check(sample, self.expected_sonar_m(sample.t_s))
         if not verdict.accepted:
             return HeightOutcome("prefiltered", sonar=verdict)
         d = float(verdict.distance_m)
         if R_e_q is not None:
-            # The beam lies along body -z: vertical distance = d * cos(tilt).
-            d *= float(np.clip(R_e_q.apply([0.0, 0.0, 1.0])[2], 0.0, 1.0))
+            # The beam lies along body -z: vertical distance = d * cos(tilt) = d * R[2, 2].
+            d *= float(np.clip(as_matrix(R_e_q)[2, 2], 0.0, 1.0))
         if self.cfg.variant == "relative" and self.cfg.capture_offsets and self.initialised and (
             not self._sonar_captured or verdict.reason == "confirmed"
         ):

@@ -29,6 +29,7 @@ API summary
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -81,11 +82,19 @@ def accel_e_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> np.ndarray:
 
 def cv_step(x: np.ndarray, P: np.ndarray, dt: float, a_e: np.ndarray | None, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """3-D constant-velocity prediction with an optional known acceleration input."""
-    F = kalman.cv_transition(dt, 3)
-    Q = kalman.cv_process_noise(dt, q, 3)
+    F, B, Q = _cv_model(float(dt), tuple(float(c) for c in np.broadcast_to(q, (3,))))
     if a_e is None:
         return kalman.predict(x, P, F, Q)
-    return kalman.predict(x, P, F, Q, kalman.cv_input(dt, 3), np.asarray(a_e, dtype=float))
+    return kalman.predict(x, P, F, Q, B, np.asarray(a_e, dtype=float))
+
+
+@lru_cache(maxsize=512)
+def _cv_model(dt: float, q: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, B, Q) of :func:`cv_step`, cached read-only: GPS / IMU periods repeat, so most dt recur."""
+    F, B, Q = kalman.cv_transition(dt, 3), kalman.cv_input(dt, 3), kalman.cv_process_noise(dt, np.array(q), 3)
+    for a in (F, B, Q):
+        a.setflags(write=False)
+    return F, B, Q
 
 
 def pos_vel_update(
@@ -128,7 +137,7 @@ class _GatedPosVel:
     def _fuse_pv(self, t, p, v, sigma_p, sigma_v, sigma_v_init, gate) -> str:
         p = np.asarray(p, dtype=float).reshape(3)
         v = None if v is None else np.asarray(v, dtype=float).reshape(3)
-        if not np.all(np.isfinite(p)) or (v is not None and not np.all(np.isfinite(v))):
+        if not np.isfinite(p).all() or (v is not None and not np.isfinite(v).all()):
             return "invalid"
         reinit = self._consecutive + 1 >= self._reinit_after
 
@@ -201,7 +210,7 @@ class VehicleInertialFilter(_GatedPosVel):
 
     def propagate(self, t_s: float, a_e_mps2: np.ndarray) -> None:
         a = np.asarray(a_e_mps2, dtype=float).reshape(3)
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             a = self._df.last_u if self._df.last_u is not None else np.zeros(3)
         self._df.propagate(t_s, a)
 

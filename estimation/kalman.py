@@ -93,7 +93,7 @@ def update(
     R = np.atleast_2d(R)
     y = z - H @ x
     S = symmetrise(H @ P @ H.T + R)
-    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(S))):
+    if not (np.isfinite(z).all() and np.isfinite(S).all()):
         return UpdateResult(x, P, y, S, float("inf"), False)
     try:
         Sinv_y = np.linalg.solve(S, y)
@@ -129,15 +129,20 @@ def chi2_band(dof: int, n: int, prob: float = 0.95) -> tuple[float, float]:
 
 def cv_transition(dt: float, dim: int = 1) -> np.ndarray:
     """F for a constant-velocity model (2.17) discretised over dt; state [pos(dim), vel(dim)]."""
-    I = np.eye(dim)
-    Z = np.zeros((dim, dim))
-    return np.block([[I, dt * I], [Z, I]])
+    # Written element-wise: np.block costs ~20 us a call and the filters build F at IMU rate.
+    F = np.eye(2 * dim)
+    i = np.arange(dim)
+    F[i, dim + i] = dt
+    return F
 
 
 def cv_input(dt: float, dim: int = 1) -> np.ndarray:
     """B mapping a constant acceleration over dt into [pos, vel]."""
-    I = np.eye(dim)
-    return np.vstack([0.5 * dt * dt * I, dt * I])
+    B = np.zeros((2 * dim, dim))
+    i = np.arange(dim)
+    B[i, i] = 0.5 * dt * dt
+    B[dim + i, i] = dt
+    return B
 
 
 def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarray:
@@ -148,10 +153,16 @@ def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarr
     a scalar or one value per axis.
     """
     qv = np.broadcast_to(np.asarray(q, dtype=float), (dim,))
-    Qd = np.diag(qv)
-    return np.block(
-        [[dt**3 / 3.0 * Qd, dt**2 / 2.0 * Qd], [dt**2 / 2.0 * Qd, dt * Qd]]
-    )
+    # The same products as [[dt^3/3 Qd, dt^2/2 Qd], [dt^2/2 Qd, dt Qd]] with Qd = diag(q), filled
+    # element-wise (np.block was the single largest cost of a lockstep landing's estimators).
+    Q = np.zeros((2 * dim, 2 * dim))
+    i = np.arange(dim)
+    c = dt**2 / 2.0 * qv
+    Q[i, i] = dt**3 / 3.0 * qv
+    Q[i, dim + i] = c
+    Q[dim + i, i] = c
+    Q[dim + i, dim + i] = dt * qv
+    return Q
 
 
 def van_loan(

@@ -75,6 +75,7 @@ from config.loader import param
 from estimation import kalman
 from estimation.delayed import DelayedFusion
 from estimation.measurements import PadObservation
+from estimation.rotations import as_matrix
 
 G_MPS2 = 9.80665
 
@@ -125,9 +126,9 @@ def _Rz(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def yaw_of(R_e_q: Rotation) -> float:
-    """Heading psi of an ENU/FLU attitude (Z-Y-X Euler), radians."""
-    M = R_e_q.as_matrix()
+def yaw_of(R_e_q: Rotation | np.ndarray) -> float:
+    """Heading psi of an ENU/FLU attitude (Z-Y-X Euler), radians (a Rotation or its matrix)."""
+    M = as_matrix(R_e_q)
     return float(np.arctan2(M[1, 0], M[0, 0]))
 
 
@@ -136,11 +137,11 @@ def R_q0_e(yaw_rad: float) -> np.ndarray:
     return _Rz(-yaw_rad)
 
 
-def yaw_rate_from_body_rates(R_e_q: Rotation, rates_q_radps: np.ndarray) -> float:
+def yaw_rate_from_body_rates(R_e_q: Rotation | np.ndarray, rates_q_radps: np.ndarray) -> float:
     """psi_dot = (q sin(phi) + r cos(phi)) / cos(theta) for R = Rz(psi) Ry(theta) Rx(phi)."""
     # Z-Y-X Euler angles straight from the matrix (scipy's as_euler is ~20x slower and
     # this runs at IMU rate): R[2,0] = -sin(theta), R[2,1] / R[2,2] = tan(phi).
-    M = R_e_q.as_matrix()
+    M = as_matrix(R_e_q)
     theta = -np.arcsin(np.clip(M[2, 0], -1.0, 1.0))
     phi = np.arctan2(M[2, 1], M[2, 2])
     q, r = float(rates_q_radps[1]), float(rates_q_radps[2])
@@ -150,13 +151,13 @@ def yaw_rate_from_body_rates(R_e_q: Rotation, rates_q_radps: np.ndarray) -> floa
     return float((q * np.sin(phi) + r * np.cos(phi)) / c)
 
 
-def vehicle_accel_q0_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> np.ndarray:
+def vehicle_accel_q0_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray) -> np.ndarray:
     """Vehicle acceleration in Q0 from the accelerometer (2.19): R_E^Q0 (R_Q^E f - g z_E).
 
     Specific force already contains thrust and every aerodynamic force, so
-    drag and wind need no model here.
+    drag and wind need no model here.  ``R_e_q`` may be the attitude matrix (the IMU-rate fast path).
     """
-    M = R_e_q.as_matrix()
+    M = as_matrix(R_e_q)
     a_e = M @ np.asarray(accel_q_mps2, dtype=float)
     a_e[2] -= G_MPS2
     return _Rz(-float(np.arctan2(M[1, 0], M[0, 0]))) @ a_e
@@ -320,7 +321,7 @@ class FusionOutcome:
 def _clean_measurement(obs: PadObservation, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray] | None:
     z = np.asarray(obs.p_rel_q0_m, dtype=float).reshape(-1)
     R = np.asarray(obs.cov_q0_m2, dtype=float)
-    if z.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
+    if z.shape != (3,) or R.shape != (3, 3) or not (np.isfinite(z).all() and np.isfinite(R).all()):
         return None
     R = kalman.symmetrise(R)
     try:
@@ -368,7 +369,7 @@ class RelativeEstimator:
         """Advance to ``t_s``; the inputs are held over the interval since the last call."""
         a = np.asarray(a_vehicle_q0_mps2, dtype=float).reshape(3)
         r = float(yaw_rate_radps)
-        if not (np.all(np.isfinite(a)) and np.isfinite(r)):
+        if not (np.isfinite(a).all() and np.isfinite(r)):
             # A corrupt IMU sample must not poison the state: hold the last input.
             last = self._df.last_u
             a, r = last if last is not None else (np.zeros(3), 0.0)

@@ -125,11 +125,14 @@ class Lander:
             return
         acc = np.asarray(s.accel_q_mps2, dtype=float)
         gyr = np.asarray(s.gyro_q_radps, dtype=float)
-        if acc.shape != (3,) or gyr.shape != (3,) or not (np.all(np.isfinite(acc)) and np.all(np.isfinite(gyr))):
+        if acc.shape != (3,) or gyr.shape != (3,) or not (np.isfinite(acc).all() and np.isfinite(gyr).all()):
             return
-        R = self._att.at(s.t_s) or (self._last_att.R_e_q if self._last_att else None)
+        # The attitude as a matrix: four uses per IMU sample, no scipy Rotation built (estimation/rotations.py).
+        R = self._att.matrix_at(s.t_s)
         if R is None:
-            return
+            if self._last_att is None:
+                return
+            R = self._last_att.R_e_q.as_matrix()
         a_q0 = vehicle_accel_q0_from_imu(R, acc)
         psi_dot = yaw_rate_from_body_rates(R, gyr)
         self.rel.propagate(s.t_s, a_q0, psi_dot)
@@ -142,18 +145,18 @@ class Lander:
 
     def on_nav(self, s: VehicleNavSample) -> None:
         p, v = np.asarray(s.p_e_m, dtype=float), np.asarray(s.v_e_mps, dtype=float)
-        if not (_finite_time(s.t_s) and p.shape == (3,) and v.shape == (3,) and np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+        if not (_finite_time(s.t_s) and p.shape == (3,) and v.shape == (3,) and np.isfinite(p).all() and np.isfinite(v).all()):
             return
         if self._veh.t_s is None or s.t_s >= self._veh.t_s:
             self._veh = _Inertial(float(s.t_s), p.copy(), v.copy())
 
     def on_target_gps(self, s: TargetGpsSample) -> None:
         p = np.asarray(s.p_e_m, dtype=float)
-        if not (_finite_time(s.t_s) and p.shape == (3,) and np.all(np.isfinite(p))):
+        if not (_finite_time(s.t_s) and p.shape == (3,) and np.isfinite(p).all()):
             return
         if self._tgt.t_s is not None and s.t_s < self._tgt.t_s:
             return
-        if s.v_e_mps is not None and np.all(np.isfinite(s.v_e_mps)):
+        if s.v_e_mps is not None and np.isfinite(s.v_e_mps).all():
             v = np.asarray(s.v_e_mps, dtype=float)
         elif self._tgt.t_s is not None and s.t_s - self._tgt.t_s > 1e-3:
             v = (p - self._tgt.p_e) / (s.t_s - self._tgt.t_s)
@@ -172,8 +175,7 @@ class Lander:
         if _finite_time(s.t_s):
             self._range = s
             if self.height.initialised:
-                R = self._att.at(s.t_s)
-                self.height.on_range(s, R)
+                self.height.on_range(s, self._att.matrix_at(s.t_s))
 
     def on_frame_detections(self, obs: PadObservation | FrameMiss) -> None:
         """A processed frame, stamped with its capture time; fused there (delayed fusion)."""
@@ -183,7 +185,9 @@ class Lander:
         if not _finite_time(obs.t_capture_s):
             return
         v0 = None
-        R = self._att.at(obs.t_capture_s) or (self._last_att.R_e_q if self._last_att else None)
+        R = self._att.matrix_at(obs.t_capture_s)
+        if R is None and self._last_att is not None:
+            R = self._last_att.R_e_q
         if R is not None and self._veh.t_s is not None and self._tgt.t_s is not None:
             _, vq = self._veh.at(obs.t_capture_s)
             _, vt = self._target_at(obs.t_capture_s)
@@ -529,7 +533,7 @@ class Lander:
     def _target_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Target position / velocity: the CV filter (4.3.1) when it has a state, else the last report."""
         st = self.target_filter.predict(t_s)
-        if st is not None and np.all(np.isfinite(st.p_e_m)) and np.all(np.isfinite(st.v_e_mps)):
+        if st is not None and np.isfinite(st.p_e_m).all() and np.isfinite(st.v_e_mps).all():
             return np.asarray(st.p_e_m, dtype=float), np.asarray(st.v_e_mps, dtype=float)
         return self._tgt.at(t_s)
 

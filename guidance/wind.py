@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from estimation.rotations import as_matrix
+
 
 @dataclass
 class WindEstimator:
@@ -31,19 +33,19 @@ class WindEstimator:
     t_s: float | None = None
     n: int = 0
 
-    def update(self, t_s: float, R_e_q: Rotation, accel_q_mps2: np.ndarray, v_e_mps: np.ndarray) -> None:
-        """One IMU sample with the attitude and ground velocity estimates at that instant."""
+    def update(self, t_s: float, R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray, v_e_mps: np.ndarray) -> None:
+        """One IMU sample with the attitude (a Rotation or its matrix) and ground velocity estimates at that instant."""
         f = np.asarray(accel_q_mps2, dtype=float)
         v = np.asarray(v_e_mps, dtype=float)
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(v))) or f[2] < 3.0:
+        if not (np.isfinite(f).all() and np.isfinite(v).all()) or f[2] < 3.0:
             return  # on the ground / free fall / corrupt: no thrust, the model does not apply
-        d_e = R_e_q.apply(np.array([f[0], f[1], 0.0]))[:2]  # horizontal drag per unit mass, E
+        d_e = (as_matrix(R_e_q) @ np.array([f[0], f[1], 0.0]))[:2]  # horizontal drag per unit mass, E
         mu = np.abs(np.asarray(self.drag_coeff_q, dtype=float)[:2])
         if np.any(mu <= 0):
             return
         v_air = np.sign(d_e) * np.sqrt(self.mass_kg * np.abs(d_e) / mu)  # (2.13) inverted
         w = v[:2] + v_air
-        if not np.all(np.isfinite(w)) or float(np.hypot(*w)) > self.max_wind_mps:
+        if not np.isfinite(w).all() or float(np.hypot(*w)) > self.max_wind_mps:
             return
         if self.t_s is None:
             self.wind_e = w

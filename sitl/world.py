@@ -17,6 +17,7 @@ API (stable; others code against it)::
     w.camera_pose(R_q_c, p_q_c_m, t_s=None) -> (R_e_c, p_e_c_m)   # interpolated in the last ~2.5 s
     w.pad_pose(t_s=None) -> (R_e_m, p_e_m)          # exact at any t >= 0 (closed-form target motion)
     w.vehicle_pose(t_s=None) -> (R_e_q, p_e_m)      # as camera_pose with an identity extrinsic
+    w.vehicle_yaw(t_s=None) -> yaw_rad              # its heading, no scipy Rotation built (fast)
     w.set_initial_state(p_e_m, v_e_mps=..., R_e_q=..., motors_on=...)
     w.rng(name) -> numpy Generator                  # an independent seeded stream for other components
     w.start_truth_log(path, rate_hz=50.0); w.close()
@@ -545,6 +546,11 @@ class World:
         t = self.t_s if t_s is None else float(t_s)
         p, q = self._pose_at(t)
         return _rotation_from_q(q), p
+
+    def vehicle_yaw(self, t_s: float | None = None) -> float:
+        """True ENU yaw (Z-Y-X) of the vehicle at a recent instant: vehicle_pose's heading without a Rotation."""
+        t = self.t_s if t_s is None else float(t_s)
+        return quat_yaw(self._pose_at(t)[1])
 
     def pad_pose(self, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """(R_e_m, p_e_m) of the pad centre at ``t_s`` (default now); exact at any t >= 0."""

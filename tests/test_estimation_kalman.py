@@ -67,6 +67,20 @@ def test_cv_process_noise_equals_van_loan(dt):
     assert np.allclose(Q, kalman.cv_process_noise(dt, q, 2), rtol=1e-9, atol=1e-14)
 
 
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dt", [0.0, 0.004, 0.02, 0.3, 1.7])
+def test_cv_matrices_equal_the_block_formulas_exactly(dt, dim):
+    # The element-wise builders must give the very numbers of the textbook block forms
+    # (same products, so bit-for-bit), for a scalar q and a per-axis q.
+    I, Z = np.eye(dim), np.zeros((dim, dim))
+    assert np.array_equal(kalman.cv_transition(dt, dim), np.block([[I, dt * I], [Z, I]]))
+    assert np.array_equal(kalman.cv_input(dt, dim), np.vstack([0.5 * dt * dt * I, dt * I]))
+    for q in (0.37, np.linspace(0.1, 2.3, dim)):
+        Qd = np.diag(np.broadcast_to(np.asarray(q, float), (dim,)))
+        ref = np.block([[dt**3 / 3.0 * Qd, dt**2 / 2.0 * Qd], [dt**2 / 2.0 * Qd, dt * Qd]])
+        assert np.array_equal(kalman.cv_process_noise(dt, q, dim), ref)
+
+
 @pytest.mark.parametrize("dt", [0.01, 0.2])
 def test_relative_bias_process_noise_equals_van_loan(dt):
     cfg = RelativeEstimatorConfig(q_accel_xy=0.4, q_accel_z=0.1, q_bias=0.03, estimate_accel_bias=True)

@@ -108,3 +108,15 @@ def test_bench_landing_script_ends_with_one_json_line():
     assert summary["realtime_factor_synthetic"] > 0 and "realtime_factor_rendered" not in summary
     assert set(summary["parts_cpu_s_synthetic"]) >= {"world+autopilot", "lander", "recorder"}
     assert summary["rows"][0]["seed"] == 1
+
+
+def test_recorder_q0_rotation_equals_scipy():
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from companion.harness import _rot_z_inv
+
+    rng = np.random.default_rng(5)
+    for yaw in rng.uniform(-4.0, 4.0, 50):
+        v = rng.normal(0.0, 10.0, 3)
+        assert np.allclose(_rot_z_inv(float(yaw), v), Rotation.from_euler("z", -yaw).apply(v), rtol=0, atol=1e-12)

@@ -242,3 +242,14 @@ def test_torque_free_tumble_conserves_angular_momentum_and_energy():
     assert np.linalg.norm(w.truth().omega_q_radps - [2.0, 0.5, 3.0]) > 0.1  # it does precess
     assert np.linalg.norm(L1 - L0) / np.linalg.norm(L0) < 1e-4
     assert abs(E1 / E0 - 1.0) < 1e-4
+
+
+def test_vehicle_yaw_is_the_heading_of_vehicle_pose():
+    w = World(load_scenario("thesis"), 4)
+    w.command_attitude(Rotation.from_euler("ZYX", [2.5, 0.2, -0.3]), w.hover_thrust_norm)
+    w.step(1.5)  # the controller slews through the +-180 deg wrap
+    for t in np.linspace(0.0, w.t_s, 57):
+        R, _ = w.vehicle_pose(t)
+        assert w.vehicle_yaw(t) == pytest.approx(R.as_euler("ZYX")[0], abs=1e-12)
+    with pytest.raises(ValueError):
+        w.vehicle_yaw(w.t_s + 1.0)

@@ -80,3 +80,39 @@ def test_one_future_stamped_sample_does_not_freeze_the_history():
     assert h.stats.resets == 1
     assert h.at(0.16).as_euler("ZYX")[0] == pytest.approx(0.2)
     assert h.newest_s < 1.0
+
+
+def _reference_quat_at(h: AttitudeHistory, t: float):
+    """The straightforward lookup: copy the ring into time order, searchsorted, slerp."""
+    from estimation.attitude_history import _slerp
+
+    idx = (np.arange(len(h)) + h._head - len(h)) % h.capacity
+    ts, qs = h._t[idx], h._q[idx]
+    if t < ts[0] or t > ts[-1] + h.max_hold_s:
+        return None
+    if t >= ts[-1]:
+        return qs[-1]
+    i = int(np.searchsorted(ts, t, side="right"))
+    if ts[i] - ts[i - 1] > h.max_gap_s:
+        return None
+    return _slerp(qs[i - 1], qs[i], (t - ts[i - 1]) / (ts[i] - ts[i - 1]))
+
+
+@pytest.mark.parametrize("n_added", [3, 7, 8, 13, 29])
+def test_in_place_ring_search_equals_the_time_ordered_lookup(n_added):
+    # capacity 8: 3 / 7 samples fill part of the ring, 8 exactly, 13 / 29 wrap it (the split runs).
+    rng = np.random.default_rng(n_added)
+    h = AttitudeHistory(capacity=8, max_hold_s=0.05, max_gap_s=0.3)
+    t = 0.0
+    for _ in range(n_added):
+        t += float(rng.choice([0.02, 0.05, 0.4]))  # some gaps longer than max_gap_s
+        h.add_rotation(t, Rotation.from_rotvec(rng.normal(0.0, 0.5, 3)))
+    for tq in np.r_[rng.uniform(h.oldest_s - 0.1, h.newest_s + 0.1, 200), h._t[: len(h)]]:
+        ref = _reference_quat_at(h, float(tq))
+        got = h.quat_at(float(tq))
+        if ref is None:
+            assert got is None and h.at(float(tq)) is None
+            continue
+        assert np.array_equal(got, ref)
+        assert np.array_equal(h.matrix_at(float(tq)), Rotation.from_quat(ref).as_matrix())
+        assert np.array_equal(h.at(float(tq)).as_matrix(), Rotation.from_quat(ref).as_matrix())
