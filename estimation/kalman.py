@@ -88,22 +88,31 @@ def update(
     A non-finite measurement or a singular innovation covariance is refused
     (``accepted`` False, state unchanged) rather than poisoning the state.
     """
-    z = np.atleast_1d(np.asarray(z, dtype=float))
-    H = np.atleast_2d(H)
-    R = np.atleast_2d(R)
+    z = np.asarray(z, dtype=float).reshape(-1)
+    H = H if getattr(H, "ndim", 0) == 2 else np.atleast_2d(H)
+    R = R if getattr(R, "ndim", 0) == 2 else np.atleast_2d(R)
     y = z - H @ x
-    S = symmetrise(H @ P @ H.T + R)
+    HP = H @ P
+    S = symmetrise(HP @ H.T + R)
     if not (np.isfinite(z).all() and np.isfinite(S).all()):
         return UpdateResult(x, P, y, S, float("inf"), False)
-    try:
-        Sinv_y = np.linalg.solve(S, y)
-    except np.linalg.LinAlgError:
-        return UpdateResult(x, P, y, S, float("inf"), False)
+    # S^-1 y and K = P H^T S^-1 (= (S^-1 H P)^T, S symmetric) from one solve, no explicit inverse;
+    # a scalar measurement (the height filter's baro / sonar / camera) is a division.
+    if S.shape == (1, 1):
+        s = float(S[0, 0])
+        if s == 0.0:
+            return UpdateResult(x, P, y, S, float("inf"), False)
+        Sinv_y, SinvHP = y / s, HP / s
+    else:
+        try:
+            sol = np.linalg.solve(S, np.column_stack((y, HP)))
+        except np.linalg.LinAlgError:
+            return UpdateResult(x, P, y, S, float("inf"), False)
+        Sinv_y, SinvHP = sol[:, 0], sol[:, 1:]
     value = float(y @ Sinv_y)
     if gate is not None and not value <= gate:
         return UpdateResult(x, P, y, S, value, False)
-    # K = P H^T S^-1, via a solve on the symmetric S (no explicit inverse).
-    K = np.linalg.solve(S, H @ P).T
+    K = SinvHP.T
     x_new = x + K @ y
     I_KH = np.eye(P.shape[0]) - K @ H
     P_new = symmetrise(I_KH @ P @ I_KH.T + K @ R @ K.T)

@@ -65,6 +65,7 @@ API summary
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -142,13 +143,13 @@ def yaw_rate_from_body_rates(R_e_q: Rotation | np.ndarray, rates_q_radps: np.nda
     # Z-Y-X Euler angles straight from the matrix (scipy's as_euler is ~20x slower and
     # this runs at IMU rate): R[2,0] = -sin(theta), R[2,1] / R[2,2] = tan(phi).
     M = as_matrix(R_e_q)
-    theta = -np.arcsin(np.clip(M[2, 0], -1.0, 1.0))
-    phi = np.arctan2(M[2, 1], M[2, 2])
+    theta = -math.asin(min(max(float(M[2, 0]), -1.0), 1.0))
+    phi = math.atan2(M[2, 1], M[2, 2])
     q, r = float(rates_q_radps[1]), float(rates_q_radps[2])
-    c = np.cos(theta)
+    c = math.cos(theta)
     if abs(c) < 1e-3:  # at +-90 deg pitch yaw is undefined; a quadrotor never flies there
-        c = np.copysign(1e-3, c)
-    return float((q * np.sin(phi) + r * np.cos(phi)) / c)
+        c = math.copysign(1e-3, c)
+    return float((q * math.sin(phi) + r * math.cos(phi)) / c)
 
 
 def vehicle_accel_q0_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray) -> np.ndarray:
@@ -159,8 +160,10 @@ def vehicle_accel_q0_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.nda
     """
     M = as_matrix(R_e_q)
     a_e = M @ np.asarray(accel_q_mps2, dtype=float)
-    a_e[2] -= G_MPS2
-    return _Rz(-float(np.arctan2(M[1, 0], M[0, 0]))) @ a_e
+    # R_z(-yaw) a_e written out (c = cos yaw, s = sin yaw): _Rz + a 3x3 matmul cost more than the rest.
+    yaw = math.atan2(M[1, 0], M[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * a_e[0] + s * a_e[1], -s * a_e[0] + c * a_e[1], a_e[2] - G_MPS2])
 
 
 def drag_force_e(

@@ -35,18 +35,23 @@ class WindEstimator:
 
     def update(self, t_s: float, R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray, v_e_mps: np.ndarray) -> None:
         """One IMU sample with the attitude (a Rotation or its matrix) and ground velocity estimates at that instant."""
-        f = np.asarray(accel_q_mps2, dtype=float)
+        # Scalar math on two axes: this runs at IMU rate and numpy's per-call overhead was most of it.
+        f0, f1, f2 = (float(c) for c in np.asarray(accel_q_mps2, dtype=float).reshape(3))
         v = np.asarray(v_e_mps, dtype=float)
-        if not (np.isfinite(f).all() and np.isfinite(v).all()) or f[2] < 3.0:
+        v0, v1 = float(v[0]), float(v[1])
+        if not (all(map(math.isfinite, (f0, f1, f2))) and np.isfinite(v).all()) or f2 < 3.0:
             return  # on the ground / free fall / corrupt: no thrust, the model does not apply
-        d_e = (as_matrix(R_e_q) @ np.array([f[0], f[1], 0.0]))[:2]  # horizontal drag per unit mass, E
-        mu = np.abs(np.asarray(self.drag_coeff_q, dtype=float)[:2])
-        if np.any(mu <= 0):
+        M = as_matrix(R_e_q)
+        d = (M[0, 0] * f0 + M[0, 1] * f1, M[1, 0] * f0 + M[1, 1] * f1)  # horizontal drag per unit mass, E
+        mu = (abs(float(self.drag_coeff_q[0])), abs(float(self.drag_coeff_q[1])))
+        if mu[0] <= 0 or mu[1] <= 0:
             return
-        v_air = np.sign(d_e) * np.sqrt(self.mass_kg * np.abs(d_e) / mu)  # (2.13) inverted
-        w = v[:2] + v_air
-        if not np.isfinite(w).all() or float(np.hypot(*w)) > self.max_wind_mps:
+        # (2.13) inverted: v_air = sgn(d) sqrt(m |d| / mu)
+        w0, w1 = (vi + math.copysign(math.sqrt(self.mass_kg * abs(di) / mi), di) if di != 0.0 else vi
+                  for vi, di, mi in ((v0, d[0], mu[0]), (v1, d[1], mu[1])))
+        if not (math.isfinite(w0) and math.isfinite(w1)) or math.hypot(w0, w1) > self.max_wind_mps:
             return
+        w = np.array([w0, w1])
         if self.t_s is None:
             self.wind_e = w
         else:

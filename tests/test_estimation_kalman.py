@@ -97,3 +97,43 @@ def test_chi2_helpers():
     assert lo < 3.0 < hi and hi - lo < 1.0
     with pytest.raises(ValueError):
         kalman.chi2_threshold(0, 0.5)
+
+
+def _reference_update(x, P, z, H, R, gate=None):
+    """The textbook form the fast update replaced: two solves, atleast_* on every input."""
+    z = np.atleast_1d(np.asarray(z, dtype=float))
+    H, R = np.atleast_2d(H), np.atleast_2d(R)
+    y = z - H @ x
+    S = kalman.symmetrise(H @ P @ H.T + R)
+    value = float(y @ np.linalg.solve(S, y))
+    if gate is not None and not value <= gate:
+        return x, P, value, False
+    K = np.linalg.solve(S, H @ P).T
+    I_KH = np.eye(P.shape[0]) - K @ H
+    return x + K @ y, kalman.symmetrise(I_KH @ P @ I_KH.T + K @ R @ K.T), value, True
+
+
+@pytest.mark.parametrize("n,m", [(2, 1), (4, 1), (4, 2), (6, 3), (9, 3), (6, 6)])
+def test_update_equals_the_two_solve_reference(n, m):
+    rng = np.random.default_rng(10 * n + m)
+    for _ in range(30):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.1 * np.eye(n)
+        x = rng.normal(size=n)
+        H = rng.normal(size=(m, n))
+        B = rng.normal(size=(m, m))
+        R = B @ B.T + 0.05 * np.eye(m)
+        z = H @ x + rng.normal(size=m) * 3.0
+        gate = float(rng.uniform(0.5, 20.0))
+        xr, Pr, vr, okr = _reference_update(x, P, z, H, R, gate)
+        res = kalman.update(x, P, z, H, R, gate)
+        assert res.accepted == okr
+        assert res.nis == pytest.approx(vr, rel=1e-12, abs=1e-12)
+        assert np.allclose(res.x, xr, rtol=1e-12, atol=1e-12) and np.allclose(res.P, Pr, rtol=1e-10, atol=1e-12)
+
+
+def test_update_refuses_a_singular_scalar_innovation():
+    res = kalman.update(np.zeros(2), np.zeros((2, 2)), np.array([1.0]), np.array([[1.0, 0.0]]), np.array([[0.0]]))
+    assert not res.accepted and res.nis == float("inf")
+    res = kalman.update(np.zeros(2), np.zeros((2, 2)), np.array([1.0, 2.0]), np.eye(2), np.zeros((2, 2)))
+    assert not res.accepted and res.nis == float("inf")
