@@ -308,24 +308,24 @@ class _PartClock:
 
     def __init__(self) -> None:
         self.exclusive_s: dict[str, float] = {}
-        self._stack: list[list] = []  # [part, t_start, time charged to nested calls]
+        self._stack: list[list[float]] = []
         self.t0 = time.process_time()
 
     def wrap(self, obj: Any, part: str, per_method: dict[str, str] | None = None) -> Any:
         return _TimedProxy(obj, self, part, per_method or {})
 
     def call(self, part: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
-        self.exclusive_s.setdefault(part, 0.0)
-        frame = [part, time.process_time(), 0.0]
-        self._stack.append(frame)
+        stack = self._stack
+        frame = [time.process_time(), 0.0]  # start, time charged to nested timed calls
+        stack.append(frame)
         try:
             return fn(*args, **kwargs)
         finally:
-            self._stack.pop()
-            total = time.process_time() - frame[1]
-            self.exclusive_s[part] += total - frame[2]
-            if self._stack:
-                self._stack[-1][2] += total
+            stack.pop()
+            total = time.process_time() - frame[0]
+            self.exclusive_s[part] = self.exclusive_s.get(part, 0.0) + total - frame[1]
+            if stack:
+                stack[-1][1] += total
 
 
 class _TimedProxy:
@@ -333,16 +333,14 @@ class _TimedProxy:
 
     def __init__(self, obj: Any, clock: _PartClock, part: str, per_method: dict[str, str]) -> None:
         self._obj, self._clock, self._part, self._per_method = obj, clock, part, per_method
-        self._wrapped: dict[str, Any] = {}
 
     def __getattr__(self, name: str) -> Any:
         attr = getattr(self._obj, name)
         if not callable(attr) or name.startswith("__"):
             return attr
-        w = self._wrapped.get(name)
-        if w is None:
-            part, clock = self._per_method.get(name, self._part), self._clock
-            w = self._wrapped[name] = lambda *a, **k: clock.call(part, getattr(self._obj, name), *a, **k)
+        part, clock = self._per_method.get(name, self._part), self._clock
+        w = lambda *a, **k: clock.call(part, attr, *a, **k)  # noqa: E731
+        self.__dict__[name] = w  # found directly from now on (__getattr__ only runs on a miss)
         return w
 
 

@@ -76,7 +76,7 @@ from config.loader import param
 from estimation import kalman
 from estimation.delayed import DelayedFusion
 from estimation.measurements import PadObservation
-from estimation.rotations import as_matrix
+from estimation.rotations import as_matrix, yaw_from_matrix
 
 G_MPS2 = 9.80665
 
@@ -161,7 +161,7 @@ def vehicle_accel_q0_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.nda
     M = as_matrix(R_e_q)
     a_e = M @ np.asarray(accel_q_mps2, dtype=float)
     # R_z(-yaw) a_e written out (c = cos yaw, s = sin yaw): _Rz + a 3x3 matmul cost more than the rest.
-    yaw = math.atan2(M[1, 0], M[0, 0])
+    yaw = yaw_from_matrix(M)
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([c * a_e[0] + s * a_e[1], -s * a_e[0] + c * a_e[1], a_e[2] - G_MPS2])
 

@@ -31,6 +31,15 @@ def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     ])
 
 
+def rotation_from_euler_zyx(yaw: float, pitch: float, roll: float) -> Rotation:
+    """``Rotation.from_euler("ZYX", [yaw, pitch, roll])`` via its quaternion (from_euler costs ~2x from_quat)."""
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    return Rotation.from_quat([cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
+                               sy * cp * cr - cy * sp * sr, cy * cp * cr + sy * sp * sr])
+
+
 def as_matrix(R: Rotation | np.ndarray) -> np.ndarray:
     """The 3x3 matrix of ``R``: a scipy Rotation, or already a matrix (returned as is)."""
     return R if isinstance(R, np.ndarray) else R.as_matrix()
@@ -41,4 +50,4 @@ def yaw_from_matrix(M: np.ndarray) -> float:
     return math.atan2(M[1, 0], M[0, 0])
 
 
-__all__ = ["quat_to_matrix", "as_matrix", "yaw_from_matrix"]
+__all__ = ["quat_to_matrix", "rotation_from_euler_zyx", "as_matrix", "yaw_from_matrix"]

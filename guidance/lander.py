@@ -44,6 +44,7 @@ from estimation.measurements import (
 )
 from estimation.height import HeightEstimator, vertical_accel_from_imu
 from estimation.inertial import TargetCvFilter
+from estimation.rotations import rotation_from_euler_zyx
 from estimation.relative import (
     RelativeEstimator,
     relative_velocity_init_q0,
@@ -616,7 +617,7 @@ class Lander:
             thrust = min(v.thrust_max, max(v.thrust_min, self._hover.normalized(inv.specific_thrust_mps2)))
             roll, pitch = inv.roll_rad, inv.pitch_rad
         self._last_cmd_thrust = thrust
-        R_t = Rotation.from_euler("ZYX", [self._yaw_hold, pitch, roll])
+        R_t = rotation_from_euler_zyx(self._yaw_hold, pitch, roll)
         return Setpoint(
             t_s=t_s, roll_rad=roll, pitch_rad=pitch, yaw_rate_radps=0.0, thrust_norm=float(thrust), phase=self._sm.phase,
             reason=reason, R_e_q_target=R_t, climb_rate_mps=float(climb_rate) if thrust_override is None else -self.cfg.height.max_descent_rate_mps,

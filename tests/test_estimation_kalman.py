@@ -137,3 +137,21 @@ def test_update_refuses_a_singular_scalar_innovation():
     assert not res.accepted and res.nis == float("inf")
     res = kalman.update(np.zeros(2), np.zeros((2, 2)), np.array([1.0, 2.0]), np.eye(2), np.zeros((2, 2)))
     assert not res.accepted and res.nis == float("inf")
+
+
+def test_rotation_helpers_equal_scipy():
+    from scipy.spatial.transform import Rotation
+
+    from estimation.rotations import as_matrix, quat_to_matrix, rotation_from_euler_zyx, yaw_from_matrix
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        ypr = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi])
+        ref = Rotation.from_euler("ZYX", ypr)
+        got = rotation_from_euler_zyx(*ypr)
+        assert np.allclose(got.as_matrix(), ref.as_matrix(), rtol=0, atol=1e-15)
+        q = rng.normal(size=4) * rng.uniform(0.2, 5.0)  # not unit: normalised as from_quat does
+        assert np.allclose(quat_to_matrix(q), Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-15)
+        M = ref.as_matrix()
+        assert as_matrix(M) is M and np.array_equal(as_matrix(ref), M)
+        assert yaw_from_matrix(M) == pytest.approx(ref.as_euler("ZYX")[0], abs=1e-12)
