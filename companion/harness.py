@@ -222,7 +222,8 @@ def fly(
                 next_t["range"] = r.t_s + 1.0 / link.range_hz
                 rc = sc.sensors.range
                 lander.on_range(RangeSample(r.t_s, r.distance_m, getattr(rc, "min_m", 0.2), getattr(rc, "max_m", 7.0)))
-            rec.on_reading(r)
+            if k in _Recorder.READINGS:  # the recorder scores only these (skips ~17k IMU / baro calls a landing)
+                rec.on_reading(r)
         att_due, nav_due = t >= next_t["att"] - 1e-9, t >= next_t["nav"] - 1e-9
         if att_due or nav_due:
             nav = ap.nav  # only when a stream is due: each new NavState builds a scipy Rotation
@@ -346,6 +347,8 @@ class _TimedProxy:
 
 class _Recorder:
     """Truth + estimates per control step, for scoring only."""
+
+    READINGS = frozenset({"GpsReading", "MagReading"})  # the sensor readings on_reading scores
 
     def __init__(self, world: World, lander: Lander) -> None:
         self.world = world

@@ -33,6 +33,7 @@ time propagate the filter to them first with the last input held.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -124,7 +125,7 @@ class DelayedFusion:
     def propagate(self, t_s: float, u: Any) -> None:
         """Advance to ``t_s`` with input ``u`` held over (t, t_s]."""
         t_s = float(t_s)
-        if not np.isfinite(t_s):
+        if not math.isfinite(t_s):
             raise ValueError(f"DelayedFusion.propagate: non-finite time {t_s}")
         if self.t is None:
             self.t = t_s
@@ -158,7 +159,7 @@ class DelayedFusion:
         kept in the history, so later replays do not re-evaluate it).
         """
         tc = float(t_capture_s)
-        if not np.isfinite(tc):
+        if not math.isfinite(tc):
             return FuseStatus("too_old", "non-finite capture time")
         if self.t is None:
             self.t = tc

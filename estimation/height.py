@@ -42,6 +42,7 @@ API summary
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Literal
@@ -201,7 +202,7 @@ class HeightEstimator:
 
     def propagate(self, t_s: float, a_z_mps2: float) -> None:
         a = float(a_z_mps2)
-        if not np.isfinite(a):
+        if not math.isfinite(a):
             a = self._df.last_u if self._df.last_u is not None else 0.0
         self._df.propagate(t_s, a)
 

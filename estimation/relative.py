@@ -259,13 +259,22 @@ def relative_step(
     x, P = kalman.predict(x, P, F, Q, B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
     dpsi = float(yaw_rate_radps) * dt
     if dpsi != 0.0:
-        Rm = _Rz(-dpsi)
-        T = np.zeros((x.shape[0], x.shape[0]))
-        for k in range(0, x.shape[0], 3):
-            T[k : k + 3, k : k + 3] = Rm
-        x = T @ x
-        P = kalman.symmetrise(T @ P @ T.T)
+        x, P = rotate_state_blocks(x, P, _Rz(-dpsi))
     return x, P
+
+
+def rotate_state_blocks(x: np.ndarray, P: np.ndarray, Rm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x <- T x, P <- T P T^T for T = blockdiag(Rm, Rm, ...): every 3-vector of the state rotated by Rm.
+
+    Done on the (blocks x 3) views instead of building the n x n T: the same products, a few
+    numpy calls fewer at IMU rate.
+    """
+    nb = x.shape[0] // 3
+    x2 = (x.reshape(nb, 3) @ Rm.T).reshape(-1)
+    # P as nb x nb blocks of 3x3: block (i, j) -> Rm P_ij Rm^T
+    B = P.reshape(nb, 3, nb, 3).transpose(0, 2, 1, 3)
+    P2 = (Rm @ B @ Rm.T).transpose(0, 2, 1, 3).reshape(P.shape)
+    return x2, kalman.symmetrise(P2)
 
 
 def relative_update(
@@ -372,7 +381,7 @@ class RelativeEstimator:
         """Advance to ``t_s``; the inputs are held over the interval since the last call."""
         a = np.asarray(a_vehicle_q0_mps2, dtype=float).reshape(3)
         r = float(yaw_rate_radps)
-        if not (np.isfinite(a).all() and np.isfinite(r)):
+        if not (np.isfinite(a).all() and math.isfinite(r)):
             # A corrupt IMU sample must not poison the state: hold the last input.
             last = self._df.last_u
             a, r = last if last is not None else (np.zeros(3), 0.0)

@@ -309,3 +309,20 @@ def test_predict_has_no_side_effects():
     p = est.predict(0.5)
     assert p.p_rel_q0_m[0] == pytest.approx(0.5)
     assert est.state.p_rel_q0_m[0] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("n", [6, 9])
+def test_block_rotation_equals_the_full_transform(n):
+    from estimation.relative import _Rz, rotate_state_blocks
+
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T
+        x = rng.normal(size=n)
+        Rm = _Rz(float(rng.uniform(-0.5, 0.5)))
+        T = np.kron(np.eye(n // 3), Rm)
+        x2, P2 = rotate_state_blocks(x, P, Rm)
+        assert np.allclose(x2, T @ x, rtol=0, atol=1e-13)
+        assert np.allclose(P2, 0.5 * ((T @ P @ T.T) + (T @ P @ T.T).T), rtol=0, atol=1e-12)
+        assert np.array_equal(P2, P2.T)
