@@ -80,9 +80,11 @@ def accel_e_from_imu(R_e_q: Rotation, accel_q_mps2: np.ndarray) -> np.ndarray:
     return R_e_q.apply(np.asarray(accel_q_mps2, dtype=float)) - np.array([0.0, 0.0, G_MPS2])
 
 
-def cv_step(x: np.ndarray, P: np.ndarray, dt: float, a_e: np.ndarray | None, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """3-D constant-velocity prediction with an optional known acceleration input."""
-    F, B, Q = _cv_model(float(dt), tuple(float(c) for c in np.broadcast_to(q, (3,))))
+def cv_step(x: np.ndarray, P: np.ndarray, dt: float, a_e: np.ndarray | None,
+            q: np.ndarray | tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """3-D constant-velocity prediction with an optional known acceleration input (q per axis, or one value)."""
+    qk = q if isinstance(q, tuple) else tuple(float(c) for c in np.broadcast_to(q, (3,)))
+    F, B, Q = _cv_model(float(dt), qk)
     if a_e is None:
         return kalman.predict(x, P, F, Q)
     return kalman.predict(x, P, F, Q, B, np.asarray(a_e, dtype=float))
@@ -185,7 +187,8 @@ class TargetCvFilter(_GatedPosVel):
     def __init__(self, cfg: TargetCvConfig | None = None) -> None:
         self.cfg = cfg or TargetCvConfig()
         self._q = np.array([self.cfg.q_accel_xy, self.cfg.q_accel_xy, self.cfg.q_accel_z])
-        super().__init__(lambda x, P, dt, u: cv_step(x, P, dt, None, self._q), self.cfg.history_s,
+        q = tuple(float(c) for c in self._q)  # the model cache's key, made once
+        super().__init__(lambda x, P, dt, u: cv_step(x, P, dt, None, q), self.cfg.history_s,
                          self.cfg.reinit_after_rejections)
 
     def on_gps(self, sample: TargetGpsSample) -> str:
@@ -205,7 +208,8 @@ class VehicleInertialFilter(_GatedPosVel):
     def __init__(self, cfg: VehicleInertialConfig | None = None) -> None:
         self.cfg = cfg or VehicleInertialConfig()
         self._q = np.full(3, self.cfg.q_accel)
-        super().__init__(lambda x, P, dt, u: cv_step(x, P, dt, u, self._q), self.cfg.history_s,
+        q = tuple(float(c) for c in self._q)  # the model cache's key, made once
+        super().__init__(lambda x, P, dt, u: cv_step(x, P, dt, u, q), self.cfg.history_s,
                          self.cfg.reinit_after_rejections)
 
     def propagate(self, t_s: float, a_e_mps2: np.ndarray) -> None:
