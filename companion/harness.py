@@ -381,9 +381,14 @@ class _Recorder:
         est = self.lander.rel.state if self.lander.rel.initialised else None
         est_p = est.p_rel_q0_m if est is not None else np.full(3, np.nan)
         est_v = est.v_rel_q0_mps if est is not None else np.full(3, np.nan)
-        # Relative position from the two GPS estimates (what the inertial stages fly on).
-        p_q, _ = self.lander._veh.at(t)
-        p_s, _ = self.lander._target_at(t)
+        # Relative position from the two GPS estimates (what the inertial stages fly on): the ones the
+        # step at t just used when it got that far, else asked for (the same numbers, a CV prediction less).
+        si = self.lander.step_inertial
+        if si is not None and si[0] == t:
+            _, p_q, p_s = si
+        else:
+            p_q, _ = self.lander._veh.at(t)
+            p_s, _ = self.lander._target_at(t)
         gps_rel = (p_s - p_q)[:2]
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,

@@ -42,7 +42,7 @@ from estimation.measurements import (
     TargetGpsSample,
     VehicleNavSample,
 )
-from estimation.height import HeightEstimator, vertical_accel_from_imu
+from estimation.height import HeightEstimator
 from estimation.inertial import TargetCvFilter
 from estimation.rotations import rotation_from_euler_zyx
 from estimation.relative import (
@@ -105,6 +105,8 @@ class Lander:
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
         self._reset_controllers()
         self._t_last_step: float | None = None
+        #: (t_s, vehicle p_e, target p_e) the last active step used: its inertial estimates, for loggers
+        self.step_inertial: tuple[float, np.ndarray, np.ndarray] | None = None
         self._last_cmd_thrust: float | None = None
         self._last_seen_s: float | None = None
         self._frames = 0
@@ -137,7 +139,8 @@ class Lander:
         a_q0 = vehicle_accel_q0_from_imu(R, acc)
         psi_dot = yaw_rate_from_body_rates(R, gyr)
         self.rel.propagate(s.t_s, a_q0, psi_dot)
-        self.height.propagate(s.t_s, vertical_accel_from_imu(R, acc))
+        # a_q0[2] is vertical_accel_from_imu(R, acc) to the bit (same (R f)_z - g; Q0 only turns about z).
+        self.height.propagate(s.t_s, float(a_q0[2]))
         if self._veh.t_s is not None:
             self._wind.update(s.t_s, R, acc, self._veh.at(s.t_s)[1])
         if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
@@ -300,6 +303,7 @@ class Lander:
         psi = yaw_of(R)
         p_q, v_q = self._veh.at(t_s)
         p_s, v_s = self._target_at(t_s)
+        self.step_inertial = (t_s, p_q.copy(), p_s.copy())  # what this step flew on (for loggers; no recompute)
         rel = self.rel.state if self.rel.initialised else None
         self._status = {"t_s": t_s}
 

@@ -120,3 +120,15 @@ def test_recorder_q0_rotation_equals_scipy():
     for yaw in rng.uniform(-4.0, 4.0, 50):
         v = rng.normal(0.0, 10.0, 3)
         assert np.allclose(_rot_z_inv(float(yaw), v), Rotation.from_euler("z", -yaw).apply(v), rtol=0, atol=1e-12)
+
+
+def test_step_inertial_is_what_the_lander_would_compute_at_that_time():
+    import numpy as np
+
+    dbg: dict = {}
+    fly("stationary", 2, control_hz=50, vision="synthetic", max_sim_s=6, _debug=dbg)
+    L = dbg["lander"]
+    L.step(dbg["world"].t_s + 0.02)  # (GPS may have been fused since the flight's last step)
+    t, p_q, p_s = L.step_inertial
+    assert t == dbg["world"].t_s + 0.02
+    assert np.array_equal(p_q, L._veh.at(t)[0]) and np.array_equal(p_s, L._target_at(t)[0])
