@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from companion.harness_vision import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
 from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
@@ -44,6 +43,7 @@ from guidance.lander import Lander
 from guidance.params import LanderConfig, load_lander_config
 from sitl.autopilot import Autopilot, default_params
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import quat_yaw
 from sitl.world import World
 
 
@@ -159,8 +159,14 @@ def fly(
     pad: str | None = None,
     render_padless_frames: bool = False,
     _debug: dict | None = None,
+    _part_cpu_s: dict[str, float] | None = None,
 ) -> FlightResult:
-    """Fly one landing in lockstep and score it (see module docstring)."""
+    """Fly one landing in lockstep and score it (see module docstring).
+
+    ``_part_cpu_s`` (a dict, for scripts/bench_landing.py) turns on per-part CPU timers and
+    receives the CPU seconds (process_time) spent in each part of the loop: see :class:`_PartClock`.
+    Off (None) the loop runs untimed.
+    """
     wall0 = time.perf_counter()
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if pad is not None:
@@ -184,6 +190,11 @@ def fly(
     lander = Lander(cfg, flavour)
     cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"), render_padless_frames=render_padless_frames)
     rec = _Recorder(world, lander)
+    if _part_cpu_s is not None:  # the loop below then calls timing proxies instead of the objects themselves
+        clock = _PartClock()
+        ap, lander, cam, rec = (clock.wrap(ap, "world+autopilot"), clock.wrap(lander, "lander"),
+                                clock.wrap(cam, "camera", {"capture": "camera capture", "process": "camera process"}),
+                                clock.wrap(rec, "recorder"))
 
     base_dt = 0.01
     t_end = min(sc.duration_s, max_sim_s) if max_sim_s else sc.duration_s
@@ -217,13 +228,16 @@ def fly(
                 next_t["range"] = r.t_s + 1.0 / link.range_hz
                 rc = sc.sensors.range
                 lander.on_range(RangeSample(r.t_s, r.distance_m, getattr(rc, "min_m", 0.2), getattr(rc, "max_m", 7.0)))
-            rec.on_reading(r)
-        nav = ap.nav
-        if t >= next_t["att"] - 1e-9:
+            if k in _Recorder.READINGS:  # the recorder scores only these (skips ~17k IMU / baro calls a landing)
+                rec.on_reading(r)
+        att_due, nav_due = t >= next_t["att"] - 1e-9, t >= next_t["nav"] - 1e-9
+        if att_due or nav_due:
+            nav = ap.nav  # only when a stream is due: each new NavState builds a scipy Rotation
+        if att_due:
             next_t["att"] = t + 1.0 / link.attitude_hz
             if nav.attitude_valid:
                 lander.on_attitude(AttitudeSample(t, nav.R_e_q, np.asarray(nav.rates_q_radps)))
-        if t >= next_t["nav"] - 1e-9:
+        if nav_due:
             next_t["nav"] = t + 1.0 / link.nav_hz
             if nav.position_valid:
                 lander.on_nav(VehicleNavSample(t, np.asarray(nav.p_e_m), np.asarray(nav.v_e_mps)))
@@ -270,6 +284,10 @@ def fly(
             break
 
     wall = time.perf_counter() - wall0
+    if _part_cpu_s is not None:
+        ap, lander, cam, rec = (o._obj for o in (ap, lander, cam, rec))  # type: ignore[attr-defined]
+        _part_cpu_s.update(clock.exclusive_s)
+        _part_cpu_s["harness loop"] = time.process_time() - clock.t0 - sum(clock.exclusive_s.values())
     if _debug is not None:
         _debug.update(recorder=rec, lander=lander, world=world, autopilot=ap)
     res = rec.result(sc, seed, flavour, control_hz, vision, end_reason, wall)
@@ -280,8 +298,63 @@ def fly(
     return res
 
 
+def _rot_z_inv(yaw: float, v: np.ndarray) -> np.ndarray:
+    """R_z(-yaw) v: an E vector in the frame E rotated by ``yaw`` about z (Q0 for the vehicle's yaw)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+class _PartClock:
+    """Exclusive CPU time (process_time) per part of the lockstep loop, for benchmarking only.
+
+    ``wrap(obj, part)`` returns a proxy whose method calls are timed and charged to ``part``;
+    a timed call made inside another (the camera asking the Lander for the attitude at the
+    capture time) is charged to the inner part only, so the parts add up to the total.
+    Attribute reads (``ap.nav``, ``lander.phase``) pass through untimed.
+    """
+
+    def __init__(self) -> None:
+        self.exclusive_s: dict[str, float] = {}
+        self._stack: list[list[float]] = []
+        self.t0 = time.process_time()
+
+    def wrap(self, obj: Any, part: str, per_method: dict[str, str] | None = None) -> Any:
+        return _TimedProxy(obj, self, part, per_method or {})
+
+    def call(self, part: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        stack = self._stack
+        frame = [time.process_time(), 0.0]  # start, time charged to nested timed calls
+        stack.append(frame)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            stack.pop()
+            total = time.process_time() - frame[0]
+            self.exclusive_s[part] = self.exclusive_s.get(part, 0.0) + total - frame[1]
+            if stack:
+                stack[-1][1] += total
+
+
+class _TimedProxy:
+    """Forwards to ``_obj``; bound methods come back wrapped in the clock (see _PartClock)."""
+
+    def __init__(self, obj: Any, clock: _PartClock, part: str, per_method: dict[str, str]) -> None:
+        self._obj, self._clock, self._part, self._per_method = obj, clock, part, per_method
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self._obj, name)
+        if not callable(attr) or name.startswith("__"):
+            return attr
+        part, clock = self._per_method.get(name, self._part), self._clock
+        w = lambda *a, **k: clock.call(part, attr, *a, **k)  # noqa: E731
+        self.__dict__[name] = w  # found directly from now on (__getattr__ only runs on a miss)
+        return w
+
+
 class _Recorder:
     """Truth + estimates per control step, for scoring only."""
+
+    READINGS = frozenset({"GpsReading", "MagReading"})  # the sensor readings on_reading scores
 
     def __init__(self, world: World, lander: Lander) -> None:
         self.world = world
@@ -297,26 +370,31 @@ class _Recorder:
                 _, p = self.world.vehicle_pose(r.t_s)
                 self.gps_err.append(np.asarray(r.p_e_m)[:2] - p[:2])
             elif k == "MagReading":
-                R, _ = self.world.vehicle_pose(r.t_s)
-                yaw = R.as_euler("ZYX")[0]
+                yaw = self.world.vehicle_yaw(r.t_s)
                 self.mag_err.append(math.remainder(float(r.yaw_enu_rad) - yaw, 2 * math.pi))
         except ValueError:
             pass
 
     def on_control(self, t: float, sp) -> None:
         tr = self.world.truth()
-        yaw = tr.R_e_q.as_euler("ZYX")[0]
-        Rz = Rotation.from_euler("z", -yaw)
+        # True Q0 = E rotated by the true yaw, straight from the quaternion (no scipy Rotation: this
+        # runs at the control rate and the Rotation round trip cost more than the rest of the row).
+        yaw = quat_yaw(tr.q_e_q_wxyz)
         rel_e = tr.pad_p_e_m - tr.p_e_m
-        rel_q0 = Rz.apply(rel_e)
-        vrel_q0 = Rz.apply(tr.pad_v_e_mps - tr.v_e_mps)
+        rel_q0 = _rot_z_inv(yaw, rel_e)
+        vrel_q0 = _rot_z_inv(yaw, tr.pad_v_e_mps - tr.v_e_mps)
         st = self.lander.status()
         est = self.lander.rel.state if self.lander.rel.initialised else None
         est_p = est.p_rel_q0_m if est is not None else np.full(3, np.nan)
         est_v = est.v_rel_q0_mps if est is not None else np.full(3, np.nan)
-        # Relative position from the two GPS estimates (what the inertial stages fly on).
-        p_q, _ = self.lander._veh.at(t)
-        p_s, _ = self.lander._target_at(t)
+        # Relative position from the two GPS estimates (what the inertial stages fly on): the ones the
+        # step at t just used when it got that far, else asked for (the same numbers, a CV prediction less).
+        si = self.lander.step_inertial
+        if si is not None and si[0] == t:
+            _, p_q, p_s = si
+        else:
+            p_q, _ = self.lander._veh.at(t)
+            p_s, _ = self.lander._target_at(t)
         gps_rel = (p_s - p_q)[:2]
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,

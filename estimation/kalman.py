@@ -88,22 +88,31 @@ def update(
     A non-finite measurement or a singular innovation covariance is refused
     (``accepted`` False, state unchanged) rather than poisoning the state.
     """
-    z = np.atleast_1d(np.asarray(z, dtype=float))
-    H = np.atleast_2d(H)
-    R = np.atleast_2d(R)
+    z = np.asarray(z, dtype=float).reshape(-1)
+    H = H if getattr(H, "ndim", 0) == 2 else np.atleast_2d(H)
+    R = R if getattr(R, "ndim", 0) == 2 else np.atleast_2d(R)
     y = z - H @ x
-    S = symmetrise(H @ P @ H.T + R)
-    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(S))):
+    HP = H @ P
+    S = symmetrise(HP @ H.T + R)
+    if not (np.isfinite(z).all() and np.isfinite(S).all()):
         return UpdateResult(x, P, y, S, float("inf"), False)
-    try:
-        Sinv_y = np.linalg.solve(S, y)
-    except np.linalg.LinAlgError:
-        return UpdateResult(x, P, y, S, float("inf"), False)
+    # S^-1 y and K = P H^T S^-1 (= (S^-1 H P)^T, S symmetric) from one solve, no explicit inverse;
+    # a scalar measurement (the height filter's baro / sonar / camera) is a division.
+    if S.shape == (1, 1):
+        s = float(S[0, 0])
+        if s == 0.0:
+            return UpdateResult(x, P, y, S, float("inf"), False)
+        Sinv_y, SinvHP = y / s, HP / s
+    else:
+        try:
+            sol = np.linalg.solve(S, np.column_stack((y, HP)))
+        except np.linalg.LinAlgError:
+            return UpdateResult(x, P, y, S, float("inf"), False)
+        Sinv_y, SinvHP = sol[:, 0], sol[:, 1:]
     value = float(y @ Sinv_y)
     if gate is not None and not value <= gate:
         return UpdateResult(x, P, y, S, value, False)
-    # K = P H^T S^-1, via a solve on the symmetric S (no explicit inverse).
-    K = np.linalg.solve(S, H @ P).T
+    K = SinvHP.T
     x_new = x + K @ y
     I_KH = np.eye(P.shape[0]) - K @ H
     P_new = symmetrise(I_KH @ P @ I_KH.T + K @ R @ K.T)
@@ -129,15 +138,20 @@ def chi2_band(dof: int, n: int, prob: float = 0.95) -> tuple[float, float]:
 
 def cv_transition(dt: float, dim: int = 1) -> np.ndarray:
     """F for a constant-velocity model (2.17) discretised over dt; state [pos(dim), vel(dim)]."""
-    I = np.eye(dim)
-    Z = np.zeros((dim, dim))
-    return np.block([[I, dt * I], [Z, I]])
+    # Written element-wise: np.block costs ~20 us a call and the filters build F at IMU rate.
+    F = np.eye(2 * dim)
+    i = np.arange(dim)
+    F[i, dim + i] = dt
+    return F
 
 
 def cv_input(dt: float, dim: int = 1) -> np.ndarray:
     """B mapping a constant acceleration over dt into [pos, vel]."""
-    I = np.eye(dim)
-    return np.vstack([0.5 * dt * dt * I, dt * I])
+    B = np.zeros((2 * dim, dim))
+    i = np.arange(dim)
+    B[i, i] = 0.5 * dt * dt
+    B[dim + i, i] = dt
+    return B
 
 
 def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarray:
@@ -148,10 +162,16 @@ def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarr
     a scalar or one value per axis.
     """
     qv = np.broadcast_to(np.asarray(q, dtype=float), (dim,))
-    Qd = np.diag(qv)
-    return np.block(
-        [[dt**3 / 3.0 * Qd, dt**2 / 2.0 * Qd], [dt**2 / 2.0 * Qd, dt * Qd]]
-    )
+    # The same products as [[dt^3/3 Qd, dt^2/2 Qd], [dt^2/2 Qd, dt Qd]] with Qd = diag(q), filled
+    # element-wise (np.block was the single largest cost of a lockstep landing's estimators).
+    Q = np.zeros((2 * dim, 2 * dim))
+    i = np.arange(dim)
+    c = dt**2 / 2.0 * qv
+    Q[i, i] = dt**3 / 3.0 * qv
+    Q[i, dim + i] = c
+    Q[dim + i, i] = c
+    Q[dim + i, dim + i] = dt * qv
+    return Q
 
 
 def van_loan(

@@ -67,6 +67,20 @@ def test_cv_process_noise_equals_van_loan(dt):
     assert np.allclose(Q, kalman.cv_process_noise(dt, q, 2), rtol=1e-9, atol=1e-14)
 
 
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dt", [0.0, 0.004, 0.02, 0.3, 1.7])
+def test_cv_matrices_equal_the_block_formulas_exactly(dt, dim):
+    # The element-wise builders must give the very numbers of the textbook block forms
+    # (same products, so bit-for-bit), for a scalar q and a per-axis q.
+    I, Z = np.eye(dim), np.zeros((dim, dim))
+    assert np.array_equal(kalman.cv_transition(dt, dim), np.block([[I, dt * I], [Z, I]]))
+    assert np.array_equal(kalman.cv_input(dt, dim), np.vstack([0.5 * dt * dt * I, dt * I]))
+    for q in (0.37, np.linspace(0.1, 2.3, dim)):
+        Qd = np.diag(np.broadcast_to(np.asarray(q, float), (dim,)))
+        ref = np.block([[dt**3 / 3.0 * Qd, dt**2 / 2.0 * Qd], [dt**2 / 2.0 * Qd, dt * Qd]])
+        assert np.array_equal(kalman.cv_process_noise(dt, q, dim), ref)
+
+
 @pytest.mark.parametrize("dt", [0.01, 0.2])
 def test_relative_bias_process_noise_equals_van_loan(dt):
     cfg = RelativeEstimatorConfig(q_accel_xy=0.4, q_accel_z=0.1, q_bias=0.03, estimate_accel_bias=True)
@@ -83,3 +97,61 @@ def test_chi2_helpers():
     assert lo < 3.0 < hi and hi - lo < 1.0
     with pytest.raises(ValueError):
         kalman.chi2_threshold(0, 0.5)
+
+
+def _reference_update(x, P, z, H, R, gate=None):
+    """The textbook form the fast update replaced: two solves, atleast_* on every input."""
+    z = np.atleast_1d(np.asarray(z, dtype=float))
+    H, R = np.atleast_2d(H), np.atleast_2d(R)
+    y = z - H @ x
+    S = kalman.symmetrise(H @ P @ H.T + R)
+    value = float(y @ np.linalg.solve(S, y))
+    if gate is not None and not value <= gate:
+        return x, P, value, False
+    K = np.linalg.solve(S, H @ P).T
+    I_KH = np.eye(P.shape[0]) - K @ H
+    return x + K @ y, kalman.symmetrise(I_KH @ P @ I_KH.T + K @ R @ K.T), value, True
+
+
+@pytest.mark.parametrize("n,m", [(2, 1), (4, 1), (4, 2), (6, 3), (9, 3), (6, 6)])
+def test_update_equals_the_two_solve_reference(n, m):
+    rng = np.random.default_rng(10 * n + m)
+    for _ in range(30):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + 0.1 * np.eye(n)
+        x = rng.normal(size=n)
+        H = rng.normal(size=(m, n))
+        B = rng.normal(size=(m, m))
+        R = B @ B.T + 0.05 * np.eye(m)
+        z = H @ x + rng.normal(size=m) * 3.0
+        gate = float(rng.uniform(0.5, 20.0))
+        xr, Pr, vr, okr = _reference_update(x, P, z, H, R, gate)
+        res = kalman.update(x, P, z, H, R, gate)
+        assert res.accepted == okr
+        assert res.nis == pytest.approx(vr, rel=1e-12, abs=1e-12)
+        assert np.allclose(res.x, xr, rtol=1e-12, atol=1e-12) and np.allclose(res.P, Pr, rtol=1e-10, atol=1e-12)
+
+
+def test_update_refuses_a_singular_scalar_innovation():
+    res = kalman.update(np.zeros(2), np.zeros((2, 2)), np.array([1.0]), np.array([[1.0, 0.0]]), np.array([[0.0]]))
+    assert not res.accepted and res.nis == float("inf")
+    res = kalman.update(np.zeros(2), np.zeros((2, 2)), np.array([1.0, 2.0]), np.eye(2), np.zeros((2, 2)))
+    assert not res.accepted and res.nis == float("inf")
+
+
+def test_rotation_helpers_equal_scipy():
+    from scipy.spatial.transform import Rotation
+
+    from estimation.rotations import as_matrix, quat_to_matrix, rotation_from_euler_zyx, yaw_from_matrix
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        ypr = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi])
+        ref = Rotation.from_euler("ZYX", ypr)
+        got = rotation_from_euler_zyx(*ypr)
+        assert np.allclose(got.as_matrix(), ref.as_matrix(), rtol=0, atol=1e-15)
+        q = rng.normal(size=4) * rng.uniform(0.2, 5.0)  # not unit: normalised as from_quat does
+        assert np.allclose(quat_to_matrix(q), Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-15)
+        M = ref.as_matrix()
+        assert as_matrix(M) is M and np.array_equal(as_matrix(ref), M)
+        assert yaw_from_matrix(M) == pytest.approx(ref.as_euler("ZYX")[0], abs=1e-12)
