@@ -33,6 +33,10 @@ from sitl.scenario import Scenario
 from sitl.world import World
 
 
+#: Ground textures the harness's landings draw from (CameraSim ``ground_variants``).
+GROUND_VARIANTS = 8
+
+
 class HarnessCamera:
     """Camera frames -> PadObservation / FrameMiss, rendered+PadTracker or synthetic (2.27)."""
 
@@ -69,7 +73,10 @@ class HarnessCamera:
             from sitl.camera import CameraSim
             import vision
 
-            self.sim = CameraSim(self.cam, self.pad, world.rng("harness_render"), vision_dropouts=self.dropouts)
+            # Eight landing sites' ground textures, built once per process (see CameraSim): the
+            # campaign's clutter still varies, and the per-landing set-up cost goes away.
+            self.sim = CameraSim(self.cam, self.pad, world.rng("harness_render"), vision_dropouts=self.dropouts,
+                                 ground_variants=GROUND_VARIANTS)
             cam_model, extr = vision.load_camera(scenario.camera)
             layout = vision.load_pad_layout(scenario.pad)
             self.tracker = vision.PadTracker(cam_model, layout, None, extr.R_q_c, extr.p_q_c_m)

@@ -91,7 +91,7 @@ def _pad_levels(pad: PadConfig) -> list[np.ndarray]:
     return [np.ascontiguousarray(lv, dtype=np.float32) for lv in mip_pyramid(render_pad_texture(pad))]
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=8)
 def _ground(seed: int, texel_m: float, clutter: int) -> np.ndarray:
     tile = ground_tile(np.random.default_rng(seed), _GROUND_TILE_TEXELS, texel_m, clutter)
     g = np.ascontiguousarray(np.tile(tile, (2, 2)))
@@ -122,7 +122,14 @@ class CameraSim:
         delay_s: float | None = None,
         delay_jitter_s: float | None = None,
         rate_hz: float | None = None,
+        ground_variants: int | None = None,
     ) -> None:
+        """``ground_variants``: draw the ground texture from that many fixed variants instead of a
+        fresh one per ``rng`` (a campaign's hundreds of landings then share a few landing sites,
+        whose textures are built once per process: building one costs ~0.45 s, a tenth of a
+        rendered landing).  ``None`` (default): a texture of its own for every seed."""
+        if ground_variants is not None and int(ground_variants) < 1:
+            raise ValueError(f"ground_variants must be >= 1 or None, got {ground_variants!r}")
         cam = load_camera_config(camera_cfg) if isinstance(camera_cfg, str) else camera_cfg
         pad = load_pad_config(pad_cfg) if isinstance(pad_cfg, str) else pad_cfg
         self.cam = cam
@@ -140,7 +147,10 @@ class CameraSim:
         self._rays, self._valid_mask, self._crays = _ray_maps(cam)
         self._pad_levels = _pad_levels(pad)
         self._pad_hw = self._pad_levels[0].shape
+        # The draw is made either way, so the noise / gain / delay streams never depend on the choice.
         ground_seed = int(tex_rng.integers(0, 2**63 - 1))
+        if ground_variants is not None:
+            ground_seed %= int(ground_variants)
         self._ground = _ground(ground_seed, cam.sensor.ground_texel_m, cam.sensor.ground_clutter)
         self._tile_m = _GROUND_TILE_TEXELS * cam.sensor.ground_texel_m
         s = cam.sensor
