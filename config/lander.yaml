@@ -30,6 +30,9 @@ rendezvous:
   k_ct_d: 0.4
   integrator_limit_mps2: 3.0
   integrate_below_mps: 1.5
+  adapt_speed: true            # fast target: fly target speed + margin, capped by the airframe (guidance/envelope.py)
+  speed_margin_mps: 2.0
+  max_airspeed_fraction: 0.9
 acquisition:
   k_e_p: 0.2
   k_e_i: 0.15
@@ -80,6 +83,13 @@ abort:
   hold_s: 3.0
   k_p: 0.5
   k_d: 1.2
+feasibility:                   # abort early when the target / wind is beyond the airframe (guidance/feasibility.py)
+  enabled: true
+  airspeed_fraction: 1.0
+  tau_s: 2.0
+  wind_tau_s: 15.0
+  hold_s: 5.0
+  up_margin_mps2: 4.0
 start:
   stale_attitude_s: 0.5
   stale_nav_s: 1.5

@@ -2,6 +2,12 @@
 # The relative estimate carries little lag here (IMU acceleration as the model input, delayed
 # fusion at capture time), so the tracking loop can be ~5x stiffer than the thesis's 20 Hz one;
 # the wind estimate is filtered less so the drag feed-forward follows the gusts.
+vehicle:
+  # The Pelican has the thrust for 40 deg: level at the limit needs 22.7 N of its 41 N (thrust_max
+  # 0.95 through (4.1)), leaving ~8 m/s^2 of climb authority.  30 deg allows 10.2 m/s of steady
+  # airspeed, 40 deg 13.1 m/s (guidance/envelope.py): enough to hold over a target in a 10 m/s wind.
+  max_tilt_deg: 40.0
+  max_accel_mps2: 8.5          # >= g tan(40 deg) = 8.2, else this clip limits the tilt to 31 deg
 tracking:
   k_r_p: 3.0
   k_r_i: 1.0

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance.inversion import drag_feedforward
+from guidance.inversion import tilted_drag_feedforward
 from guidance.params import AcquisitionParams
 from guidance.pid import Pid2
 
@@ -126,5 +126,5 @@ class AcquisitionController:
         de = v_ref - np.asarray(v_q_e, dtype=float)[:2]
         u = self.pid.update(dt_s, e, de, integrate=float(np.hypot(*e)) < self.params.integrate_below_m)  # (3.12)-(3.13)
         v_air = v_ref if wind_e is None else v_ref - np.asarray(wind_e, dtype=float)[:2]
-        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3) at the target's velocity
+        u_f = tilted_drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3) at the target's velocity
         return u + u_f, e

@@ -98,6 +98,29 @@ def drag_feedforward(v_d_e: np.ndarray, drag_coeff_e: np.ndarray, mass_kg: float
     return np.where(np.isfinite(out), out, 0.0)
 
 
+def tilted_drag_feedforward(v_air_e: np.ndarray, drag_coeff_e: np.ndarray, mass_kg: float, g: float = G_MPS2) -> np.ndarray:
+    """(3.3) for a tilted vehicle: the horizontal command that holds airspeed ``v_air_e`` (2-D) steady.
+
+    Drag acts per body axis (2.13).  Leaning at ``theta`` into a horizontal
+    airspeed ``v`` the body x axis sees ``v cos(theta)``, and along it gravity's
+    share must balance the drag: ``m g sin(theta) = mu v^2 cos(theta)^2``
+    (guidance/envelope.py).  With ``k = mu v^2 / (m g)`` (the level (3.3) over
+    g) that is ``k s^2 + s - k = 0`` for ``s = sin(theta)``; the command the
+    inversion (3.1)-(3.2) turns into that tilt is ``g tan(theta)``.  Equal to
+    (3.3) for small ``k`` (``g tan = g k (1 - k^2 / 2 + ...)``); (3.3) itself
+    overdrives by 14 % at 10.5 m/s for the Pelican, i.e. a steady offset
+    upwind that the tracking loop's conditional integrator never removes.
+    The per-axis direction of (3.3) is kept; only its magnitude is corrected.
+    """
+    u = drag_feedforward(np.asarray(v_air_e, dtype=float)[:2], drag_coeff_e, mass_kg)
+    n = float(math.hypot(u[0], u[1]))
+    k = n / g
+    if not (k > 1e-9 and math.isfinite(k)):
+        return u
+    s = (math.sqrt(1.0 + 4.0 * k * k) - 1.0) / (2.0 * k)  # the root in [0, 1)
+    return u * (g * s / math.sqrt(1.0 - s * s) / n)
+
+
 def rot2(psi: float) -> np.ndarray:
     """The thesis's planar rotation R̄_psi = [[cos, sin], [-sin, cos]]: E -> Q0 for yaw psi."""
     c, s = math.cos(psi), math.sin(psi)

@@ -52,6 +52,8 @@ from estimation.relative import (
     yaw_rate_from_body_rates,
 )
 from guidance.acquisition import AcquisitionController
+from guidance.envelope import adapted_v_m, envelope_of, max_ground_speed_mps
+from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
 from guidance.inversion import G_MPS2, invert, rot2
 from guidance.params import LanderConfig
@@ -102,6 +104,8 @@ class Lander:
         self._sm = StateMachine()
         self._wind = WindEstimator(v.mass_kg, self._drag, self.cfg.wind.tau_s, self.cfg.wind.max_wind_mps)
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
+        self.envelope = envelope_of(v, self.cfg.feasibility.up_margin_mps2)  # steady airspeed at the tilt limit
+        self._feas = FeasibilityMonitor(self.cfg.feasibility, self.envelope)
         self._reset_controllers()
         self._t_last_step: float | None = None
         self._last_cmd_thrust: float | None = None
@@ -249,6 +253,7 @@ class Lander:
         if self._sm.phase == P.LANDED:
             self._sm.go(t_s, P.IDLE, "new landing requested after a touchdown")
         self._reset_controllers()
+        self._feas.reset()
         self._retries = 0
         self._t_last_step = None
         R = self._last_att.R_e_q
@@ -297,6 +302,11 @@ class Lander:
         p_s, v_s = self._target_at(t_s)
         rel = self.rel.state if self.rel.initialised else None
         self._status = {"t_s": t_s}
+        if self._sm.phase in ACTIVE and self._sm.phase != P.FINAL:  # FINAL is blind on the deck: finish it
+            beyond = self._feas.update(t_s, v_s, self._wind_e())  # guidance/feasibility.py: fail fast
+            if beyond:
+                self._enter_abort(t_s, beyond)
+            self._status["airspeed_needed_mps"] = float(self._feas.required_mps or 0.0)
 
         ph = self._sm.phase
         if ph == P.RENDEZVOUS:
@@ -341,6 +351,7 @@ class Lander:
         if self._pad_recent(t_s):
             self._enter_tracking(t_s, "pad seen during the approach")
             return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.rel.state)
+        self._rdv.v_m_mps = self._approach_speed(v_s)
         if self._rdv.maybe_resolve(t_s, p_q, p_s, v_s):
             self._status["rendezvous_recomputed"] = 1.0
         ttg = self._rdv.time_to_go(t_s, p_q, v_q)
@@ -356,7 +367,8 @@ class Lander:
             self._rdv.p0_e = p_q[:2].copy()
         u_e = self._rdv.update(dt, p_q, v_q, self._wind_e())
         self._status.update({"dist_to_target_m": dist, "time_to_go_s": ttg, "e_along_track_mps": self._rdv.last_e_at_rate,
-                             "e_cross_track_m": self._rdv.last_e_ct, "heading_deg": math.degrees(self._rdv.solution.heading_rad)})
+                             "e_cross_track_m": self._rdv.last_e_ct, "heading_deg": math.degrees(self._rdv.solution.heading_rad),
+                             "v_m_mps": self._rdv.v_m})
         u_q0 = rot2(psi) @ u_e  # (3.10)
         return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, self._sm.reason)
 
@@ -552,7 +564,17 @@ class Lander:
     def _solve(self, p_q, p_s, v_s):
         from guidance.rendezvous import solve_rendezvous
 
-        return solve_rendezvous(p_q, p_s, v_s, self.cfg.rendezvous.v_m_mps)
+        self._rdv.v_m_mps = self._approach_speed(v_s)
+        return solve_rendezvous(p_q, p_s, v_s, self._rdv.v_m)
+
+    def _approach_speed(self, v_s: np.ndarray) -> float:
+        """v_m, raised for a fast target up to what the airframe sustains along its track in the wind."""
+        r = self.cfg.rendezvous
+        if not r.adapt_speed:
+            return r.v_m_mps
+        v2 = np.asarray(v_s, dtype=float)[:2]
+        cap = max_ground_speed_mps(r.max_airspeed_fraction * self.envelope.max_airspeed_mps, v2, self._wind_e())
+        return adapted_v_m(r.v_m_mps, float(np.hypot(*v2)), r.speed_margin_mps, cap)
 
     def _pad_recent(self, t_s: float) -> bool:
         return (self.rel.initialised and self._last_seen_s is not None

@@ -59,6 +59,9 @@ class RendezvousParams:
     k_ct_d: float = param(0.4, min=0.0, max=10.0, doc="K_ct,d (3.9)")
     integrator_limit_mps2: float = param(3.0, min=0.0, max=30.0, unit="m/s^2", doc="anti-windup bound on K_i * integral")
     integrate_below_mps: float = param(1.5, min=0.0, max=100.0, unit="m/s", doc="integrate the along-track speed error only while below")
+    adapt_speed: bool = param(True, doc="fly faster than v_m when the target is faster than v_m - speed_margin_mps (guidance/envelope.py)")
+    speed_margin_mps: float = param(2.0, min=0.0, max=20.0, unit="m/s", doc="adapted v_m = target speed + this margin")
+    max_airspeed_fraction: float = param(0.9, min=0.1, max=1.0, doc="adapted v_m needs at most this share of the airframe's steady airspeed")
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,18 @@ class WindParams:
 
 
 @dataclass(frozen=True)
+class FeasibilityParams:
+    """Fail fast when the target or the wind is beyond the airframe (guidance/feasibility.py)."""
+
+    enabled: bool = True
+    airspeed_fraction: float = param(1.0, min=0.1, max=2.0, doc="abort when riding with the target needs more than this share of the steady airspeed at the tilt limit")
+    tau_s: float = param(2.0, min=0.05, max=60.0, unit="s", doc="low-pass of the target velocity")
+    wind_tau_s: float = param(15.0, min=0.05, max=600.0, unit="s", doc="low-pass of the wind estimate: the mean wind decides, not a gust")
+    hold_s: float = param(5.0, min=0.0, max=600.0, unit="s", doc="abort only when infeasible continuously this long (not a GPS spike)")
+    up_margin_mps2: float = param(4.0, min=0.0, max=30.0, unit="m/s^2", doc="vertical acceleration kept for the height loop when the thrust ceiling limits the tilt")
+
+
+@dataclass(frozen=True)
 class StartParams:
     stale_attitude_s: float = param(0.5, min=0.01, max=10.0, unit="s", doc="attitude older than this -> cannot start / abort")
     stale_nav_s: float = param(1.5, min=0.01, max=30.0, unit="s", doc="vehicle nav older than this -> cannot start / abort")
@@ -159,6 +174,7 @@ class LanderConfig:
     abort: AbortParams = field(default_factory=AbortParams)
     start: StartParams = field(default_factory=StartParams)
     wind: WindParams = field(default_factory=WindParams)
+    feasibility: FeasibilityParams = field(default_factory=FeasibilityParams)
     relative: RelativeEstimatorConfig = field(default_factory=RelativeEstimatorConfig)
     target_filter: TargetCvConfig = field(default_factory=TargetCvConfig)
     height_filter: HeightEstimatorConfig = field(default_factory=HeightEstimatorConfig)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.inversion import drag_feedforward, rot2
+from guidance.inversion import tilted_drag_feedforward, rot2
 from guidance.params import RendezvousParams
 
 
@@ -123,6 +123,13 @@ class RendezvousController:
     i_ct: float = 0.0
     last_e_at_rate: float = 0.0
     last_e_ct: float = 0.0
+    #: The approach speed actually flown: ``params.v_m_mps`` unless the lander adapts it to a fast
+    #: target (guidance/envelope.adapted_v_m); the along-track law (3.8) then regulates this speed.
+    v_m_mps: float | None = None
+
+    @property
+    def v_m(self) -> float:
+        return self.params.v_m_mps if self.v_m_mps is None else self.v_m_mps
 
     def maybe_resolve(self, t_s: float, p_q_e: np.ndarray, p_s_e: np.ndarray, v_s_e: np.ndarray) -> bool:
         """Recompute every ``recompute_period_s``; adopt only if the point moved > ``recompute_min_shift_m``.
@@ -131,7 +138,7 @@ class RendezvousController:
         """
         if self.solution is not None and t_s - self.t_solved_s < self.params.recompute_period_s:
             return False
-        new = solve_rendezvous(p_q_e, p_s_e, v_s_e, self.params.v_m_mps)
+        new = solve_rendezvous(p_q_e, p_s_e, v_s_e, self.v_m)
         self.t_solved_s = t_s
         if self.solution is not None and new.feasible and self.solution.feasible:
             # Predict where the old point is now against the new one (both are fixed points in E).
@@ -157,7 +164,7 @@ class RendezvousController:
             return math.inf
         d = self.solution.p_d_e_m - np.asarray(p_q_e, dtype=float)[:2]
         along = float(d @ self._h())
-        return max(0.0, along) / max(self.params.v_m_mps, 1e-6)
+        return max(0.0, along) / max(self.v_m, 1e-6)
 
     def _h(self) -> np.ndarray:
         xi = self.solution.heading_rad if self.solution else 0.0
@@ -172,7 +179,7 @@ class RendezvousController:
         p = np.asarray(p_q_e, dtype=float)[:2]
         v = np.asarray(v_q_e, dtype=float)[:2]
         h, n = self._h(), self._n()
-        e_at_rate = self.params.v_m_mps - float(v @ h)  # desired along-track speed minus actual
+        e_at_rate = self.v_m - float(v @ h)  # desired along-track speed minus actual
         e_ct = -float((p - self.p0_e) @ n)  # desired: on the line P0 -> P_d
         e_ct_rate = -float(v @ n)
         return e_at_rate, e_ct, e_ct_rate
@@ -190,7 +197,7 @@ class RendezvousController:
         u_at = pr.k_at_d * e_at_rate + pr.k_at_i * self.i_at  # (3.8)
         u_ct = pr.k_ct_p * e_ct + pr.k_ct_d * e_ct_rate + pr.k_ct_i * self.i_ct  # (3.9)
         v_air = self.solution.v_m_e_mps if wind_e is None else self.solution.v_m_e_mps - np.asarray(wind_e, dtype=float)[:2]
-        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3), airspeed when the wind is known
+        u_f = tilted_drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)  # (3.3), airspeed when the wind is known
         return u_at * self._h() + u_ct * self._n() + u_f  # (3.10) before R̄_psi
 
     def integrator_accel_e(self) -> np.ndarray:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance.inversion import drag_feedforward, rot2
+from guidance.inversion import tilted_drag_feedforward, rot2
 from guidance.params import TrackingParams
 from guidance.pid import Pid2
 
@@ -41,7 +41,7 @@ class TrackingController:
         v_air = np.asarray(v_s_e, dtype=float)[:2]
         if wind_e is not None:
             v_air = v_air - np.asarray(wind_e, dtype=float)[:2]
-        u_f = drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)
+        u_f = tilted_drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)
         return u_fb + rot2(psi_rad) @ u_f  # (3.18)
 
 

@@ -2,9 +2,12 @@
 
 Thrust acts along body z only, so the body-x/y specific force measured by
 the accelerometer (2.19) is the horizontal aerodynamic force per unit mass:
-the parasitic drag of (2.13).  Inverting (2.13) per axis gives the airspeed,
-``v_air = sgn(d) sqrt(m |d| / mu)`` (the drag points along the relative
-wind ``v_w - v``), and the wind is ``v_w = v + v_air``.  A first-order
+the parasitic drag of (2.13), acting per body axis on the body-frame
+airspeed (as sitl/vehicle.py models it).  Inverting (2.13) per body axis gives
+the body-x/y airspeed components ``b = sgn(f) sqrt(m |f| / mu)`` (the drag
+points along the relative wind ``v_w - v``); with no vertical wind they fix
+the horizontal relative wind ``a`` through the attitude, and the wind is
+``v_w = v + a``.  A first-order
 low-pass (time constant ``tau_s``) removes accelerometer noise and gusts the
 feed-forward should not chase.  (3.3) then uses the desired *airspeed*
 ``v_d - v_w`` instead of the ground speed the thesis had to use.
@@ -37,12 +40,23 @@ class WindEstimator:
         v = np.asarray(v_e_mps, dtype=float)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(v))) or f[2] < 3.0:
             return  # on the ground / free fall / corrupt: no thrust, the model does not apply
-        d_e = R_e_q.apply(np.array([f[0], f[1], 0.0]))[:2]  # horizontal drag per unit mass, E
         mu = np.abs(np.asarray(self.drag_coeff_q, dtype=float)[:2])
         if np.any(mu <= 0):
             return
-        v_air = np.sign(d_e) * np.sqrt(self.mass_kg * np.abs(d_e) / mu)  # (2.13) inverted
-        w = v[:2] + v_air
+        # (2.13) inverted per body axis: the body-x/y airspeed components (air relative to the vehicle).
+        b_xy = np.sign(f[:2]) * np.sqrt(self.mass_kg * np.abs(f[:2]) / mu)
+        # Those are the body-x/y projections of the air-relative velocity a = v_w - v.  With no
+        # vertical wind, a_z = -v_z is known, so the horizontal a solves a 2x2 system:
+        # b_xy = M a_xy + c a_z, M = (R^T)[:2, :2].  Rotating the body force into E and inverting
+        # per E axis instead (as if level) under-reads the airspeed by cos(tilt)^1.5 (-20 % at 30 deg).
+        Rt = R_e_q.as_matrix().T
+        m00, m01, m10, m11 = float(Rt[0, 0]), float(Rt[0, 1]), float(Rt[1, 0]), float(Rt[1, 1])
+        det = m00 * m11 - m01 * m10  # = cos(tilt) for any yaw
+        if abs(det) < 0.25:  # tilted beyond ~75 deg: the projection is ill-posed
+            return
+        r0 = float(b_xy[0]) + float(Rt[0, 2]) * float(v[2])
+        r1 = float(b_xy[1]) + float(Rt[1, 2]) * float(v[2])
+        w = np.array([v[0] + (m11 * r0 - m01 * r1) / det, v[1] + (m00 * r1 - m10 * r0) / det])  # 2x2 solve
         if not np.all(np.isfinite(w)) or float(np.hypot(*w)) > self.max_wind_mps:
             return
         if self.t_s is None:

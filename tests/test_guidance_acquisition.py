@@ -1,5 +1,7 @@
 """Search patterns of the acquisition stage, and the pursuit reason when the target outruns us."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -30,14 +32,20 @@ def test_pattern_restart_length_reaches_the_radius():
     assert np.linalg.norm(spiral(L, 3.0)) == pytest.approx(15.0, rel=0.05)
 
 
-def test_lander_says_when_it_cannot_outrun_the_target():
-    L = Lander(LanderConfig())
+@pytest.mark.parametrize("adapt", [False, True])
+def test_lander_says_when_it_cannot_outrun_the_target(adapt):
+    cfg = LanderConfig()
+    cfg = dataclasses.replace(cfg, rendezvous=dataclasses.replace(cfg.rendezvous, adapt_speed=adapt))
+    L = Lander(cfg)
     L.on_attitude(AttitudeSample(0.0, Rotation.identity(), np.zeros(3)))
     L.on_imu(ImuSample(0.0, np.array([0, 0, 9.8]), np.zeros(3)))
     L.on_nav(VehicleNavSample(0.0, np.array([0.0, 0.0, 10.0]), np.zeros(3)))
     L.on_target_gps(TargetGpsSample(0.0, np.array([50.0, 0.0, 0.0]), np.array([10.0, 0.0, 0.0])))
     ok, why = L.start(0.0)
     assert ok and L.phase == Phase.RENDEZVOUS
-    assert "v_m 6.0 m/s <= target speed 10.0 m/s" in why and "pursuing" in why
+    # Adapted: v_m rises to 90 % of the 10.2 m/s the 30 deg tilt limit sustains (guidance/envelope.py),
+    # still short of 10 m/s, so it pursues (and guidance/feasibility.py decides whether to abort).
+    vm = "9.2" if adapt else "6.0"
+    assert f"v_m {vm} m/s <= target speed 10.0 m/s" in why and "pursuing" in why
     sp = L.step(0.02)
     assert sp.active and sp.pitch_rad > 0  # flying east (forward for yaw 0) after the target
