@@ -10,7 +10,9 @@ Robust to a spike: the target CV filter's velocity (4.3.1, already NIS-gated
 against GPS glitches) is low-passed with ``tau_s`` and the wind estimate
 (guidance/wind.py) with the longer ``wind_tau_s`` (the mean wind decides
 feasibility; a gust passes), and only a condition that holds continuously
-for ``hold_s`` aborts.  A stale or missing target velocity
+for ``hold_s`` aborts; the wind is judged only after ``wind_tau_s`` of it.
+The lander acts on the answer only in RENDEZVOUS and ACQUISITION: while the
+pad is tracked the vehicle is demonstrably keeping up.  A stale or missing target velocity
 resets the timer rather than aborting (stale data has its own abort).
 """
 
@@ -33,10 +35,11 @@ class FeasibilityMonitor:
     wind_e: np.ndarray | None = None  # low-passed wind (wind_tau_s: the mean, not a gust)
     required_mps: float | None = None  # |v_s - v_w| of the two
     t_s: float | None = None
+    t0_s: float | None = None  # first sample
     since_s: float | None = None  # start of the current infeasible stretch
 
     def reset(self) -> None:
-        self.v_s_e = self.wind_e = self.required_mps = self.t_s = self.since_s = None
+        self.v_s_e = self.wind_e = self.required_mps = self.t_s = self.t0_s = self.since_s = None
 
     @property
     def limit_mps(self) -> float:
@@ -61,17 +64,22 @@ class FeasibilityMonitor:
             self.since_s = None
             return ""
         w = np.zeros(2) if wind_e is None else np.asarray(wind_e, dtype=float)[:2]
-        if self.v_s_e is None or self.t_s is None:
-            self.v_s_e, self.wind_e = v_s.copy(), w.copy()
+        if self.v_s_e is None or self.t_s is None or self.t0_s is None:
+            self.v_s_e, self.wind_e, self.t0_s = v_s.copy(), w.copy(), t_s
         else:
             dt = t_s - self.t_s
             if dt <= 0:
                 return ""
-            self.v_s_e = self.v_s_e + min(1.0, dt / p.tau_s) * (v_s - self.v_s_e)
-            self.wind_e = self.wind_e + min(1.0, dt / p.wind_tau_s) * (w - self.wind_e)
+            # A running mean until a full time constant of data, then the low-pass: the first
+            # sample (a gust, or the wind estimate's own start-up) must not stand for the mean.
+            age = t_s - self.t0_s
+            self.v_s_e = self.v_s_e + min(1.0, dt / min(p.tau_s, age)) * (v_s - self.v_s_e)
+            self.wind_e = self.wind_e + min(1.0, dt / min(p.wind_tau_s, age)) * (w - self.wind_e)
         self.t_s = t_s
         self.required_mps = required_airspeed_mps(self.v_s_e, self.wind_e)
-        if self.required_mps <= self.limit_mps:
+        # The wind alone may only condemn a landing after a full wind_tau_s of it.
+        judged = self.required_mps if t_s - self.t0_s >= p.wind_tau_s else required_airspeed_mps(self.v_s_e, None)
+        if judged <= self.limit_mps:
             self.since_s = None
             return ""
         if self.since_s is None:

@@ -304,7 +304,7 @@ class Lander:
         self._status = {"t_s": t_s}
         if self._sm.phase in ACTIVE and self._sm.phase != P.FINAL:  # FINAL is blind on the deck: finish it
             beyond = self._feas.update(t_s, v_s, self._wind_e())  # guidance/feasibility.py: fail fast
-            if beyond:
+            if beyond and self._sm.phase in (P.RENDEZVOUS, P.ACQUISITION):  # tracking the pad: it keeps up
                 self._enter_abort(t_s, beyond)
             self._status["airspeed_needed_mps"] = float(self._feas.required_mps or 0.0)
 

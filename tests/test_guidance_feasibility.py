@@ -134,3 +134,10 @@ def test_lockstep_a_15_mps_target_is_aborted_early_with_the_reason():
     assert t_abort < 12.0
     assert "faster than this airframe's 13.1 m/s at the 40 deg tilt limit (vehicle.max_tilt_deg)" in why, why
     assert res.outcome == "aborted" and why in res.reason, res.reason
+
+
+def test_a_gust_at_the_start_does_not_stand_for_the_mean_wind():
+    mon = FeasibilityMonitor(FeasibilityParams(), ENV30)
+    assert _run(mon, 0.0, 4.0, [0.0, 1.0], wind=[15.0, 0.0]) == (None, "")  # the first seconds: a gust
+    assert _run(mon, 4.0, 60.0, [0.0, 1.0], wind=[8.0, 0.0]) == (None, "")
+    assert mon.wind_mps == pytest.approx(8.0, abs=0.3)
