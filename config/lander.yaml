@@ -67,6 +67,8 @@ tracking:
   reacquire_height_m: 5.0
   max_retries: 3
   tracking_height_m: 10.0
+  view_offset_fraction: 0.0   # 0 = regulate P_r to zero as the thesis (guidance/view.py)
+  view_offset_max_m: 6.0
 height:
   k_z_p: 1.2
   k_z_i: 0.3

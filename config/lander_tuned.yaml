@@ -13,6 +13,8 @@ tracking:
   k_r_i: 1.0
   k_r_d: 3.2
   descent_error_low_m: 0.08   # below low_height_m (1.5 m): descend only while within 8 cm
+  descent_error_m: 0.5        # above low_height_m: a gusty wind moves the pad more than 0.3 m at 10 m
   descent_patience_s: 10.0    # a frozen descent relaxes its threshold (+100 % per 10 s frozen)
+  view_offset_fraction: 0.8   # sit upwind so the leaning camera keeps the pad in view (guidance/view.py)
 wind:
   tau_s: 0.5

@@ -55,12 +55,13 @@ from guidance.acquisition import AcquisitionController
 from guidance.envelope import adapted_v_m, envelope_of, max_ground_speed_mps
 from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
-from guidance.inversion import G_MPS2, invert, rot2
+from guidance.inversion import G_MPS2, invert, rot2, tilted_drag_feedforward
 from guidance.params import LanderConfig
 from guidance.rendezvous import RendezvousController
 from guidance.state_machine import ACTIVE, StateMachine
 from guidance.switching import rotate_integrator
 from guidance.tracking import DescentRamp, TrackingController
+from guidance.view import view_offset_q0
 from guidance.wind import WindEstimator
 
 P = Phase
@@ -384,7 +385,10 @@ class Lander:
         height = p_q[2] - p_s[2]
         ref_dist = float(np.hypot(*(p_s[:2] + self._search_offset - p_q[:2])))
         self._search_offset = self._acq.search_offset(dt, ref_dist, height)
-        u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, self._search_offset, self._wind_e())
+        offset = self._search_offset
+        if self.cfg.tracking.view_offset_fraction > 0:  # look for the pad from where the leaning camera sees it
+            offset = offset - rot2(psi).T @ self._view_reference_q0(height, v_s, psi)
+        u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, offset, self._wind_e())
         self._status.update({"dist_to_target_m": dist, "e_acq_x_m": float(e[0]), "e_acq_y_m": float(e[1]),
                              "searching": float(self._acq.searching)})
         u_q0 = rot2(psi) @ u_e  # (3.14)
@@ -398,7 +402,11 @@ class Lander:
             self._enter_acquisition(t_s, "relative estimate missing", climb=False)
             return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._target_at(t_s))
         h, dh = self._height_above_pad(t_s, rel)  # CG height above the pad
-        err = float(np.hypot(rel.p_rel_q0_m[0], rel.p_rel_q0_m[1]))
+        p_r = rel.p_rel_q0_m
+        if tr.view_offset_fraction > 0:  # guidance/view.py: regulate P_r to the view reference, not 0
+            p_r = p_r.copy()
+            p_r[:2] -= self._view_reference_q0(h, v_s, psi)
+        err = float(np.hypot(p_r[0], p_r[1]))
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph in (P.TRACKING, P.DESCENT):
             # Lost: back to acquisition.  Below the re-acquisition height climb there first (the
@@ -447,7 +455,7 @@ class Lander:
         if ph == P.TRACKING:
             self._dh_cmd = 0.0
 
-        u_q0 = self._trk.update(dt, rel.p_rel_q0_m, rel.v_rel_q0_mps, v_s, psi, self._wind_e())  # (3.16)-(3.18)
+        u_q0 = self._trk.update(dt, p_r, rel.v_rel_q0_mps, v_s, psi, self._wind_e())  # (3.16)-(3.18)
         a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh)
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
@@ -566,6 +574,16 @@ class Lander:
 
         self._rdv.v_m_mps = self._approach_speed(v_s)
         return solve_rendezvous(p_q, p_s, v_s, self._rdv.v_m)
+
+    def _view_reference_q0(self, h: float, v_s: np.ndarray | None, psi: float) -> np.ndarray:
+        """P_r reference that keeps the pad in a body-fixed camera's view in a wind (guidance/view.py)."""
+        tr = self.cfg.tracking
+        if v_s is None:
+            return np.zeros(2)
+        w = self._wind_e()
+        v_air = np.asarray(v_s, dtype=float)[:2] - (0.0 if w is None else w)
+        u_f = rot2(psi) @ tilted_drag_feedforward(v_air, self._drag, self.cfg.vehicle.mass_kg)
+        return view_offset_q0(h, u_f, tr.view_offset_fraction, tr.view_offset_max_m)
 
     def _approach_speed(self, v_s: np.ndarray) -> float:
         """v_m, raised for a fast target up to what the airframe sustains along its track in the wind."""

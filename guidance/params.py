@@ -106,6 +106,8 @@ class TrackingParams:
     reacquire_height_m: float = param(5.0, min=0.5, max=100.0, unit="m", doc="climb here to re-acquire after a low loss")
     max_retries: int = param(3, min=0, max=100, doc="low-loss retries before aborting")
     tracking_height_m: float = param(10.0, min=0.5, max=200.0, unit="m", doc="height held while aligning before the descent")
+    view_offset_fraction: float = param(0.0, min=0.0, max=1.0, doc="hold P_r at this share of h*tan(wind lean) so a body-fixed camera keeps the pad in view (guidance/view.py); 0 = above the pad (thesis)")
+    view_offset_max_m: float = param(6.0, min=0.0, max=50.0, unit="m", doc="longest such offset")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,39 @@
+"""Keep the pad in a body-fixed camera's view while leaning into the wind.
+
+The camera looks along body -z.  Holding station in a wind the vehicle leans
+into it (thrust axis tilted upwind, so the camera looks downwind) by ``theta`` with ``tan(theta) = |u_f| / g`` (the steady drag
+feed-forward (3.3), guidance/inversion.tilted_drag_feedforward), so the pad
+directly below appears ``theta`` off the optical axis: at 10 m/s of wind
+~31 deg, the edge of a 65 deg view, and the pad is lost although the vehicle
+is right above it (the strong-wind campaign's failure).  Regulating
+P_r (3.15) (pad minus vehicle) to ``-fraction * h * u_f / g`` instead of
+zero puts the pad that fraction of the way towards the image centre: the
+vehicle sits upwind of the pad by ``fraction * h * tan(theta)``.  The offset shrinks with the height
+and is zero on the deck, so the touchdown point is unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from guidance.inversion import G_MPS2
+
+
+def view_offset_q0(height_m: float, u_f_q0: np.ndarray, fraction: float, max_offset_m: float) -> np.ndarray:
+    """Reference for P_r (Q0, 2-D): ``-fraction * h * u_f / g``, at most ``max_offset_m`` long.
+
+    ``u_f_q0`` points where the vehicle leans (upwind); the camera looks the other way.
+    """
+    u = np.asarray(u_f_q0, dtype=float)[:2]
+    if not (fraction > 0 and math.isfinite(height_m) and height_m > 0 and np.all(np.isfinite(u))):
+        return np.zeros(2)
+    off = -fraction * height_m * u / G_MPS2
+    n = float(math.hypot(*off))
+    if n > max_offset_m > 0:
+        off = off * (max_offset_m / n)
+    return off
+
+
+__all__ = ["view_offset_q0"]
