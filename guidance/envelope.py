@@ -38,6 +38,11 @@ from guidance.inversion import G_MPS2
 from guidance.params import VehicleModel
 
 
+#: What each limiting config key is called in a message.
+LIMIT_NAMES = {"vehicle.max_tilt_deg": "tilt limit", "vehicle.max_accel_mps2": "acceleration limit",
+               "vehicle.thrust_max": "thrust ceiling"}
+
+
 @dataclass(frozen=True)
 class Envelope:
     """The airframe's steady limits (see module docstring)."""
@@ -48,11 +53,13 @@ class Envelope:
     thrust_at_limit_n: float  # thrust needed at the limit (level, v_max): T = m g cos + mu_z (v sin)^2
     thrust_max_n: float  # (4.1) at vehicle.thrust_max
 
+    @property
+    def limit_name(self) -> str:
+        return LIMIT_NAMES.get(self.limit_key, "limit")
+
     def describe(self) -> str:
         """E.g. "10.2 m/s at the 30 deg tilt limit (vehicle.max_tilt_deg)"."""
-        what = {"vehicle.max_tilt_deg": "tilt limit", "vehicle.max_accel_mps2": "acceleration limit",
-                "vehicle.thrust_max": "thrust ceiling"}.get(self.limit_key, "limit")
-        return f"{self.max_airspeed_mps:.1f} m/s at the {self.tilt_deg:.0f} deg {what} ({self.limit_key})"
+        return f"{self.max_airspeed_mps:.1f} m/s at the {self.tilt_deg:.0f} deg {self.limit_name} ({self.limit_key})"
 
 
 def max_airspeed_mps(mass_kg: float, mu_xy: float, tilt_rad: float, g: float = G_MPS2) -> float:

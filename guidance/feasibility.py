@@ -94,18 +94,13 @@ class FeasibilityMonitor:
         lim = self.limit_mps
         frac = "" if self.params.airspeed_fraction >= 1.0 else (
             f" ({self.params.airspeed_fraction:.0%} of {env.max_airspeed_mps:.1f} m/s, feasibility.airspeed_fraction)")
-        at = f"{lim:.1f} m/s at the {env.tilt_deg:.0f} deg {_what(env.limit_key)}{frac} ({env.limit_key})"
+        at = f"{lim:.1f} m/s at the {env.tilt_deg:.0f} deg {env.limit_name}{frac} ({env.limit_key})"
         if self.wind_mps < 0.5 * self.target_speed_mps:
             extra = f" with {self.wind_mps:.1f} m/s of wind" if self.wind_mps >= 0.5 else ""
             return (f"target at {self.target_speed_mps:.1f} m/s is faster than this airframe's {at}"
                     f"{extra}: needs {self.required_mps:.1f} m/s of airspeed for {self.params.hold_s:.0f} s")
         return (f"wind {self.wind_mps:.1f} m/s over a target moving at {self.target_speed_mps:.1f} m/s needs "
                 f"{self.required_mps:.1f} m/s of airspeed for {self.params.hold_s:.0f} s, beyond this airframe's {at}")
-
-
-def _what(key: str) -> str:
-    return {"vehicle.max_tilt_deg": "tilt limit", "vehicle.max_accel_mps2": "acceleration limit",
-            "vehicle.thrust_max": "thrust ceiling"}.get(key, "limit")
 
 
 __all__ = ["FeasibilityMonitor"]
