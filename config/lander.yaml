@@ -69,6 +69,7 @@ tracking:
   tracking_height_m: 10.0
   view_offset_fraction: 0.0   # 0 = regulate P_r to zero as the thesis (guidance/view.py)
   view_offset_max_m: 6.0
+  view_offset_free_deg: 6.0
 height:
   k_z_p: 1.2
   k_z_i: 0.3

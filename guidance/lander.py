@@ -583,7 +583,7 @@ class Lander:
         w = self._wind_e()
         v_air = np.asarray(v_s, dtype=float)[:2] - (0.0 if w is None else w)
         u_f = rot2(psi) @ tilted_drag_feedforward(v_air, self._drag, self.cfg.vehicle.mass_kg)
-        return view_offset_q0(h, u_f, tr.view_offset_fraction, tr.view_offset_max_m)
+        return view_offset_q0(h, u_f, tr.view_offset_fraction, tr.view_offset_max_m, math.radians(tr.view_offset_free_deg))
 
     def _approach_speed(self, v_s: np.ndarray) -> float:
         """v_m, raised for a fast target up to what the airframe sustains along its track in the wind."""

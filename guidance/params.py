@@ -108,6 +108,7 @@ class TrackingParams:
     tracking_height_m: float = param(10.0, min=0.5, max=200.0, unit="m", doc="height held while aligning before the descent")
     view_offset_fraction: float = param(0.0, min=0.0, max=1.0, doc="hold P_r at this share of h*tan(wind lean) so a body-fixed camera keeps the pad in view (guidance/view.py); 0 = above the pad (thesis)")
     view_offset_max_m: float = param(6.0, min=0.0, max=50.0, unit="m", doc="longest such offset")
+    view_offset_free_deg: float = param(6.0, min=0.0, max=60.0, unit="deg", doc="lean left uncompensated by the view offset (the pad stays this far off the optical axis)")
 
 
 @dataclass(frozen=True)

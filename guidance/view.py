@@ -8,7 +8,9 @@ directly below appears ``theta`` off the optical axis: at 10 m/s of wind
 is right above it (the strong-wind campaign's failure).  Regulating
 P_r (3.15) (pad minus vehicle) to ``-fraction * h * u_f / g`` instead of
 zero puts the pad that fraction of the way towards the image centre: the
-vehicle sits upwind of the pad by ``fraction * h * tan(theta)``.  The offset shrinks with the height
+vehicle sits upwind of the pad by ``fraction * h * tan(theta)``.  Only the
+lean beyond ``free_tilt`` is compensated (with fraction 1 the pad then sits
+``free_tilt`` off the axis), so moderate winds keep the thesis's behaviour.  The offset shrinks with the height
 and is zero on the deck, so the touchdown point is unchanged.
 """
 
@@ -21,15 +23,22 @@ import numpy as np
 from guidance.inversion import G_MPS2
 
 
-def view_offset_q0(height_m: float, u_f_q0: np.ndarray, fraction: float, max_offset_m: float) -> np.ndarray:
-    """Reference for P_r (Q0, 2-D): ``-fraction * h * u_f / g``, at most ``max_offset_m`` long.
+def view_offset_q0(height_m: float, u_f_q0: np.ndarray, fraction: float, max_offset_m: float,
+                   free_tilt_rad: float = 0.0) -> np.ndarray:
+    """Reference for P_r (Q0, 2-D): ``-fraction * h * (tan(theta) - tan(theta_free))+ * u_f / |u_f|``.
 
-    ``u_f_q0`` points where the vehicle leans (upwind); the camera looks the other way.
+    ``u_f_q0`` points where the vehicle leans (upwind); the camera looks the other way.  Only
+    the lean beyond ``free_tilt_rad`` is compensated: a moderate wind keeps the pad well
+    inside the view and the thesis's "P_r to zero" unchanged.  At most ``max_offset_m`` long.
     """
     u = np.asarray(u_f_q0, dtype=float)[:2]
     if not (fraction > 0 and math.isfinite(height_m) and height_m > 0 and np.all(np.isfinite(u))):
         return np.zeros(2)
-    off = -fraction * height_m * u / G_MPS2
+    nu = float(math.hypot(*u))
+    excess = nu / G_MPS2 - math.tan(max(0.0, free_tilt_rad))  # tan(theta) - tan(theta_free)
+    if not (nu > 0 and excess > 0):
+        return np.zeros(2)
+    off = -fraction * height_m * excess * u / nu
     n = float(math.hypot(*off))
     if n > max_offset_m > 0:
         off = off * (max_offset_m / n)

@@ -30,3 +30,12 @@ def test_fraction_one_puts_the_pad_on_the_optical_axis(u):
     axis = R.apply([0.0, 0.0, -1.0])
     p_r = np.array([*view_offset_q0(h, np.array(u), 1.0, 50.0), -h])
     assert np.allclose(np.cross(axis, p_r / np.linalg.norm(p_r)), 0.0, atol=1e-9) and axis @ p_r > 0
+
+
+def test_only_the_lean_beyond_the_free_tilt_is_compensated():
+    u = np.array([0.0, -G_MPS2 * math.tan(math.radians(31.0))])  # 10 m/s of wind: 31 deg
+    off = view_offset_q0(10.0, u, 1.0, 50.0, math.radians(12.0))
+    # 10 * (tan 31 - tan 12) = 10 * (0.60086 - 0.21256) = 3.883 m, the pad downwind (+y here)
+    assert off == pytest.approx([0.0, 3.883], abs=1e-3)
+    calm = np.array([G_MPS2 * math.tan(math.radians(9.0)), 0.0])  # the thesis's 5 m/s: 9 deg
+    assert np.all(view_offset_q0(10.0, calm, 1.0, 50.0, math.radians(12.0)) == 0.0)
