@@ -10,7 +10,9 @@ Robust to a spike: the target CV filter's velocity (4.3.1, already NIS-gated
 against GPS glitches) is low-passed with ``tau_s`` and the wind estimate
 (guidance/wind.py) with the longer ``wind_tau_s`` (the mean wind decides
 feasibility; a gust passes), and only a condition that holds continuously
-for ``hold_s`` aborts; the wind is judged only after ``wind_tau_s`` of it.
+for ``hold_s`` aborts; the wind is judged only after ``wind_tau_s`` of it
+(before that the target's speed alone: a tailwind cannot rescue a target
+faster than the airframe in the first seconds).
 The lander acts on the answer only in RENDEZVOUS and ACQUISITION: while the
 pad is tracked the vehicle is demonstrably keeping up.  A stale or missing target velocity
 resets the timer rather than aborting (stale data has its own abort).
@@ -37,9 +39,12 @@ class FeasibilityMonitor:
     t_s: float | None = None
     t0_s: float | None = None  # first sample
     since_s: float | None = None  # start of the current infeasible stretch
+    judged_mps: float = 0.0  # the airspeed judged at the last update (wind left out until wind_tau_s)
+    wind_judged: bool = False
 
     def reset(self) -> None:
         self.v_s_e = self.wind_e = self.required_mps = self.t_s = self.t0_s = self.since_s = None
+        self.judged_mps, self.wind_judged = 0.0, False
 
     @property
     def limit_mps(self) -> float:
@@ -77,8 +82,10 @@ class FeasibilityMonitor:
             self.wind_e = self.wind_e + min(1.0, dt / min(p.wind_tau_s, age)) * (w - self.wind_e)
         self.t_s = t_s
         self.required_mps = required_airspeed_mps(self.v_s_e, self.wind_e)
-        # The wind alone may only condemn a landing after a full wind_tau_s of it.
-        judged = self.required_mps if t_s - self.t0_s >= p.wind_tau_s else required_airspeed_mps(self.v_s_e, None)
+        # The wind is judged only after a full wind_tau_s of it (before that: the target alone).
+        self.wind_judged = t_s - self.t0_s >= p.wind_tau_s
+        judged = self.required_mps if self.wind_judged else required_airspeed_mps(self.v_s_e, None)
+        self.judged_mps = judged
         if judged <= self.limit_mps:
             self.since_s = None
             return ""
@@ -95,12 +102,13 @@ class FeasibilityMonitor:
         frac = "" if self.params.airspeed_fraction >= 1.0 else (
             f" ({self.params.airspeed_fraction:.0%} of {env.max_airspeed_mps:.1f} m/s, feasibility.airspeed_fraction)")
         at = f"{lim:.1f} m/s at the {env.tilt_deg:.0f} deg {env.limit_name}{frac} ({env.limit_key})"
-        if self.wind_mps < 0.5 * self.target_speed_mps:
-            extra = f" with {self.wind_mps:.1f} m/s of wind" if self.wind_mps >= 0.5 else ""
+        need = self.judged_mps
+        if not self.wind_judged or self.wind_mps < 0.5 * self.target_speed_mps:
+            extra = f" in {self.wind_mps:.1f} m/s of wind" if self.wind_judged and self.wind_mps >= 0.5 else ""
             return (f"target at {self.target_speed_mps:.1f} m/s is faster than this airframe's {at}"
-                    f"{extra}: needs {self.required_mps:.1f} m/s of airspeed for {self.params.hold_s:.0f} s")
+                    f"{extra}: needs {need:.1f} m/s of airspeed for {self.params.hold_s:.0f} s")
         return (f"wind {self.wind_mps:.1f} m/s over a target moving at {self.target_speed_mps:.1f} m/s needs "
-                f"{self.required_mps:.1f} m/s of airspeed for {self.params.hold_s:.0f} s, beyond this airframe's {at}")
+                f"{need:.1f} m/s of airspeed for {self.params.hold_s:.0f} s, beyond this airframe's {at}")
 
 
 __all__ = ["FeasibilityMonitor"]

@@ -141,3 +141,15 @@ def test_a_gust_at_the_start_does_not_stand_for_the_mean_wind():
     assert _run(mon, 0.0, 4.0, [0.0, 1.0], wind=[15.0, 0.0]) == (None, "")  # the first seconds: a gust
     assert _run(mon, 4.0, 60.0, [0.0, 1.0], wind=[8.0, 0.0]) == (None, "")
     assert mon.wind_mps == pytest.approx(8.0, abs=0.3)
+
+
+def test_before_wind_tau_s_the_target_alone_is_judged_and_quoted():
+    """A headwind cannot condemn a target before wind_tau_s; the message quotes what was judged."""
+    head = FeasibilityMonitor(FeasibilityParams(), ENV30)
+    t, why = _run(head, 0.0, 20.0, [12.0, 0.0], wind=[-3.0, 0.0])  # 15 m/s of air, judged 12 at first
+    assert t == pytest.approx(5.0, abs=0.03)
+    assert "needs 12.0 m/s of airspeed" in why and "wind" not in why, why
+    ok = FeasibilityMonitor(FeasibilityParams(), ENV30)
+    assert _run(ok, 0.0, 14.0, [9.0, 0.0], wind=[-3.0, 0.0]) == (None, "")  # 12 m/s of air, not yet judged
+    t, why = _run(ok, 14.0, 40.0, [9.0, 0.0], wind=[-3.0, 0.0])
+    assert t is not None and 20.0 <= t < 21.0 and why.startswith("target at 9.0 m/s") and "in 3.0 m/s of wind" in why
