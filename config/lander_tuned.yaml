@@ -16,6 +16,6 @@ tracking:
   descent_error_m: 0.5        # above low_height_m: a gusty wind moves the pad more than 0.3 m at 10 m
   descent_patience_s: 10.0    # a frozen descent relaxes its threshold (+100 % per 10 s frozen)
   view_offset_fraction: 0.8   # sit upwind so the leaning camera keeps the pad in view (guidance/view.py);
-  view_offset_free_deg: 6.0   # only the lean beyond 6 deg: the thesis's 5 m/s wind is left (nearly) alone
+  view_offset_free_deg: 10.0  # only the lean beyond 10 deg: the thesis wind is (mostly) left alone
 wind:
   tau_s: 0.5
