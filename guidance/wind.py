@@ -2,9 +2,12 @@
 
 Thrust acts along body z only, so the body-x/y specific force measured by
 the accelerometer (2.19) is the horizontal aerodynamic force per unit mass:
-the parasitic drag of (2.13).  Inverting (2.13) per axis gives the airspeed,
-``v_air = sgn(d) sqrt(m |d| / mu)`` (the drag points along the relative
-wind ``v_w - v``), and the wind is ``v_w = v + v_air``.  A first-order
+the parasitic drag of (2.13), acting per body axis on the body-frame
+airspeed (as sitl/vehicle.py models it).  Inverting (2.13) per body axis gives
+the body-x/y airspeed components ``b = sgn(f) sqrt(m |f| / mu)`` (the drag
+points along the relative wind ``v_w - v``); with no vertical wind they fix
+the horizontal relative wind ``a`` through the attitude, and the wind is
+``v_w = v + a``.  A first-order
 low-pass (time constant ``tau_s``) removes accelerometer noise and gusts the
 feed-forward should not chase.  (3.3) then uses the desired *airspeed*
 ``v_d - v_w`` instead of the ground speed the thesis had to use.
@@ -38,17 +41,28 @@ class WindEstimator:
         # Scalar math on two axes: this runs at IMU rate and numpy's per-call overhead was most of it.
         f0, f1, f2 = (float(c) for c in np.asarray(accel_q_mps2, dtype=float).reshape(3))
         v = np.asarray(v_e_mps, dtype=float)
-        v0, v1 = float(v[0]), float(v[1])
-        if not (all(map(math.isfinite, (f0, f1, f2))) and np.isfinite(v).all()) or f2 < 3.0:
+        v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+        if not all(map(math.isfinite, (f0, f1, f2, v0, v1, v2))) or f2 < 3.0:
             return  # on the ground / free fall / corrupt: no thrust, the model does not apply
-        M = as_matrix(R_e_q)
-        d = (M[0, 0] * f0 + M[0, 1] * f1, M[1, 0] * f0 + M[1, 1] * f1)  # horizontal drag per unit mass, E
-        mu = (abs(float(self.drag_coeff_q[0])), abs(float(self.drag_coeff_q[1])))
-        if mu[0] <= 0 or mu[1] <= 0:
+        mu0, mu1 = abs(float(self.drag_coeff_q[0])), abs(float(self.drag_coeff_q[1]))
+        if mu0 <= 0 or mu1 <= 0:
             return
-        # (2.13) inverted: v_air = sgn(d) sqrt(m |d| / mu)
-        w0, w1 = (vi + math.copysign(math.sqrt(self.mass_kg * abs(di) / mi), di) if di != 0.0 else vi
-                  for vi, di, mi in ((v0, d[0], mu[0]), (v1, d[1], mu[1])))
+        # (2.13) inverted per body axis: the body-x/y airspeed components (air relative to the vehicle).
+        b0 = math.copysign(math.sqrt(self.mass_kg * abs(f0) / mu0), f0)
+        b1 = math.copysign(math.sqrt(self.mass_kg * abs(f1) / mu1), f1)
+        # Those are the body-x/y projections of the air-relative velocity a = v_w - v.  With no
+        # vertical wind, a_z = -v_z is known, so the horizontal a solves a 2x2 system:
+        # b_xy = M a_xy + c a_z, M = (R^T)[:2, :2].  Rotating the body force into E and inverting
+        # per E axis instead (as if level) under-reads the airspeed by cos(tilt)^1.5 (-20 % at 30 deg).
+        R = as_matrix(R_e_q)  # R^T[i, j] = R[j, i]
+        m00, m01, m10, m11 = float(R[0, 0]), float(R[1, 0]), float(R[0, 1]), float(R[1, 1])
+        det = m00 * m11 - m01 * m10  # = cos(tilt) for any yaw
+        if abs(det) < 0.25:  # tilted beyond ~75 deg: the projection is ill-posed
+            return
+        r0 = b0 + float(R[2, 0]) * v2
+        r1 = b1 + float(R[2, 1]) * v2
+        w0 = v0 + (m11 * r0 - m01 * r1) / det  # 2x2 solve
+        w1 = v1 + (m00 * r1 - m10 * r0) / det
         if not (math.isfinite(w0) and math.isfinite(w1)) or math.hypot(w0, w1) > self.max_wind_mps:
             return
         w = np.array([w0, w1])
