@@ -167,12 +167,29 @@ def _lander_config(name_or_path: str) -> Any:
     return load_lander_config(name_or_path)
 
 
+#: Generation-0 threshold of Python's cyclic garbage collector in processes that fly landings back to
+#: back.  A landing allocates millions of small short-lived objects (numpy scalars and arrays) and
+#: almost no reference cycles; the default threshold (700) ran a collection every few control
+#: steps, ~5 % of a rendered landing's CPU.  Results are unaffected (nothing depends on collection).
+BATCH_GC_THRESHOLD = 50_000
+
+
+def tune_gc_for_batch() -> None:
+    """Raise the collector's generation-0 threshold (idempotent; see BATCH_GC_THRESHOLD)."""
+    import gc
+
+    t0, t1, t2 = gc.get_threshold()
+    if t0 < BATCH_GC_THRESHOLD:
+        gc.set_threshold(BATCH_GC_THRESHOLD, t1, t2)
+
+
 def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, ...] = ()) -> dict[str, Any]:
     """Fly one landing; a JSON-able row.  Never raises (an exception becomes an error row).
 
     With ``plot_dir`` and the spec's seed in ``plot_seeds`` the harness also
     draws the flight (3-D approach, relative errors) into ``plot_dir``.
     """
+    tune_gc_for_batch()
     t0 = time.perf_counter()
     base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}",
             "code_version": code_version()}

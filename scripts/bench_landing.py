@@ -84,7 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control-hz", type=float, default=50.0, help="control rate, Hz (default 50, as scripts/fly.py)")
     ap.add_argument("--no-breakdown", action="store_true", help="fly untimed: no per-part CPU columns")
     ap.add_argument("--warmup", action="store_true", help="fly one untimed landing first (imports, caches)")
+    ap.add_argument("--default-gc", action="store_true",
+                    help="keep Python's default garbage-collector threshold (by default this process tunes it "
+                         "as campaign workers do: companion.campaign.tune_gc_for_batch)")
     a = ap.parse_args(argv)
+    if not a.default_gc:
+        from companion.campaign import tune_gc_for_batch
+
+        tune_gc_for_batch()
     seeds = parse_seeds(a.seeds)
     modes = ("synthetic", "rendered") if a.vision == "both" else (a.vision,)
     if "rendered" in modes:
@@ -103,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     print(hdr)
     rows: list[dict] = []
     summary: dict[str, object] = {"scenario": a.scenario, "seeds": seeds, "lander": a.lander,
-                                  "control_hz": a.control_hz, "breakdown_timers": breakdown}
+                                  "control_hz": a.control_hz, "breakdown_timers": breakdown,
+                                  "batch_gc": not a.default_gc}
     for mode in modes:
         mode_rows = []
         for seed in seeds:

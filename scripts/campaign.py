@@ -70,7 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="docs/campaign", help="output directory")
     ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:PORT")
-    ap.add_argument("--vision", default="synthetic", choices=("synthetic", "rendered", "auto"))
+    ap.add_argument("--vision", default="rendered", choices=("synthetic", "rendered", "auto"),
+                    help="rendered (default): sitl's camera renderer + the AprilTag tracker, the chain a vehicle "
+                         "flies; synthetic: the thesis's measurement model (2.27), about 2x faster")
     ap.add_argument("--control-hz", default="50", help="control rate in Hz, or 'thesis' (10/20 Hz)")
     ap.add_argument("--flavour", default="px4", choices=("px4", "ardupilot"))
     ap.add_argument("--lander", default=DEFAULT_LANDER,

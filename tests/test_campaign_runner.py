@@ -182,3 +182,20 @@ def test_report_has_table_4_2_layout_failure_reasons_and_figures(tmp_path):
     assert "2 x lost" in text and "commit abc123" in text
     for png in ("success_by_scenario.png", "touchdown_scatter.png", "success_vs_speed_wind.png", "touchdown_error_box.png"):
         assert (tmp_path / png).stat().st_size > 1000 and f"]({png})" in text
+
+
+def test_campaign_workers_tune_the_collector_once_and_keep_higher_settings():
+    import gc
+
+    from companion.campaign import BATCH_GC_THRESHOLD, tune_gc_for_batch
+
+    old = gc.get_threshold()
+    try:
+        gc.set_threshold(700, 10, 10)
+        tune_gc_for_batch()
+        assert gc.get_threshold() == (BATCH_GC_THRESHOLD, 10, 10)
+        gc.set_threshold(10 * BATCH_GC_THRESHOLD, 10, 10)
+        tune_gc_for_batch()  # a user's higher threshold is not lowered
+        assert gc.get_threshold()[0] == 10 * BATCH_GC_THRESHOLD
+    finally:
+        gc.set_threshold(*old)
