@@ -155,6 +155,28 @@ def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], ou
     return made
 
 
+def _speed_section(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]]) -> list[str]:
+    """Simulated seconds per wall second of each worker process, per scenario (from the rows, so it
+    survives resuming).  Each worker is one single-threaded process, so wall ~ its CPU on a core."""
+    out = ["\n## Speed (simulated s per wall s of one worker process)\n",
+           "| scenario | runs | sim s / run | wall s / run | real-time factor |", "|---|---|---|---|---|"]
+    tot_sim = tot_wall = 0.0
+    for s in summary:
+        g = [r for r in rows if r.get("scenario") == s["scenario"] and r.get("outcome") != "error"]
+        sim = sum(float(r.get("sim_time_s") or 0.0) for r in g)
+        wall = sum(float(r.get("wall_time_s") or 0.0) for r in g)
+        if not g or wall <= 0:
+            continue
+        tot_sim, tot_wall = tot_sim + sim, tot_wall + wall
+        out.append(f"| {s['scenario']} | {len(g)} | {sim / len(g):.1f} | {wall / len(g):.2f} | {sim / wall:.1f}x |")
+    if tot_wall > 0:
+        out.append(f"| **all** | {sum(1 for r in rows if r.get('outcome') != 'error')} | | "
+                   f"{tot_wall:.0f} s in all | {tot_sim / tot_wall:.1f}x |")
+    out.append("\nWall time of `companion.harness.fly` inside the worker (excludes process start-up); "
+               "the rows' `worker` field says which host and process flew each run.")
+    return out
+
+
 def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out_dir: str | Path,
                  *, command: str = "", elapsed_s: float | None = None, workers: str = "",
                  code_version: str = "") -> Path:
@@ -172,9 +194,13 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
              f"landing-core config: {', '.join(landers) or 'lander (Table 4.1)'}. "
              "Every run is deterministic for its seed (`runs.json` holds each run; `summary.json` the rows below).")
     if code_version:
-        L.append(f" Code: commit {code_version} (`+dirty`: flown with uncommitted edits).")
+        many = "," in code_version
+        L.append(f" Code: commit{'s' if many else ''} {code_version} (each row records its own"
+                 + ("; `+dirty` = flown with uncommitted edits outside docs/" if "+dirty" in code_version else "")
+                 + ").")
     if elapsed_s is not None:
-        L.append(f" Campaign wall time {elapsed_s:.0f} s ({workers}).")
+        L.append(f" This invocation's wall time: {elapsed_s:.0f} s ({workers}); runs already in `runs.jsonl` "
+                 "were not flown again (see Speed below for the per-run figures).")
     errors = [r for r in rows if r.get("outcome") == "error"]
     if errors:
         L.append(f" {len(errors)} runs crashed (outcome `error`, counted as failures; see runs.json).")
@@ -210,6 +236,7 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
         for stage, q, key, tkey, unit in TABLE_4_2_ROWS:
             L.append(f"| {stage} | {q} ({unit}) | {_fmt(th.get(key), 4)} | {_fmt(THESIS_TABLE_4_2.get(tkey), 4)} |")
 
+    L.extend(_speed_section(rows, summary))
     L.append("\n## Why runs did not land\n")
     any_fail = False
     for s in summary:

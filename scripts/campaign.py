@@ -143,7 +143,10 @@ def main(argv: list[str] | None = None) -> int:
                  code_version=_code_versions(rows, out))
     print(_table(summary))
     flown = sum(1 for r in rows)
-    print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")
+    if a.report_only:
+        print(f"{flown} landings (report only: nothing flown); report {out / 'report.md'}")
+    else:
+        print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")
     print(json.dumps({"runs": flown, "scenarios": len(summary), "wall_time_s": round(elapsed, 1)}))
     return 0
 

@@ -199,3 +199,19 @@ def test_campaign_workers_tune_the_collector_once_and_keep_higher_settings():
         assert gc.get_threshold()[0] == 10 * BATCH_GC_THRESHOLD
     finally:
         gc.set_threshold(*old)
+
+
+def test_report_speed_table_comes_from_the_rows_so_it_survives_resuming(tmp_path):
+    from companion.campaign_report import write_report
+
+    rows = []
+    for s in expand(["thesis", "stationary"], [1, 2]):
+        r = _fake(s)
+        r.update(sim_time_s=40.0 if s.scenario == "thesis" else 10.0, wall_time_s=4.0 if s.scenario == "thesis" else 2.0)
+        rows.append(r)
+    rows.append({**_fake(RunSpec("thesis", 3)), "outcome": "error", "sim_time_s": 0.0, "wall_time_s": 99.0})
+    text = write_report(rows, summarise(rows), tmp_path, code_version="abc1234").read_text()
+    assert "| thesis | 2 | 40.0 | 4.00 | 10.0x |" in text  # the crashed run is not counted as flying time
+    assert "| stationary | 2 | 10.0 | 2.00 | 5.0x |" in text
+    assert "| **all** | 4 | | 12 s in all | 8.3x |" in text
+    assert "commit abc1234" in text and "+dirty" not in text
