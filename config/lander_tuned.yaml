@@ -1,7 +1,9 @@
 # Gains tuned for the 50 Hz loop; everything not listed keeps config/lander.yaml (thesis Table 4.1).
 # The relative estimate carries little lag here (IMU acceleration as the model input, delayed
 # fusion at capture time), so the tracking loop can be ~5x stiffer than the thesis's 20 Hz one;
-# the wind estimate is filtered less so the drag feed-forward follows the gusts.
+# the wind estimate is filtered less so the drag feed-forward follows the gusts.  It also leans
+# further (40 deg, for the simulated Pelican: check your airframe first; a real ArduPilot also caps
+# GUIDED lean angles at ANGLE_MAX, 30 deg by default) and sits upwind in strong wind (view offset).
 vehicle:
   # The Pelican has the thrust for 40 deg: level at the limit needs 22.7 N of its 41 N (thrust_max
   # 0.95 through (4.1)), leaving ~8 m/s^2 of climb authority.  30 deg allows 10.2 m/s of steady

@@ -12,7 +12,9 @@ camera:
 target:
   system_id: 2
   source: GLOBAL_POSITION_INT
-lander: lander_tuned   # config/lander_tuned.yaml: Table 4.1 with the 50 Hz tracking gains
+lander: lander_tuned   # config/lander_tuned.yaml: Table 4.1 with the 50 Hz tracking gains, 40 deg tilt
+                       # (the Pelican's thrust allows it; set vehicle.max_tilt_deg for your airframe) and the
+                       # strong-wind view offset
 record_dir: null
 ardupilot:
   use_thrust: true        # set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is thrust
