@@ -50,7 +50,6 @@ class HarnessCamera:
 
         self.mode = mode
         self.render_padless_frames = render_padless_frames
-        self.frames_skipped = 0
         self.world = world
         self.rng = rng
         self.cam = load_camera_config(scenario.camera)
@@ -81,6 +80,11 @@ class HarnessCamera:
             layout = vision.load_pad_layout(scenario.pad)
             self.tracker = vision.PadTracker(cam_model, layout, None, extr.R_q_c, extr.p_q_c_m)
 
+    @property
+    def frames_skipped(self) -> int:
+        """Frames captured but neither rendered nor searched (the renderer counts them)."""
+        return self.sim.frames_skipped if self.mode == "rendered" else 0
+
     def in_dropout(self, t: float) -> bool:
         return any(t0 <= t < t0 + d for t0, d in self.dropouts)
 
@@ -97,7 +101,6 @@ class HarnessCamera:
                 if img is None:  # the renderer proved the frame padless and skipped it (module docstring)
                     import vision
 
-                    self.frames_skipped += 1
                     img = vision.BlankImage(self.sim.shape)
             return ("img", self.frame_id, t_cap, img)
         R_e_q, p_cg = self.world.vehicle_pose(t_cap)
