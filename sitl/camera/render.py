@@ -199,8 +199,7 @@ class CameraSim:
     ) -> np.ndarray:
         """One frame (H x W uint8) seen from camera pose (R_e_c, p_e_c_m) with the pad at (R_e_m, p_e_m)."""
         Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
-        dropout = self.in_dropout(t_s)
-        return self._render(Rec, p, None if dropout else self._pad_roi(Rec, p, Rem, pm), Rem, pm, dropout, motion)
+        return self._render(Rec, p, self._pad_box(t_s, Rec, p, Rem, pm), Rem, pm, self.in_dropout(t_s), motion)
 
     def render_if_pad(
         self, R_e_c: Rotation | np.ndarray, p_e_c_m: np.ndarray, R_e_m: Rotation | np.ndarray, p_e_m: np.ndarray,
@@ -208,7 +207,7 @@ class CameraSim:
     ) -> np.ndarray | None:
         """:meth:`render` when :meth:`pad_in_frame`, else :meth:`skip` and None (the pad test done once)."""
         Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
-        box = None if self.in_dropout(t_s) else self._pad_roi(Rec, p, Rem, pm)
+        box = self._pad_box(t_s, Rec, p, Rem, pm)
         if box is None:
             self.skip(t_s=t_s)
             return None
@@ -245,10 +244,12 @@ class CameraSim:
         margins) empty.  Motion blur cannot bring an undrawn pad in: it only smears drawn pixels.
         A frame for which this is False shows only ground (or is black).
         """
-        if self.in_dropout(t_s):
-            return False
-        Rec, p, Rem, pm = self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)
-        return self._pad_roi(Rec, p, Rem, pm) is not None
+        return self._pad_box(t_s, *self._poses(R_e_c, p_e_c_m, R_e_m, p_e_m)) is not None
+
+    def _pad_box(self, t_s: float, Rec: np.ndarray, p: np.ndarray, Rem: np.ndarray, pm: np.ndarray) -> tuple | None:
+        """The pad's region of interest (:meth:`_pad_roi`) at ``t_s``, None in a vision dropout: the one
+        test ``render``, ``render_if_pad`` and ``pad_in_frame`` share."""
+        return None if self.in_dropout(t_s) else self._pad_roi(Rec, p, Rem, pm)
 
     def skip(self, *, t_s: float) -> None:
         """Account for a frame captured at ``t_s`` but not rendered (the caller knows it shows no pad).
