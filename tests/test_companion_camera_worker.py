@@ -58,17 +58,22 @@ class Tracker:
         return FrameMiss(frame.t_capture_s, frame.frame_id)
 
 
+
+def _run_until(worker: CameraWorker, done, timeout_s: float) -> None:
+    """Start the worker, wait until ``done()`` or the timeout, stop it (the asserts then say what was missing)."""
+    worker.start()
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and not done():
+        time.sleep(0.01)
+    worker.stop()
+
 def test_worker_counts_and_delivers_with_capture_time_attitude() -> None:
     frames = [F(1, 0.5), F(2, 1.0), F(3, 1.05), F(3, 1.05), F(7, 1.3), F(6, 1.4), F(8, 1.5)]
     core, tracker = Core(), Tracker()
     delivered: list = []
     w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
                      lambda res, fr, t: delivered.append(res), clock=lambda: 1.6, max_age_s=10.0)
-    w.start()
-    t_end = time.monotonic() + 3.0
-    while time.monotonic() < t_end and len(delivered) < 5:
-        time.sleep(0.01)
-    w.stop()
+    _run_until(w, lambda: len(delivered) >= 5, 3.0)
     assert core.asked[:3] == [0.5, 1.0, 1.05]  # the attitude is looked up at each capture instant
     assert [fid for fid, _ in tracker.seen] == [1, 2, 3, 7, 8]
     assert tracker.seen[0][1] is None and tracker.seen[1][1] == "R"
@@ -101,11 +106,7 @@ def test_frames_already_too_old_are_skipped_not_processed() -> None:
     frames = [F(1, now - 1.0), F(2, now - 0.9), F(3, now + 0.0)]
     tracker = Tracker()
     w = CameraWorker(lambda: ListSource(frames), tracker, lambda: Core(), threading.Lock(), lambda *a: None, max_age_s=0.25)
-    w.start()
-    t_end = time.monotonic() + 2.0
-    while time.monotonic() < t_end and w.stats.frames < 1:
-        time.sleep(0.01)
-    w.stop()
+    _run_until(w, lambda: w.stats.frames >= 1, 2.0)
     assert [fid for fid, _ in tracker.seen] == [3]
     assert w.stats.too_old == 2
 
@@ -116,10 +117,6 @@ def test_nan_or_future_capture_time_is_dropped_and_does_not_disable_the_stale_ch
     delivered: list = []
     w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
                      lambda res, fr, t: delivered.append(res), clock=lambda: 1.6, max_age_s=10.0)
-    w.start()
-    t_end = time.monotonic() + 3.0
-    while time.monotonic() < t_end and len(delivered) < 2:
-        time.sleep(0.01)
-    w.stop()
+    _run_until(w, lambda: len(delivered) >= 2, 3.0)
     assert [fid for fid, _ in tracker.seen] == [3, 5]  # NaN, future (t=99 > now 1.6) and repeat dropped
     assert w.stats.stale == 3
