@@ -39,24 +39,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from companion.campaign import DEFAULT_LANDER, parse_seeds  # noqa: E402
 from config.loader import ConfigError, exit_on_config_error  # noqa: E402
 
 PARTS = ("world+autopilot", "lander", "camera capture", "camera process", "recorder", "harness loop")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """'1-3', '4', '1,5-7' -> list of ints."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if "-" in part:
-            a, b = part.split("-", 1)
-            out.extend(range(int(a), int(b) + 1))
-        elif part:
-            out.append(int(part))
-    if not out:
-        raise ValueError(f"no seeds in {text!r}")
-    return out
 
 
 def fly_one(scenario: str, seed: int, vision: str, lander: str, control_hz: float, breakdown: bool) -> dict:
@@ -80,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="1-3", help="seeds, e.g. 1-3 or 1,4,7 (default 1-3)")
     ap.add_argument("--vision", choices=("synthetic", "rendered", "both"), default="both",
                     help="camera model: synthetic (thesis 2.27), rendered (sitl.camera + vision.PadTracker) or both")
-    ap.add_argument("--lander", default="lander_tuned", help="lander config name or path (default lander_tuned)")
+    ap.add_argument("--lander", default=DEFAULT_LANDER,
+                    help=f"lander config name or path (default {DEFAULT_LANDER}, as campaigns fly)")
     ap.add_argument("--control-hz", type=float, default=50.0, help="control rate, Hz (default 50, as scripts/fly.py)")
     ap.add_argument("--no-breakdown", action="store_true", help="fly untimed: no per-part CPU columns")
     ap.add_argument("--warmup", action="store_true", help="fly one untimed landing first (imports, caches)")
@@ -92,7 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         from companion.campaign import tune_gc_for_batch
 
         tune_gc_for_batch()
-    seeds = parse_seeds(a.seeds)
+    try:
+        seeds = parse_seeds(a.seeds)
+    except ValueError as err:
+        ap.error(str(err))
     modes = ("synthetic", "rendered") if a.vision == "both" else (a.vision,)
     if "rendered" in modes:
         from companion.harness import vision_available
