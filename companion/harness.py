@@ -351,6 +351,17 @@ class _TimedProxy:
         return w
 
 
+def along_track_error_mps(v_e_mps: np.ndarray, heading_rad: np.ndarray, v_m_flown_mps: np.ndarray,
+                          v_m_configured_mps: float) -> np.ndarray:
+    """Table 4.2's rendezvous along-track error per step: the speed commanded along the intercept
+    heading (3.4) minus the ground velocity's component along it.  Scored against the v_m flown at
+    each step, because the approach speed adapts to a fast target (guidance.lander._approach_speed)
+    and the configured v_m is only its floor; a step that reported none falls back to the configured."""
+    v_m = np.where(np.isfinite(v_m_flown_mps), v_m_flown_mps, v_m_configured_mps)
+    h = np.stack([np.cos(heading_rad), np.sin(heading_rad)], axis=-1)
+    return v_m - np.sum(np.asarray(v_e_mps, dtype=float) * h, axis=-1)
+
+
 class _Recorder:
     """Truth + estimates per control step, for scoring only."""
 
@@ -398,7 +409,8 @@ class _Recorder:
         gps_rel = (p_s - p_q)[:2]
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,
-                          est_p, est_v, gps_rel, heading, st.get("e_cross_track_m", float("nan"))))
+                          est_p, est_v, gps_rel, heading, st.get("e_cross_track_m", float("nan")),
+                          st.get("v_m_mps", float("nan"))))
 
     def result(self, sc: Scenario, seed: int, flavour: str, control_hz, vision: str, end_reason: str, wall: float) -> FlightResult:
         L = self.lander
@@ -414,10 +426,9 @@ class _Recorder:
         rms_d: dict[str, float] = {}
         m = sel((Phase.RENDEZVOUS,))
         if m.any():
-            v = np.array([r[3][:2] for r in rows])[m]
-            hd = np.array([r[11] for r in rows])[m]
-            h = np.stack([np.cos(hd), np.sin(hd)], axis=1)
-            rms_d["rendezvous_along_track_mps"] = rms(L.cfg.rendezvous.v_m_mps - np.sum(v * h, axis=1))
+            rms_d["rendezvous_along_track_mps"] = rms(along_track_error_mps(
+                np.array([r[3][:2] for r in rows])[m], np.array([r[11] for r in rows])[m],
+                np.array([r[13] for r in rows])[m], L.cfg.rendezvous.v_m_mps))
             rms_d["rendezvous_cross_track_m"] = rms(np.array([r[12] for r in rows])[m])
         else:
             rms_d["rendezvous_along_track_mps"] = rms_d["rendezvous_cross_track_m"] = float("nan")

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from companion.harness import FlightResult, fly
@@ -132,3 +133,25 @@ def test_step_inertial_is_what_the_lander_would_compute_at_that_time():
     t, p_q, p_s = L.step_inertial
     assert t == dbg["world"].t_s + 0.02
     assert np.array_equal(p_q, L._veh.at(t)[0]) and np.array_equal(p_s, L._target_at(t)[0])
+
+
+def test_rendezvous_along_track_error_is_scored_against_the_flown_v_m():
+    from companion.harness import along_track_error_mps
+
+    hd = np.array([0.0, math.pi / 2, math.pi / 2])
+    v = np.array([[12.0, 0.0], [0.0, 12.0], [0.0, 3.0]])
+    # the approach adapted to 12 m/s for a fast target: flying it exactly is no error, even though
+    # the configured v_m is 3 m/s; a step that reported no v_m is scored against the configured one
+    err = along_track_error_mps(v, hd, np.array([12.0, 12.0, np.nan]), 3.0)
+    np.testing.assert_allclose(err, [0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(along_track_error_mps(v[:1], hd[:1], np.array([10.0]), 3.0), [-2.0])
+
+
+def test_fast_target_rendezvous_rms_uses_the_adapted_speed():
+    # campaign_speed_10: v_m adapts from the configured 6 to ~12 m/s; the first 4 s accelerate towards it
+    r = fly("campaign_speed_10", 1, control_hz=50, vision="synthetic", lander_cfg=load_lander_config("lander_tuned"),
+            max_sim_s=4.5)
+    along = r.rms["rendezvous_along_track_mps"]
+    assert math.isfinite(along)
+    # scored against the configured 6 m/s instead, the same flight gives 4.3 (the vehicle passes 6 m/s)
+    assert along > 5.0, along
