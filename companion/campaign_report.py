@@ -235,6 +235,16 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
         L.append("|---|---|---|---|")
         for stage, q, key, tkey, unit in TABLE_4_2_ROWS:
             L.append(f"| {stage} | {q} ({unit}) | {_fmt(th.get(key), 4)} | {_fmt(THESIS_TABLE_4_2.get(tkey), 4)} |")
+        L.append(
+            "\nWhat each precland row measures (the thesis does not define its rows): along track = the v_m "
+            "flown at each step (it adapts to fast targets) minus the ground speed along the intercept heading, "
+            "including the climb-out acceleration from hover; cross track = the guidance's own cross-track "
+            "error; acquisition and tracking = the TRUE horizontal vehicle-to-pad position over the whole "
+            "stage. Acquisition starts at the 15 m hand-over radius, as in 4.3.1, so its RMS cannot be below "
+            "a few metres by this definition: a straight closing from 15 m alone gives 15/sqrt(3) = 8.7 m. "
+            "The thesis's 1.17 / 3.0 m over 4.4 s suggest it scored something else there (perhaps the GPS "
+            "relative error of its Fig 4.7); the rows are beside each other for the layout, not as equals."
+        )
 
     L.extend(_speed_section(rows, summary))
     L.append("\n## Why runs did not land\n")
