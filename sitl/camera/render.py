@@ -10,6 +10,20 @@ ray map, computed once), followed by ``cv2.remap`` of a texture:
   bounding box, sampling the mip level whose texel matches the pixel footprint
   (area-correct edges -> unbiased corners).
 
+Fast path, same images: for an undistorted pinhole camera the ray map is
+exactly K^-1 [u v 1]^T (4.8)-(4.9), so a plane's texture coordinates are the
+homography M K^-1 of the pixel and ``cv2.warpPerspective`` samples the texture
+in one call, without building maps (and exactly, where the ground's map was
+interpolated from the 8-px grid).  It is taken only where every pixel's ray
+hits the plane's front (see :func:`_plane_homography`) and, for the ground,
+lands inside the texture; rays above the horizon and distorted or fisheye
+cameras use the ray maps.  It never uses ``BORDER_CONSTANT``: OpenCV 5.1's
+warpPerspective was measured to return the border value for whole outermost
+rows / columns of the image for some mappings that lie well inside the
+texture (a quarter of random ground poses below 1 m).  The pad levels are
+instead framed with ``_PAD_FRAME`` texels of the border value and sampled with
+``BORDER_REPLICATE``, which is the same thing: any ray off the deck reads -1.
+
 Then motion blur (camera motion during the exposure), exposure gain with
 per-frame jitter, black level and sensor noise (a pre-drawn seeded bank).
 
@@ -41,6 +55,9 @@ _COARSE = 8
 _GROUND_TILE_TEXELS = 2048
 _NOISE_BANK = 6
 _OUTSIDE = -1.0e5
+_W_HIT = -1.0e-7  # a ray hits a plane's front where its homogeneous w is below this (as _plane_map)
+_PAD_FRAME = 2  # texels of the off-deck value (-1) around each framed pad level (fast path)
+_PAD_OFF_DECK = -1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,8 +104,56 @@ def _ray_maps(cam: CameraConfig) -> tuple[np.ndarray, np.ndarray | None, np.ndar
 
 
 @functools.lru_cache(maxsize=8)
+def _pinhole_k_inv(cam: CameraConfig) -> np.ndarray | None:
+    """K^-1 when the camera's ray map is exactly K^-1 [u v 1]^T (pinhole, no distortion), else None."""
+    if cam.model != "pinhole" or any(float(d) != 0.0 for d in cam.dist):
+        return None
+    k_inv = np.linalg.inv(cam.K)
+    k_inv.setflags(write=False)
+    return k_inv
+
+
+def _plane_homography(
+    M: np.ndarray, k_inv: np.ndarray, r0: int, r1: int, c0: int, c1: int, inside: tuple[int, int] | None = None,
+) -> np.ndarray | None:
+    """The homography from pixels (x, y) of the image region rows r0:r1, cols c0:c1 (x = u - c0,
+    y = v - r0) to texture coordinates, ``M K^-1 T(c0, r0)``, for ``cv2.warpPerspective`` with
+    ``WARP_INVERSE_MAP``; None unless every pixel's ray hits the plane with bounded coordinates
+    (and, given a texture shape ``inside`` = (rows, cols), lands where bilinear sampling needs no border).
+
+    ``_plane_map`` rejects rays with w >= 0 (they miss the plane: above its horizon), which a
+    homography would instead mirror onto the plane.  w is affine in (u, v), so w < 0 at the four
+    corner pixels means w < 0 at every pixel; the region then maps onto the convex quadrilateral
+    of its corners' images, so bounding those bounds every pixel's coordinates (the map path
+    clips them to 1e5 texels; the fixed-point remap inside warpPerspective needs them bounded).
+    """
+    H = M @ k_inv @ np.array([[1.0, 0.0, c0], [0.0, 1.0, r0], [0.0, 0.0, 1.0]])
+    x1, y1 = c1 - c0 - 1.0, r1 - r0 - 1.0
+    h = H @ np.array([[0.0, x1, 0.0, x1], [0.0, 0.0, y1, y1], [1.0, 1.0, 1.0, 1.0]])
+    w = h[2]
+    if not (np.all(w < _W_HIT) and np.all(np.abs(h[:2]) < -_OUTSIDE * -w)):
+        return None
+    if inside is not None:
+        x, y = h[0] / w, h[1] / w
+        if not (np.all(x >= 0.0) and np.all(x <= inside[1] - 2.0) and np.all(y >= 0.0) and np.all(y <= inside[0] - 2.0)):
+            return None
+    return H
+
+
+@functools.lru_cache(maxsize=8)
 def _pad_levels(pad: PadConfig) -> list[np.ndarray]:
     return [np.ascontiguousarray(lv, dtype=np.float32) for lv in mip_pyramid(render_pad_texture(pad))]
+
+
+@functools.lru_cache(maxsize=8)
+def _framed_pad_levels(pad: PadConfig) -> list[np.ndarray]:
+    """:func:`_pad_levels` each framed by ``_PAD_FRAME`` texels of ``_PAD_OFF_DECK`` (fast path)."""
+    out = []
+    for lv in _pad_levels(pad):
+        f = cv2.copyMakeBorder(lv, *(4 * [_PAD_FRAME]), cv2.BORDER_CONSTANT, value=_PAD_OFF_DECK)
+        f.setflags(write=False)
+        out.append(f)
+    return out
 
 
 @functools.lru_cache(maxsize=8)
@@ -123,11 +188,14 @@ class CameraSim:
         delay_jitter_s: float | None = None,
         rate_hz: float | None = None,
         ground_variants: int | None = None,
+        homographies: bool = True,
     ) -> None:
         """``ground_variants``: draw the ground texture from that many fixed variants instead of a
         fresh one per ``rng`` (a campaign's hundreds of landings then share a few landing sites,
         whose textures are built once per process: building one costs ~0.45 s, a tenth of a
-        rendered landing).  ``None`` (default): a texture of its own for every seed."""
+        rendered landing).  ``None`` (default): a texture of its own for every seed.
+        ``homographies``: take the undistorted-pinhole fast path where it applies (module
+        docstring); False renders every frame through the ray maps (tests compare the two)."""
         if ground_variants is not None and int(ground_variants) < 1:
             raise ValueError(f"ground_variants must be >= 1 or None, got {ground_variants!r}")
         cam = load_camera_config(camera_cfg) if isinstance(camera_cfg, str) else camera_cfg
@@ -145,7 +213,9 @@ class CameraSim:
         self.shape = (H, W)
 
         self._rays, self._valid_mask, self._crays = _ray_maps(cam)
+        self._k_inv = _pinhole_k_inv(cam) if homographies and self._valid_mask is None else None
         self._pad_levels = _pad_levels(pad)
+        self._framed_levels = _framed_pad_levels(pad) if self._k_inv is not None else None
         self._pad_hw = self._pad_levels[0].shape
         # The draw is made either way, so the noise / gain / delay streams never depend on the choice.
         ground_seed = int(tex_rng.integers(0, 2**63 - 1))
@@ -282,11 +352,17 @@ class CameraSim:
         A = np.array(
             [[-pz / res, 0.0, (p[0] - ox) / res - 0.5], [0.0, pz / res, (oy - p[1]) / res - 0.5], [0.0, 0.0, 1.0]]
         )
+        sky = float(self.cam.sensor.sky_dn)
+        if self._k_inv is not None:
+            Hg = _plane_homography(A @ Rec, self._k_inv, 0, H, 0, W, inside=self._ground.shape)
+            if Hg is not None:  # every pixel inside the texture: the border mode never applies
+                g = cv2.warpPerspective(self._ground, Hg, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                        borderMode=cv2.BORDER_REPLICATE)
+                return g.astype(np.float32)
         mx, my = self._plane_map(self._crays, (A @ Rec).astype(np.float32))
         mx = cv2.resize(mx, (W, H), interpolation=cv2.INTER_LINEAR)
         my = cv2.resize(my, (W, H), interpolation=cv2.INTER_LINEAR)
-        g = cv2.remap(self._ground, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                      borderValue=float(self.cam.sensor.sky_dn))
+        g = cv2.remap(self._ground, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=sky)
         return g.astype(np.float32)
 
     @staticmethod
@@ -367,9 +443,15 @@ class CameraSim:
         if np.isfinite(fp) and fp > 1.0:
             level = min(int(math.floor(math.log2(fp))), len(self._pad_levels) - 1)
         M = M0 if level == 0 else self._pad_matrix(Rec, p, Rem, pm, level)
-        pmx, pmy = self._plane_map(rays, M.astype(np.float32))
-        padv = cv2.remap(self._pad_levels[level], pmx, pmy, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        Hp = None if self._k_inv is None else _plane_homography(M, self._k_inv, r0, r1, c0, c1)
+        if Hp is not None:
+            Hp[:2] += _PAD_FRAME * Hp[2]  # framed texture: coordinates shifted by the frame
+            padv = cv2.warpPerspective(self._framed_levels[level], Hp, (c1 - c0, r1 - r0),
+                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        else:
+            pmx, pmy = self._plane_map(rays, M.astype(np.float32))
+            padv = cv2.remap(self._pad_levels[level], pmx, pmy, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=_PAD_OFF_DECK)
         # deck texels are >= 0; rays off the deck sample the -1 border (also blended at the deck's edge)
         np.copyto(img[r0:r1, c0:c1], padv * 255.0, where=padv >= 0.0)
         depth = float(np.linalg.norm(pm - p))
