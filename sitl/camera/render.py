@@ -498,9 +498,11 @@ class CameraSim:
 
     def _finish(self, img: np.ndarray, blackout: bool = False) -> np.ndarray:
         gain, noise = self._photometric(blackout)
-        out = cv2.scaleAdd(img, gain, noise)
-        if self._valid_mask is not None:
-            out = cv2.multiply(out, self._valid_mask)
         self.frames_rendered += 1
+        if self._valid_mask is None:
+            # one pass: saturate_cast rounds to nearest, so -0.5 makes it the truncation below (clip, then
+            # astype) up to float rounding (~4 pixels in a million differ by 1 DN, on exact .0 values)
+            return cv2.addWeighted(img, gain, noise, 1.0, -0.5, dtype=cv2.CV_8U)
+        out = cv2.multiply(cv2.scaleAdd(img, gain, noise), self._valid_mask)
         return np.clip(out, 0.0, 255.0, out=out).astype(np.uint8)
 
