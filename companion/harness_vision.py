@@ -36,16 +36,26 @@ from sitl.world import World
 #: Ground textures the harness's landings draw from (CameraSim ``ground_variants``).
 GROUND_VARIANTS = 8
 
+#: OpenCV worker threads for a process flying rendered landings (HarnessCamera ``opencv_threads``).
+OPENCV_THREADS = 1
+
 
 class HarnessCamera:
     """Camera frames -> PadObservation / FrameMiss, rendered+PadTracker or synthetic (2.27)."""
 
     def __init__(
         self, mode: str, scenario: Scenario, world: World, rng: np.random.Generator, *,
-        render_padless_frames: bool = False,
+        render_padless_frames: bool = False, opencv_threads: int | None = OPENCV_THREADS,
     ) -> None:
         """``render_padless_frames``: render and search frames that provably show no pad too (slower,
-        same results; see the module docstring)."""
+        same results; see the module docstring).
+
+        ``opencv_threads`` (rendered mode; None = leave OpenCV as it is): the lockstep loop is one
+        thread by design and a campaign runs one landing per core, so OpenCV's worker pool (render,
+        pre-blur) only competes with the other landings and its waiting costs CPU: measured with
+        ``scripts/bench_landing.py --vision rendered --seeds 1-3`` on the 2-core machine under load,
+        camera capture + process 6.6 -> 5.4 CPU s.  Process-wide (``cv2.setNumThreads``); images and
+        detections do not depend on it (OpenCV splits rows between threads, it never reduces)."""
         from sitl.camera import load_camera_config, load_pad_config
 
         self.mode = mode
@@ -71,6 +81,11 @@ class HarnessCamera:
         if mode == "rendered":
             from sitl.camera import CameraSim
             import vision
+
+            if opencv_threads is not None:
+                import cv2
+
+                cv2.setNumThreads(int(opencv_threads))
 
             # Eight landing sites' ground textures, built once per process (see CameraSim): the
             # campaign's clutter still varies, and the per-landing set-up cost goes away.
