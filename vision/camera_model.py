@@ -11,6 +11,7 @@ ROS camera_info files load through ``vision.calibration``.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -129,6 +130,8 @@ class CameraModel:
 
     def pixels_per_normalized_unit(self, xn: float, yn: float) -> float:
         """Local image scale (px per unit of normalized coordinate) at (xn, yn): sqrt|det J|."""
+        if self.model == "pinhole" and not any(self.dist):
+            return math.sqrt(self.fx_px * self.fy_px)  # (4.8)-(4.9) without distortion: J = diag(fx, fy)
         e = 1e-5
         p = np.array([[xn, yn, 1.0], [xn + e, yn, 1.0], [xn, yn + e, 1.0]])
         uv = self.project(p)

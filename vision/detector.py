@@ -144,7 +144,8 @@ class TagDetector:
             if d["margin"] < self.cfg.min_margin:
                 continue
             c = np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[::-1]  # -> lt, rt, rb, lb = TL, TR, BR, BL
-            if np.any(c[:, 0] < m) or np.any(c[:, 1] < m) or np.any(c[:, 0] > ww - m) or np.any(c[:, 1] > hh - m):
+            (xlo, ylo), (xhi, yhi) = c.min(axis=0), c.max(axis=0)
+            if xlo < m or ylo < m or xhi > ww - m or yhi > hh - m:
                 continue
             c = c + np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
             out.append(TagDetection(int(d["id"]), c, int(d["hamming"]), float(d["margin"])))
