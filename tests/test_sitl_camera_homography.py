@@ -163,3 +163,17 @@ def test_low_views_have_no_border_rows(z):
         p = np.array([17.0 + k, 78.0 - 3 * k, z])
         g = fast._render_ground(Rec, p)
         assert np.abs(g - _exact_ground(fast, Rec, p)).max() <= 1.0
+
+
+def test_pad_centre_projection_is_project_points():
+    from sitl.camera.rays import project_points
+
+    fast, slow = _pair()
+    rng = np.random.default_rng(9)
+    pts = np.concatenate([rng.normal(0, 3, (200, 3)), [[0.0, 0.0, 0.0], [1.0, 2.0, 1e-10], [0.3, -0.2, -1.0]]])
+    for q in pts:
+        ref = project_points(fast.cam, q.reshape(1, 3))[0]
+        for sim in (fast, slow):
+            got = sim._project_one(q)
+            assert np.array_equal(np.isnan(got), np.isnan(ref))
+            assert np.allclose(got[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=0, atol=1e-9)

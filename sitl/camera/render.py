@@ -10,19 +10,20 @@ ray map, computed once), followed by ``cv2.remap`` of a texture:
   bounding box, sampling the mip level whose texel matches the pixel footprint
   (area-correct edges -> unbiased corners).
 
-Fast path, same images: for an undistorted pinhole camera the ray map is
-exactly K^-1 [u v 1]^T (4.8)-(4.9), so a plane's texture coordinates are the
-homography M K^-1 of the pixel and ``cv2.warpPerspective`` samples the texture
-in one call, without building maps (and exactly, where the ground's map was
-interpolated from the 8-px grid).  It is taken only where every pixel's ray
-hits the plane's front (see :func:`_plane_homography`) and, for the ground,
-lands inside the texture; rays above the horizon and distorted or fisheye
-cameras use the ray maps.  It never uses ``BORDER_CONSTANT``: OpenCV 5.1's
-warpPerspective was measured to return the border value for whole outermost
-rows / columns of the image for some mappings that lie well inside the
-texture (a quarter of random ground poses below 1 m).  The pad levels are
-instead framed with ``_PAD_FRAME`` texels of the border value and sampled with
-``BORDER_REPLICATE``, which is the same thing: any ray off the deck reads -1.
+Fast path (the same images, less the ground map's interpolation error): for an
+undistorted pinhole camera the ray map is exactly K^-1 [u v 1]^T (4.8)-(4.9),
+so a plane's texture coordinates are the homography M K^-1 of the pixel and
+``cv2.warpPerspective`` samples the texture in one call, without building maps
+(and exactly, where the ground's map was interpolated from the 8-px grid).  It
+is taken only where every pixel's ray hits the plane's front (see
+:func:`_plane_homography`) and, for the ground, lands inside the texture; rays
+above the horizon and distorted or fisheye cameras use the ray maps.  It never
+uses ``BORDER_CONSTANT``: OpenCV 5.1's warpPerspective was measured to return
+the border value for whole outermost rows / columns of the image for mappings
+that lie well inside the texture (47 of 200 random ground views tilted up to
+40 deg, all of them below 1 m).  The pad levels are instead framed with
+``_PAD_FRAME`` texels of the off-deck value and sampled with ``BORDER_REPLICATE``,
+which is the same thing: any ray off the deck reads -1.
 
 Then motion blur (camera motion during the exposure), exposure gain with
 per-frame jitter, black level and sensor noise (a pre-drawn seeded bank).
@@ -405,7 +406,7 @@ class CameraSim:
         inside = (mx > -_COARSE * 4) & (mx < tw + _COARSE * 4) & (my > -_COARSE * 4) & (my < th + _COARSE * 4)
         # the coarse grid can step over a small pad: also mark the cell where the pad centre projects
         H, W = self.shape
-        centre = project_points(self.cam, ((Rec.T @ (pm - p))).reshape(1, 3))[0]
+        centre = self._project_one(Rec.T @ (pm - p))
         rows_any = np.flatnonzero(inside.any(axis=1))
         cols_any = np.flatnonzero(inside.any(axis=0))
         boxes = []
@@ -423,6 +424,17 @@ class CameraSim:
         if r1 <= r0 or c1 <= c0:
             return None
         return int(r0), int(r1), int(c0), int(c1), M0
+
+    def _project_one(self, p_c: np.ndarray) -> np.ndarray:
+        """One point in C -> pixel, as ``project_points``; for the undistorted pinhole written out in
+        floats (4.3)-(4.4), (4.8)-(4.9): the same numbers without the array machinery (~35 us/frame)."""
+        if self._k_inv is None:
+            return project_points(self.cam, p_c.reshape(1, 3))[0]
+        x, y, z = float(p_c[0]), float(p_c[1]), float(p_c[2])
+        if not z > 1e-9:
+            return np.array([math.nan, math.nan])
+        c = self.cam
+        return np.array([c.fx_px * (x / z) + c.cx_px, c.fy_px * (y / z) + c.cy_px])
 
     def _render_pad(
         self, img: np.ndarray, box: tuple[int, int, int, int, np.ndarray], Rec: np.ndarray, p: np.ndarray,
