@@ -16,9 +16,9 @@ chosen from the predicted tag size).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
+import functools
 import sys
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -89,6 +89,23 @@ def snap_decimation(d: float) -> float:
     return float(round(d))
 
 
+@functools.lru_cache(maxsize=16)
+def _gaussian_taps(sigma: float) -> np.ndarray:
+    """The 1-D kernel ``cv2.GaussianBlur(img, (0, 0), sigma)`` uses on 8-bit images: OpenCV's size rule
+    for them, round(6 sigma + 1) made odd, and its sampled, normalised Gaussian."""
+    taps = cv2.getGaussianKernel(int(round(6.0 * sigma + 1.0)) | 1, sigma, cv2.CV_32F)
+    taps.setflags(write=False)
+    return taps
+
+
+def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """``cv2.GaussianBlur(image, (0, 0), sigma)`` for 8-bit images at half its cost: the same separable
+    kernel and border (reflect-101) through ``cv2.sepFilter2D``, in float arithmetic where GaussianBlur
+    uses fixed point, so 0.2-3 % of the pixels round to the neighbouring grey level."""
+    taps = _gaussian_taps(float(sigma))
+    return cv2.sepFilter2D(image, -1, taps, taps)
+
+
 class TagDetector:
     """Sans-IO wrapper: ``detect(image, roi, decimate) -> list[TagDetection]`` (full-image coords)."""
 
@@ -135,7 +152,7 @@ class TagDetector:
         if prefilter and self.cfg.prefilter_sigma_px > 0.0:
             # scaled with decimation (0.8 px at 2, 1.2 px at 3): the blur is the anti-aliasing the
             # library's point-sampled decimation lacks
-            sub = cv2.GaussianBlur(sub, (0, 0), self.cfg.prefilter_sigma_px * max(1.0, dec / 2.0))
+            sub = gaussian_blur(sub, self.cfg.prefilter_sigma_px * max(1.0, dec / 2.0))
         raw = self._instance(dec).detect(sub)
         out: list[TagDetection] = []
         hh, ww = sub.shape[:2]
