@@ -47,6 +47,7 @@ from estimation.inertial import TargetCvFilter
 from estimation.rotations import rotation_from_euler_zyx
 from estimation.relative import (
     RelativeEstimator,
+    RelativeState,
     relative_velocity_init_q0,
     vehicle_accel_q0_from_imu,
     yaw_of,
@@ -112,6 +113,8 @@ class Lander:
         self._t_last_step: float | None = None
         #: (t_s, vehicle p_e, target p_e) the last active step used: its inertial estimates, for loggers
         self.step_inertial: tuple[float, np.ndarray, np.ndarray] | None = None
+        #: the relative estimate (3.15) the last step used (predicted to its time), None before a pad fix
+        self.step_relative: RelativeState | None = None
         self._last_cmd_thrust: float | None = None
         self._last_seen_s: float | None = None
         self._frames = 0
@@ -300,17 +303,17 @@ class Lander:
             stale = self._stale_reason(t_s)
             if stale:
                 self._enter_abort(t_s, stale)
-        # Bring the relative estimate to now (no IMU after the last sample: hold inputs).
-        if self.rel.t_s is not None and t_s > self.rel.t_s:
-            last = self._last_imu
-            if last is not None:
-                self.on_imu(ImuSample(t_s, last.accel_q_mps2, last.gyro_q_radps))
         R = self._last_att.R_e_q
         psi = yaw_of(R)
         p_q, v_q = self._veh.at(t_s)
         p_s, v_s = self._target_at(t_s)
         self.step_inertial = (t_s, p_q.copy(), p_s.copy())  # what this step flew on (for loggers; no recompute)
-        rel = self.rel.state if self.rel.initialised else None
+        # The relative estimate at the control instant: the filter's prediction from its last IMU
+        # sample, that sample's inputs held (as the height filter is read, _height_above_pad).  Only
+        # the IMU stream advances the filters: a control step is a query, not a measurement (it once
+        # fed the last IMU sample again, which also re-fed it to the wind and hover estimators).
+        rel = self._rel_at(t_s)
+        self.step_relative = rel  # what this step flew on (for loggers; no recompute)
         self._status = {"t_s": t_s}
         if self._sm.phase in ACTIVE and self._sm.phase != P.FINAL:  # FINAL is blind on the deck: finish it
             beyond = self._feas.update(t_s, v_s, self._wind_e())  # guidance/feasibility.py: fail fast
@@ -360,7 +363,7 @@ class Lander:
         dist = float(np.hypot(*(p_s - p_q)[:2]))
         if self._pad_recent(t_s):
             self._enter_tracking(t_s, "pad seen during the approach")
-            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.rel.state)
+            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.step_relative)
         self._rdv.v_m_mps = self._approach_speed(v_s)
         if self._rdv.maybe_resolve(t_s, p_q, p_s, v_s):
             self._status["rendezvous_recomputed"] = 1.0
@@ -386,7 +389,7 @@ class Lander:
         a = self.cfg.acquisition
         if self._pad_recent(t_s):
             self._enter_tracking(t_s, "pad acquired")
-            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.rel.state)
+            return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, self.step_relative)
         dist = float(np.hypot(*(p_s - p_q)[:2]))
         if dist > a.rendezvous_again_m:
             self._acq_to_rendezvous(t_s, p_q, p_s, v_s, dist)
@@ -494,7 +497,7 @@ class Lander:
         acc_e = self._inertial_integral_effort()
         self._trk.pid.set_integral(rotate_integrator(acc_e, psi, True) / max(self._trk.pid.k_i, 1e-9))
         self._sm.go(t_s, P.TRACKING, why)
-        st = self.rel.state
+        st = self._rel_at(t_s)
         self._h_cmd = -float(st.p_rel_q0_m[2]) if st is not None else self.cfg.tracking.tracking_height_m
         self._dh_cmd = 0.0
         self._ramp = DescentRamp(self.cfg.tracking, self._h_cmd)
@@ -561,6 +564,10 @@ class Lander:
         if st is not None and np.isfinite(st.p_e_m).all() and np.isfinite(st.v_e_mps).all():
             return np.asarray(st.p_e_m, dtype=float), np.asarray(st.v_e_mps, dtype=float)
         return self._tgt.at(t_s)
+
+    def _rel_at(self, t_s: float) -> RelativeState | None:
+        """The relative estimate predicted to ``t_s`` (its state if ``t_s`` is not ahead of it), None before a fix."""
+        return self.rel.predict(t_s) if self.rel.initialised else None
 
     def _height_above_pad(self, t_s: float, rel) -> tuple[float, float]:
         """(h, dh): the height filter when configured and tied to the pad, else -P_r z."""

@@ -104,3 +104,27 @@ def test_pad_lost_low_climbs_and_retries_then_aborts():
     assert any("lost low" in r and "retry 1/3" in r for r in reasons)
     assert any("retry limit" in r for r in reasons)
     assert L.phase in (Phase.ABORT, Phase.IDLE)
+
+
+def test_a_control_step_queries_the_estimators_without_feeding_them():
+    """step(t) flies on the relative / height predictions to t; only the IMU stream advances the filters."""
+    w = PointMassWorld(seed=2, p=np.array([-2.0, 0.0, 4.0]))
+    L = Lander(LanderConfig())
+    w.fly(L, t_end=60.0, stop_on=(Phase.TRACKING, Phase.DESCENT))
+    assert L.phase in (Phase.TRACKING, Phase.DESCENT) and L.rel.initialised and L._wind.n > 0
+    t_filter = L.rel.t_s
+    t = t_filter + 0.006  # a control instant between two IMU samples
+    before = (L.rel.state, L.height.state, L._wind.wind_e.copy(), L._wind.n, L._hover.hover, L._last_imu)
+    expect = L.rel.predict(t)
+    L.step(t)
+    after = (L.rel.state, L.height.state, L._wind.wind_e.copy(), L._wind.n, L._hover.hover, L._last_imu)
+    assert L.rel.t_s == t_filter and L.height.state.t_s == before[1].t_s
+    np.testing.assert_array_equal(after[0].p_rel_q0_m, before[0].p_rel_q0_m)
+    np.testing.assert_array_equal(after[0].cov, before[0].cov)
+    np.testing.assert_array_equal(after[2], before[2])
+    assert after[3:] == before[3:]
+    st = L.step_relative
+    assert st.t_s == t
+    np.testing.assert_array_equal(st.p_rel_q0_m, expect.p_rel_q0_m)
+    np.testing.assert_array_equal(st.v_rel_q0_mps, expect.v_rel_q0_mps)
+    assert L.status()["rel_x_m"] == float(expect.p_rel_q0_m[0])
