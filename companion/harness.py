@@ -384,7 +384,10 @@ class _Recorder:
         rel_q0 = _rot_z_inv(yaw, rel_e)
         vrel_q0 = _rot_z_inv(yaw, tr.pad_v_e_mps - tr.v_e_mps)
         st = self.lander.status()
-        est = self.lander.rel.state if self.lander.rel.initialised else None
+        # The relative estimate the step at t flew on (predicted to t), else predicted here: the same numbers.
+        est = self.lander.step_relative
+        if est is None or est.t_s != t:
+            est = self.lander.rel.predict(t) if self.lander.rel.initialised else None
         est_p = est.p_rel_q0_m if est is not None else np.full(3, np.nan)
         est_v = est.v_rel_q0_mps if est is not None else np.full(3, np.nan)
         # Relative position from the two GPS estimates (what the inertial stages fly on): the ones the
