@@ -112,16 +112,33 @@ def tilted_drag_feedforward(v_air_e: np.ndarray, drag_coeff_e: np.ndarray, mass_
     upwind that the tracking loop's conditional integrator never removes.
     The per-axis direction of (3.3) is kept; only its magnitude is corrected.
     """
-    u = drag_feedforward(np.asarray(v_air_e, dtype=float)[:2], drag_coeff_e, mass_kg)
-    n = float(math.hypot(u[0], u[1]))
+    # drag_feedforward's numbers, per axis in scalar math (it runs several times per control step
+    # and numpy's per-call overhead on 2-vectors was most of its cost).
+    ux = _drag_ff_axis(float(v_air_e[0]), float(drag_coeff_e[0]), mass_kg)
+    uy = _drag_ff_axis(float(v_air_e[1]), float(drag_coeff_e[1]), mass_kg)
+    n = math.hypot(ux, uy)
     k = n / g
     if not (k > 1e-9 and math.isfinite(k)):
-        return u
+        return np.array([ux, uy])
     s = (math.sqrt(1.0 + 4.0 * k * k) - 1.0) / (2.0 * k)  # the root in [0, 1)
-    return u * (g * s / math.sqrt(1.0 - s * s) / n)
+    f = g * s / math.sqrt(1.0 - s * s) / n
+    return np.array([ux * f, uy * f])
+
+
+def _drag_ff_axis(v: float, mu: float, mass_kg: float) -> float:
+    """One axis of :func:`drag_feedforward`: sgn(v) mu v^2 / m, 0 where not finite (same operation order)."""
+    sgn = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (0.0 if v == 0.0 else math.nan))
+    out = sgn * mu * v * v / mass_kg
+    return out if math.isfinite(out) else 0.0
 
 
 def rot2(psi: float) -> np.ndarray:
     """The thesis's planar rotation R̄_psi = [[cos, sin], [-sin, cos]]: E -> Q0 for yaw psi."""
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[c, s], [-s, c]])
+
+
+def rot2_apply(psi: float, x: float, y: float) -> tuple[float, float]:
+    """R̄_psi (x, y) in scalar math: ``rot2(psi) @ [x, y]`` without building the matrix."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * x + s * y, -s * x + c * y

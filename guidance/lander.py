@@ -57,7 +57,7 @@ from guidance.acquisition import AcquisitionController
 from guidance.envelope import adapted_v_m, envelope_of, max_ground_speed_mps
 from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
-from guidance.inversion import G_MPS2, invert, rot2, tilted_drag_feedforward
+from guidance.inversion import G_MPS2, invert, rot2, rot2_apply, tilted_drag_feedforward
 from guidance.params import LanderConfig
 from guidance.rendezvous import RendezvousController
 from guidance.state_machine import ACTIVE, StateMachine
@@ -382,7 +382,7 @@ class Lander:
         self._status.update({"dist_to_target_m": dist, "time_to_go_s": ttg, "e_along_track_mps": self._rdv.last_e_at_rate,
                              "e_cross_track_m": self._rdv.last_e_ct, "heading_deg": math.degrees(self._rdv.solution.heading_rad),
                              "v_m_mps": self._rdv.v_m})
-        u_q0 = rot2(psi) @ u_e  # (3.10)
+        u_q0 = rot2_apply(psi, float(u_e[0]), float(u_e[1]))  # (3.10)
         return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, self._sm.reason)
 
     def _step_acquisition(self, t_s, dt, psi, p_q, v_q, p_s, v_s) -> Setpoint:
@@ -403,7 +403,7 @@ class Lander:
         u_e, e = self._acq.update(dt, p_q, v_q, p_s, v_s, offset, self._wind_e())
         self._status.update({"dist_to_target_m": dist, "e_acq_x_m": float(e[0]), "e_acq_y_m": float(e[1]),
                              "searching": float(self._acq.searching)})
-        u_q0 = rot2(psi) @ u_e  # (3.14)
+        u_q0 = rot2_apply(psi, float(u_e[0]), float(u_e[1]))  # (3.14)
         reason = self._sm.reason + ("; searching" if self._acq.searching else "")
         return self._hold_height_e(t_s, dt, psi, u_q0, p_q, v_q, reason)
 
@@ -481,7 +481,7 @@ class Lander:
         ab = self.cfg.abort
         e = self._abort_p_e[:2] - p_q[:2]
         u_e = ab.k_p * e - ab.k_d * v_q[:2]
-        u_q0 = rot2(psi) @ u_e
+        u_q0 = rot2_apply(psi, float(u_e[0]), float(u_e[1]))
         near = abs(self._z_cmd_e - p_q[2]) < 1.0
         if near and self._abort_reached_s is None:
             self._abort_reached_s = t_s
@@ -597,8 +597,11 @@ class Lander:
         if v_s is None:
             return np.zeros(2)
         w = self._wind_e()
-        v_air = np.asarray(v_s, dtype=float)[:2] - (0.0 if w is None else w)
-        u_f = rot2(psi) @ tilted_drag_feedforward(v_air, self._drag, self.cfg.vehicle.mass_kg)
+        ax, ay = float(v_s[0]), float(v_s[1])
+        if w is not None:
+            ax, ay = ax - float(w[0]), ay - float(w[1])
+        f = tilted_drag_feedforward((ax, ay), self._drag, self.cfg.vehicle.mass_kg)
+        u_f = rot2_apply(psi, float(f[0]), float(f[1]))
         return view_offset_q0(h, u_f, tr.view_offset_fraction, tr.view_offset_max_m, math.radians(tr.view_offset_free_deg))
 
     def _approach_speed(self, v_s: np.ndarray) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,14 +21,23 @@ class Pid2:
     def update(self, dt_s: float, e: np.ndarray, e_rate: np.ndarray, integrate: bool = True) -> np.ndarray:
         """``integrate`` False = conditional integration: an axis then only integrates if that
         *unwinds* its integral (error of opposite sign), so a seeded or stale integral never sticks."""
-        e = np.asarray(e, dtype=float)[:2]
-        de = np.asarray(e_rate, dtype=float)[:2]
-        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(de))):
+        # Scalar math per axis (the same operations as the vector form): this runs every control step.
+        e0, e1, d0, d1 = float(e[0]), float(e[1]), float(e_rate[0]), float(e_rate[1])
+        if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(d0) and math.isfinite(d1)):
             return self.k_i * self.integral.copy()  # keep the wind estimate, drop the bad sample
+        i0, i1 = float(self.integral[0]), float(self.integral[1])
         if dt_s > 0.0:
-            mask = np.ones(2, bool) if integrate else (e * self.integral < 0.0)
-            self.integral = self._clamp(self.integral + np.where(mask, e * dt_s, 0.0))
-        return self.k_p * e + self.k_d * de + self.k_i * self.integral
+            if integrate or e0 * i0 < 0.0:
+                i0 = i0 + e0 * dt_s
+            if integrate or e1 * i1 < 0.0:
+                i1 = i1 + e1 * dt_s
+            if self.k_i <= 0.0:
+                i0 = i1 = 0.0
+            else:
+                m = self.integrator_limit / self.k_i
+                i0, i1 = min(max(i0, -m), m), min(max(i1, -m), m)
+            self.integral = np.array([i0, i1])
+        return np.array([self.k_p * e0 + self.k_d * d0 + self.k_i * i0, self.k_p * e1 + self.k_d * d1 + self.k_i * i1])
 
     def _clamp(self, i: np.ndarray) -> np.ndarray:
         if self.k_i <= 0.0:

@@ -7,11 +7,12 @@ balance (3.3) at the target's estimated velocity, rotated by R̄_psi.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance.inversion import tilted_drag_feedforward, rot2
+from guidance.inversion import rot2_apply, tilted_drag_feedforward
 from guidance.params import TrackingParams
 from guidance.pid import Pid2
 
@@ -34,15 +35,16 @@ class TrackingController:
         """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle)."""
         # Conditional integration (anti-windup): the integrators are there for the wind, not to
         # remember the metres of error at hand-over (which would make the vehicle circle the pad).
-        near = float(np.hypot(p_rel_q0[0], p_rel_q0[1])) < self.params.integrate_below_m
-        u_fb = self.pid.update(dt_s, p_rel_q0[:2], v_rel_q0[:2], integrate=near)  # (3.16)-(3.17), not rotated
+        near = math.hypot(float(p_rel_q0[0]), float(p_rel_q0[1])) < self.params.integrate_below_m
+        u_fb = self.pid.update(dt_s, p_rel_q0, v_rel_q0, integrate=near)  # (3.16)-(3.17), not rotated
         if v_s_e is None:
             return u_fb
-        v_air = np.asarray(v_s_e, dtype=float)[:2]
+        ax, ay = float(v_s_e[0]), float(v_s_e[1])
         if wind_e is not None:
-            v_air = v_air - np.asarray(wind_e, dtype=float)[:2]
-        u_f = tilted_drag_feedforward(v_air, self.drag_coeff_e, self.mass_kg)
-        return u_fb + rot2(psi_rad) @ u_f  # (3.18)
+            ax, ay = ax - float(wind_e[0]), ay - float(wind_e[1])
+        u_f = tilted_drag_feedforward((ax, ay), self.drag_coeff_e, self.mass_kg)
+        fx, fy = rot2_apply(psi_rad, float(u_f[0]), float(u_f[1]))
+        return np.array([float(u_fb[0]) + fx, float(u_fb[1]) + fy])  # (3.18)
 
 
 @dataclass

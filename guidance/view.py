@@ -31,18 +31,21 @@ def view_offset_q0(height_m: float, u_f_q0: np.ndarray, fraction: float, max_off
     the lean beyond ``free_tilt_rad`` is compensated: a moderate wind keeps the pad well
     inside the view and the thesis's "P_r to zero" unchanged.  At most ``max_offset_m`` long.
     """
-    u = np.asarray(u_f_q0, dtype=float)[:2]
-    if not (fraction > 0 and math.isfinite(height_m) and height_m > 0 and np.all(np.isfinite(u))):
+    # Scalar math on the two components (the same operations as on the 2-vector): every control step.
+    ux, uy = float(u_f_q0[0]), float(u_f_q0[1])
+    if not (fraction > 0 and math.isfinite(height_m) and height_m > 0 and math.isfinite(ux) and math.isfinite(uy)):
         return np.zeros(2)
-    nu = float(math.hypot(*u))
+    nu = math.hypot(ux, uy)
     excess = nu / G_MPS2 - math.tan(max(0.0, free_tilt_rad))  # tan(theta) - tan(theta_free)
     if not (nu > 0 and excess > 0):
         return np.zeros(2)
-    off = -fraction * height_m * excess * u / nu
-    n = float(math.hypot(*off))
+    k = -fraction * height_m * excess
+    ox, oy = k * ux / nu, k * uy / nu
+    n = math.hypot(ox, oy)
     if n > max_offset_m > 0:
-        off = off * (max_offset_m / n)
-    return off
+        r = max_offset_m / n
+        ox, oy = ox * r, oy * r
+    return np.array([ox, oy])
 
 
 __all__ = ["view_offset_q0"]
