@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     """3x3 matrix of a quaternion (normalised first, as ``Rotation.from_quat``); scipy's as_matrix formula."""
-    x, y, z, w = (float(c) for c in q_xyzw)
+    x, y, z, w = q_xyzw.tolist() if isinstance(q_xyzw, np.ndarray) else (float(c) for c in q_xyzw)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / n, y / n, z / n, w / n
     x2, y2, z2, w2 = x * x, y * y, z * z, w * w

@@ -39,10 +39,10 @@ class WindEstimator:
     def update(self, t_s: float, R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray, v_e_mps: np.ndarray) -> None:
         """One IMU sample with the attitude (a Rotation or its matrix) and ground velocity estimates at that instant."""
         # Scalar math on two axes: this runs at IMU rate and numpy's per-call overhead was most of it.
-        f0, f1, f2 = (float(c) for c in np.asarray(accel_q_mps2, dtype=float).reshape(3))
-        v = np.asarray(v_e_mps, dtype=float)
-        v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
-        if not all(map(math.isfinite, (f0, f1, f2, v0, v1, v2))) or f2 < 3.0:
+        f0, f1, f2 = np.asarray(accel_q_mps2, dtype=float).reshape(3).tolist()
+        v0, v1, v2 = np.asarray(v_e_mps, dtype=float).reshape(3).tolist()
+        if not (math.isfinite(f0) and math.isfinite(f1) and math.isfinite(f2) and math.isfinite(v0)
+                and math.isfinite(v1) and math.isfinite(v2)) or f2 < 3.0:
             return  # on the ground / free fall / corrupt: no thrust, the model does not apply
         mu0, mu1 = abs(float(self.drag_coeff_q[0])), abs(float(self.drag_coeff_q[1]))
         if mu0 <= 0 or mu1 <= 0:
@@ -54,26 +54,26 @@ class WindEstimator:
         # vertical wind, a_z = -v_z is known, so the horizontal a solves a 2x2 system:
         # b_xy = M a_xy + c a_z, M = (R^T)[:2, :2].  Rotating the body force into E and inverting
         # per E axis instead (as if level) under-reads the airspeed by cos(tilt)^1.5 (-20 % at 30 deg).
-        R = as_matrix(R_e_q)  # R^T[i, j] = R[j, i]
-        m00, m01, m10, m11 = float(R[0, 0]), float(R[1, 0]), float(R[0, 1]), float(R[1, 1])
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = as_matrix(R_e_q).tolist()
+        m00, m01, m10, m11 = r00, r10, r01, r11  # M = (R^T)[:2, :2]: R^T[i, j] = R[j, i]
         det = m00 * m11 - m01 * m10  # = cos(tilt) for any yaw
         if abs(det) < 0.25:  # tilted beyond ~75 deg: the projection is ill-posed
             return
-        r0 = b0 + float(R[2, 0]) * v2
-        r1 = b1 + float(R[2, 1]) * v2
+        r0 = b0 + r20 * v2
+        r1 = b1 + r21 * v2
         w0 = v0 + (m11 * r0 - m01 * r1) / det  # 2x2 solve
         w1 = v1 + (m00 * r1 - m10 * r0) / det
         if not (math.isfinite(w0) and math.isfinite(w1)) or math.hypot(w0, w1) > self.max_wind_mps:
             return
-        w = np.array([w0, w1])
         if self.t_s is None:
-            self.wind_e = w
+            self.wind_e = np.array([w0, w1])
         else:
             dt = t_s - self.t_s
             if dt <= 0:
                 return
             a = min(1.0, dt / self.tau_s)
-            self.wind_e = self.wind_e + a * (w - self.wind_e)
+            e0, e1 = self.wind_e.tolist()
+            self.wind_e = np.array([e0 + a * (w0 - e0), e1 + a * (w1 - e1)])
         self.t_s = t_s
         self.n += 1
 
