@@ -117,6 +117,22 @@ def max_ground_speed_mps(airspeed_mps: float, direction_e: np.ndarray, wind_e: n
     return max(0.0, along + math.sqrt(disc))
 
 
+def approach_cap_mps(max_airspeed_mps: float, fraction: float, direction_e: np.ndarray, wind_e: np.ndarray | None,
+                     target_speed_mps: float) -> float:
+    """The most ground speed the approach may ask for along the target's track ``direction_e``.
+
+    ``fraction`` of the steady airspeed keeps authority for gusts; but when that share cannot even
+    match the target's speed (a fast target, a headwind), keeping the margin means never closing,
+    i.e. a chase until the timeout, while guidance/feasibility.py aborts only beyond the whole
+    envelope.  Then the whole envelope is spent instead: between the two limits the vehicle closes
+    slowly at its tilt limit rather than not at all.
+    """
+    cap = max_ground_speed_mps(fraction * max_airspeed_mps, direction_e, wind_e)
+    if math.isfinite(target_speed_mps) and cap <= target_speed_mps:
+        cap = max_ground_speed_mps(max_airspeed_mps, direction_e, wind_e)
+    return cap
+
+
 def adapted_v_m(v_m_mps: float, target_speed_mps: float, margin_mps: float, cap_mps: float) -> float:
     """Rendezvous speed for a target at ``target_speed_mps``.
 
@@ -131,4 +147,4 @@ def adapted_v_m(v_m_mps: float, target_speed_mps: float, margin_mps: float, cap_
 
 
 __all__ = ["Envelope", "envelope_of", "max_airspeed_mps", "thrust_map_n", "required_airspeed_mps",
-           "max_ground_speed_mps", "adapted_v_m"]
+           "max_ground_speed_mps", "approach_cap_mps", "adapted_v_m"]

@@ -54,7 +54,7 @@ from estimation.relative import (
     yaw_rate_from_body_rates,
 )
 from guidance.acquisition import AcquisitionController
-from guidance.envelope import adapted_v_m, envelope_of, max_ground_speed_mps
+from guidance.envelope import adapted_v_m, approach_cap_mps, envelope_of
 from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
 from guidance.inversion import G_MPS2, invert, rot2, rot2_apply, tilted_drag_feedforward
@@ -610,8 +610,9 @@ class Lander:
         if not r.adapt_speed:
             return r.v_m_mps
         v2 = np.asarray(v_s, dtype=float)[:2]
-        cap = max_ground_speed_mps(r.max_airspeed_fraction * self.envelope.max_airspeed_mps, v2, self._wind_e())
-        return adapted_v_m(r.v_m_mps, float(np.hypot(*v2)), r.speed_margin_mps, cap)
+        speed = float(np.hypot(*v2))
+        cap = approach_cap_mps(self.envelope.max_airspeed_mps, r.max_airspeed_fraction, v2, self._wind_e(), speed)
+        return adapted_v_m(r.v_m_mps, speed, r.speed_margin_mps, cap)
 
     def _pad_recent(self, t_s: float) -> bool:
         return (self.rel.initialised and self._last_seen_s is not None

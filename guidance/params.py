@@ -61,7 +61,7 @@ class RendezvousParams:
     integrate_below_mps: float = param(1.5, min=0.0, max=100.0, unit="m/s", doc="integrate the along-track speed error only while below")
     adapt_speed: bool = param(True, doc="fly faster than v_m when the target is faster than v_m - speed_margin_mps (guidance/envelope.py)")
     speed_margin_mps: float = param(2.0, min=0.0, max=20.0, unit="m/s", doc="adapted v_m = target speed + this margin")
-    max_airspeed_fraction: float = param(0.9, min=0.1, max=1.0, doc="adapted v_m needs at most this share of the airframe's steady airspeed")
+    max_airspeed_fraction: float = param(0.9, min=0.1, max=1.0, doc="adapted v_m needs at most this share of the airframe's steady airspeed, unless that share cannot match the target (then all of it: guidance.envelope.approach_cap_mps)")
 
 
 @dataclass(frozen=True)

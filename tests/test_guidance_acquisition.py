@@ -43,9 +43,16 @@ def test_lander_says_when_it_cannot_outrun_the_target(adapt):
     L.on_target_gps(TargetGpsSample(0.0, np.array([50.0, 0.0, 0.0]), np.array([10.0, 0.0, 0.0])))
     ok, why = L.start(0.0)
     assert ok and L.phase == Phase.RENDEZVOUS
-    # Adapted: v_m rises to 90 % of the 10.2 m/s the 30 deg tilt limit sustains (guidance/envelope.py),
-    # still short of 10 m/s, so it pursues (and guidance/feasibility.py decides whether to abort).
-    vm = "9.2" if adapt else "6.0"
-    assert f"v_m {vm} m/s <= target speed 10.0 m/s" in why and "pursuing" in why
+    if adapt:
+        # Adapted: 90 % of the 10.2 m/s the 30 deg tilt limit sustains (guidance/envelope.py) is 9.2 m/s,
+        # short of 10 m/s, so the approach spends the whole envelope and closes slowly at 0.2 m/s:
+        # an intercept (3.4) ~220 s away, not a pursuit that never closes.
+        assert "intercept" in why and "pursuing" not in why, why
+        t_r = float(why.split("t_r ")[1].split(" s")[0])
+        assert 150.0 < t_r < 300.0, why
+    else:
+        assert "v_m 6.0 m/s <= target speed 10.0 m/s" in why and "pursuing" in why
     sp = L.step(0.02)
     assert sp.active and sp.pitch_rad > 0  # flying east (forward for yaw 0) after the target
+    if adapt:
+        assert L.status()["v_m_mps"] == pytest.approx(10.2, abs=0.05)

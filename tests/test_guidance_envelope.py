@@ -8,6 +8,7 @@ import pytest
 
 from guidance.envelope import (
     adapted_v_m,
+    approach_cap_mps,
     envelope_of,
     max_airspeed_mps,
     max_ground_speed_mps,
@@ -89,6 +90,21 @@ def test_adapted_v_m():
     assert adapted_v_m(6.0, 8.0, 2.0, 9.2) == pytest.approx(9.2)  # capped by the airframe
     assert adapted_v_m(6.0, 10.0, 2.0, 4.0) == 6.0  # a headwind cap never slows below v_m
     assert adapted_v_m(6.0, float("nan"), 2.0, 9.0) == 6.0
+
+
+def test_approach_cap_keeps_the_margin_unless_that_cannot_close_on_the_target():
+    east = np.array([1.0, 0.0])
+    # a 12 m/s airframe, 90 % = 10.8 m/s: a 9 m/s target is caught within the margin
+    assert approach_cap_mps(12.0, 0.9, east, None, 9.0) == pytest.approx(10.8)
+    # an 11 m/s target is inside the envelope (no feasibility abort) but faster than 90 %: spend it all
+    assert approach_cap_mps(12.0, 0.9, east, None, 11.0) == pytest.approx(12.0)
+    # a 4 m/s headwind along the track: 6.8 m/s at 90 %, 8 m/s with the whole envelope
+    head = np.array([-4.0, 0.0])
+    assert approach_cap_mps(12.0, 0.9, east, head, 5.0) == pytest.approx(6.8)
+    assert approach_cap_mps(12.0, 0.9, east, head, 7.0) == pytest.approx(8.0)
+    # beyond the whole envelope the cap stays below the target: feasibility's abort decides
+    assert approach_cap_mps(12.0, 0.9, east, None, 13.0) == pytest.approx(12.0)
+    assert approach_cap_mps(12.0, 0.9, east, None, float("nan")) == pytest.approx(10.8)
 
 
 def test_tilted_feedforward_holds_the_airspeed_and_is_3_3_when_slow():
