@@ -109,6 +109,7 @@ relative:
   init_vel_sigma_mps: 1.0
   init_bias_sigma_mps2: 0.5
   history_s: 0.5
+  max_lead_s: 0.25               # refuse camera stamps further ahead of the IMU (a bad clock)
   nis_gate: 16.27
   reinit_after_rejections: 5
   lost_timeout_s: 1.0
@@ -139,6 +140,7 @@ height_filter:
   nis_gate_1dof: 10.83
   nis_gate_2dof: 13.82
   history_s: 0.5
+  max_lead_s: 0.25
   capture_offsets: true
   sonar:
     jump_tol_m: 0.3

@@ -28,7 +28,13 @@ API summary
 
 Measurements older than the horizon (or older than the initialisation) are
 refused with status ``too_old``; measurements stamped ahead of the filter
-time propagate the filter to them first with the last input held.
+time propagate the filter to them first with the last input held, unless
+they lead it by more than ``max_lead_s`` (when given): those are refused with
+status ``too_new``.  A filter propagated by an input stream (the IMU) must not
+jump to a wrongly future-stamped measurement: every later input would then be
+"older than the filter" and be dropped, freezing the estimate until the clock
+caught up with the bad stamp.  A filter driven by its measurements alone
+(no input stream) leaves ``max_lead_s`` unset.
 """
 
 from __future__ import annotations
@@ -62,7 +68,7 @@ class _Event:
 
 @dataclass(frozen=True)
 class FuseStatus:
-    status: str  # "accepted", "rejected", "too_old"
+    status: str  # "accepted", "rejected", "too_old", "too_new"
     info: Any = None
     replayed_steps: int = 0
 
@@ -74,11 +80,14 @@ class FuseStatus:
 class DelayedFusion:
     """History buffer + replay for a linear(ised) filter; see module docstring."""
 
-    def __init__(self, step_fn: StepFn, horizon_s: float) -> None:
+    def __init__(self, step_fn: StepFn, horizon_s: float, max_lead_s: float | None = None) -> None:
         if not horizon_s > 0.0:
             raise ValueError(f"DelayedFusion: horizon_s must be > 0, got {horizon_s}")
+        if max_lead_s is not None and not max_lead_s >= 0.0:
+            raise ValueError(f"DelayedFusion: max_lead_s must be >= 0 or None, got {max_lead_s}")
         self._step_fn = step_fn
         self.horizon_s = float(horizon_s)
+        self.max_lead_s = None if max_lead_s is None else float(max_lead_s)
         self.reset()
 
     def reset(self) -> None:
@@ -163,6 +172,8 @@ class DelayedFusion:
             return FuseStatus("too_old", "non-finite capture time")
         if self.t is None:
             self.t = tc
+        if self.max_lead_s is not None and tc > self.t + self.max_lead_s:
+            return FuseStatus("too_new", f"stamped {tc - self.t:.3f} s after the filter time (> {self.max_lead_s:g} s)")
         if tc >= self.t - _EPS_S:
             if tc > self.t + _EPS_S:
                 self.propagate(tc, self.last_u)

@@ -79,6 +79,10 @@ class HeightEstimatorConfig:
     nis_gate_1dof: float = param(10.83, min=1.0, max=1e6, doc="chi-square gate, 1 dof (10.83 = 99.9 %)")
     nis_gate_2dof: float = param(13.82, min=1.0, max=1e6, doc="chi-square gate, 2 dof (13.82 = 99.9 %)")
     history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late camera heights")
+    max_lead_s: float = param(
+        0.25, min=0.0, max=5.0, unit="s",
+        doc="refuse a measurement stamped more than this after the newest IMU sample (a bad clock would "
+            "otherwise carry the filter ahead and freeze it: estimation/delayed.py)")
     capture_offsets: bool = True  # relative variant: first baro / new sonar level set b_baro / b_sonar
     sonar: SonarPrefilterConfig = field(default_factory=SonarPrefilterConfig)
 
@@ -162,7 +166,7 @@ class HeightState:
 
 @dataclass(frozen=True)
 class HeightOutcome:
-    status: str  # accepted | initialised | captured | rejected | too_old | invalid | prefiltered
+    status: str  # accepted | initialised | captured | rejected | too_old | too_new | invalid | prefiltered
     nis: float = float("nan")
     sonar: SonarVerdict | None = None
 
@@ -176,7 +180,7 @@ class HeightEstimator:
 
     def __init__(self, cfg: HeightEstimatorConfig | None = None) -> None:
         self.cfg = cfg or HeightEstimatorConfig()
-        self._df = DelayedFusion(self._step, self.cfg.history_s)
+        self._df = DelayedFusion(self._step, self.cfg.history_s, self.cfg.max_lead_s)
         self.prefilter = SonarPrefilter(self.cfg.sonar)
         self.n_rejected = 0
         self._baro_captured = False
@@ -222,8 +226,8 @@ class HeightEstimator:
             return res.x, res.P, res.accepted, ("accepted" if res.accepted else "rejected", res.nis)
 
         fs = self._df.fuse_at(t_s, upd)
-        if fs.status == "too_old":
-            return HeightOutcome("too_old")
+        if fs.status in ("too_old", "too_new"):
+            return HeightOutcome(fs.status)
         status, value = fs.info
         if status == "rejected":
             self.n_rejected += 1
@@ -251,8 +255,8 @@ class HeightEstimator:
             return x2, P2, True, ("captured", float("nan"))
 
         fs = self._df.fuse_at(t_s, upd)
-        if fs.status == "too_old":
-            return HeightOutcome("too_old")
+        if fs.status in ("too_old", "too_new"):
+            return HeightOutcome(fs.status)
         return HeightOutcome(fs.info[0], fs.info[1])
 
     def on_baro(self, sample: BaroSample, climb_rate_mps: float | None = None) -> HeightOutcome:

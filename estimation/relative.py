@@ -53,7 +53,7 @@ API summary
   ``on_observation(obs: PadObservation, v_rel_init_q0_mps=None) -> FusionOutcome``;
   ``state -> RelativeState | None`` (current); ``predict(t_s) -> RelativeState | None``;
   ``is_lost(t_s) -> bool``; ``initialised``; ``reset()``; counters
-  ``n_accepted``, ``n_rejected``, ``n_too_old``; ``last_nis``.
+  ``n_accepted``, ``n_rejected``, ``n_too_old``, ``n_too_new``; ``last_nis``.
 - Pure step functions: ``relative_step(x, P, dt, a_vehicle_q0, yaw_rate, cfg)``,
   ``relative_update(x, P, z, R, gate) -> kalman.UpdateResult``,
   ``relative_initial_state(p_q0, cov_q0, v_q0, cfg) -> (x, P)``.
@@ -101,6 +101,10 @@ class RelativeEstimatorConfig:
     init_vel_sigma_mps: float = param(1.0, min=1e-3, max=100.0, unit="m/s", doc="velocity prior sigma at init")
     init_bias_sigma_mps2: float = param(0.5, min=1e-4, max=50.0, unit="m/s^2")
     history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late measurements")
+    max_lead_s: float = param(
+        0.25, min=0.0, max=5.0, unit="s",
+        doc="refuse a measurement stamped more than this after the newest IMU sample (a bad clock would "
+            "otherwise carry the filter ahead and freeze it: estimation/delayed.py)")
     nis_gate: float = param(
         16.27, min=1.0, max=1e6, doc="chi-square gate on the 3-dof NIS (16.27 = 99.9 %)"
     )
@@ -321,7 +325,7 @@ class RelativeState:
 
 @dataclass(frozen=True)
 class FusionOutcome:
-    status: str  # accepted | initialised | reinitialised | rejected | too_old | invalid
+    status: str  # accepted | initialised | reinitialised | rejected | too_old | too_new | invalid
     nis: float = float("nan")
     replayed_steps: int = 0
 
@@ -351,7 +355,7 @@ class RelativeEstimator:
 
     def __init__(self, cfg: RelativeEstimatorConfig | None = None) -> None:
         self.cfg = cfg or RelativeEstimatorConfig()
-        self._df = DelayedFusion(self._step, self.cfg.history_s)
+        self._df = DelayedFusion(self._step, self.cfg.history_s, self.cfg.max_lead_s)
         self.reset()
 
     def _step(self, x: np.ndarray, P: np.ndarray, dt: float, u: tuple[np.ndarray, float]) -> tuple[np.ndarray, np.ndarray]:
@@ -364,6 +368,7 @@ class RelativeEstimator:
         self.n_accepted = 0
         self.n_rejected = 0
         self.n_too_old = 0
+        self.n_too_new = 0
         self.n_invalid = 0
         self.n_reinit = 0
         self._consecutive_rejections = 0
@@ -415,6 +420,9 @@ class RelativeEstimator:
         if fs.status == "too_old":
             self.n_too_old += 1
             return FusionOutcome("too_old")
+        if fs.status == "too_new":
+            self.n_too_new += 1
+            return FusionOutcome("too_new")
         status, value = fs.info
         self.last_nis = value
         if fs.accepted:

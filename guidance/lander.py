@@ -345,6 +345,7 @@ class Lander:
                 "detections": float(self._detections),
                 "rel_accepted": float(self.rel.n_accepted),
                 "rel_rejected": float(self.rel.n_rejected),
+                "rel_too_new": float(self.rel.n_too_new),  # camera stamps ahead of the IMU: a clock fault
                 "retries": float(self._retries),
                 "wind_x_mps": float(self._wind.wind_e[0]),
                 "wind_y_mps": float(self._wind.wind_e[1]),

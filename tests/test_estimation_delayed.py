@@ -97,3 +97,59 @@ def test_height_filter_late_camera_with_on_time_sonar_equals_in_order():
 def test_horizon_must_be_positive():
     with pytest.raises(ValueError):
         DelayedFusion(_step, 0.0)
+
+
+def test_future_stamped_measurement_is_refused_and_the_filter_keeps_running():
+    """A measurement stamped far ahead (a bad clock) must not carry an input-driven filter ahead: it
+    would then drop every later input as out of order and freeze until the clock caught up."""
+    df = DelayedFusion(_step, 0.5, max_lead_s=0.25)
+    df.propagate(0.0, 0.0)
+    df.fuse_at(0.0, _upd(0.0, [1.0, 0.0]))
+    for k in range(1, 11):
+        df.propagate(k * 0.01, 1.0)
+    x_before = df.x.copy()
+    st = df.fuse_at(0.1 + 10.0, _upd(5.0, [1.0, 0.0]))
+    assert st.status == "too_new" and not st.accepted and "10.000 s" in st.info
+    assert df.t == pytest.approx(0.1) and np.array_equal(df.x, x_before)
+    for k in range(11, 21):  # the inputs that follow still move it
+        df.propagate(k * 0.01, 1.0)
+    assert df.t == pytest.approx(0.2) and df.n_out_of_order_inputs == 0
+    assert df.x[1] > x_before[1]  # accelerating at 1 m/s^2
+    # within the lead: propagated to the stamp and fused, as before
+    assert df.fuse_at(0.2 + 0.1, _upd(0.0, [1.0, 0.0])).accepted and df.t == pytest.approx(0.3)
+    # without max_lead_s (a measurement-driven filter) a lead is never refused
+    free = DelayedFusion(_step, 0.5)
+    free.propagate(0.0, 0.0)
+    assert free.fuse_at(30.0, _upd(1.0, [1.0, 0.0])).accepted and free.t == 30.0
+    with pytest.raises(ValueError):
+        DelayedFusion(_step, 0.5, max_lead_s=-1.0)
+
+
+def test_relative_and_height_filters_refuse_future_camera_stamps():
+    from scipy.spatial.transform import Rotation
+
+    from estimation.measurements import PadObservation
+    from estimation.relative import RelativeEstimator, RelativeEstimatorConfig
+
+    def pad(t):
+        return PadObservation(t_capture_s=t, p_rel_q0_m=np.array([1.0, 0.0, -5.0]), cov_q0_m2=np.eye(3) * 1e-3,
+                              R_q0_m=Rotation.identity())
+
+    rel = RelativeEstimator(RelativeEstimatorConfig())
+    rel.propagate(0.0, np.zeros(3), 0.0)
+    assert rel.on_observation(pad(0.0)).status == "initialised"
+    for k in range(1, 11):
+        rel.propagate(k * 0.01, np.zeros(3), 0.0)
+    assert rel.on_observation(pad(0.1 + 5.0)).status == "too_new" and rel.n_too_new == 1
+    rel.propagate(0.2, np.zeros(3), 0.0)
+    assert rel.t_s == pytest.approx(0.2)  # still driven by the IMU, not stuck at 5.1 s
+    assert rel.on_observation(pad(0.2)).accepted
+
+    h = HeightEstimator(HeightEstimatorConfig())
+    h.propagate(0.0, 0.0)
+    h.on_baro(BaroSample(0.0, 10.0))
+    for k in range(1, 11):
+        h.propagate(k * 0.01, 0.0)
+    assert h.on_camera_height(0.1 + 5.0, 10.0, 0.01).status == "too_new"
+    h.propagate(0.2, 0.0)
+    assert h.on_camera_height(0.2, 10.0, 0.01).status != "too_new"

@@ -188,9 +188,12 @@ def test_measurement_ahead_of_filter_time_propagates_first():
     est = RelativeEstimator(RelativeEstimatorConfig(estimate_accel_bias=False))
     est.propagate(0.0, np.zeros(3), 0.0)
     est.on_observation(obs(0.0, [0, 0, -3.0]), v_rel_init_q0_mps=np.array([1.0, 0, 0]))
-    est.on_observation(obs(0.5, [0.5, 0, -3.0]))
-    assert est.t_s == pytest.approx(0.5)
-    assert est.state.p_rel_q0_m[0] == pytest.approx(0.5, abs=0.01)
+    # within max_lead_s (0.25 s) of the newest IMU sample: propagated to the stamp, then fused
+    est.on_observation(obs(0.2, [0.2, 0, -3.0]))
+    assert est.t_s == pytest.approx(0.2)
+    assert est.state.p_rel_q0_m[0] == pytest.approx(0.2, abs=0.01)
+    # further ahead than that: refused (tests/test_estimation_delayed.py), the filter stays put
+    assert est.on_observation(obs(0.5, [0.5, 0, -3.0])).status == "too_new" and est.t_s == pytest.approx(0.2)
 
 
 def test_initialisation_from_late_first_measurement_is_replayed_to_now():
