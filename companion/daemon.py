@@ -117,6 +117,21 @@ class RateMeter:
         return self.rates
 
 
+def lean_limit_reason(limit_deg: float | None, core: Any) -> str:
+    """Why the landing core's tilt limit does not fit the autopilot's lean clip ("" = it fits).
+
+    The guidance plans with ``vehicle.max_tilt_deg`` (its envelope, the fail-fast feasibility and
+    the drag feed-forward, guidance/envelope.py); an autopilot that clips the lean lower (ArduPilot's
+    ANGLE_MAX) flies a weaker vehicle than the one planned for, silently."""
+    if limit_deg is None or core is None:
+        return ""
+    want = float(core.cfg.vehicle.max_tilt_deg)
+    if want <= limit_deg + 0.05:
+        return ""
+    return (f"lander vehicle.max_tilt_deg {want:.0f} deg exceeds the autopilot's lean limit {limit_deg:.0f} deg "
+            f"(ANGLE_MAX): lower vehicle.max_tilt_deg or raise ANGLE_MAX")
+
+
 def load_lander_cfg(cfg: CompanionConfig, source: str = "companion config") -> Any:
     """The LanderConfig named (or inlined) by the companion config; ConfigError if bad."""
     from config.loader import from_dict
@@ -545,6 +560,9 @@ class Daemon:
         ok, why = ad.ready()
         if not ok:
             return why
+        lean = lean_limit_reason(ad.lean_limit_deg, self.core)
+        if lean:
+            return lean
         if self.georef is None:
             return "no home position / GPS fix"
         for kind, limit in (("attitude", self.cfg.stale.attitude_s), ("nav", self.cfg.stale.nav_s)):

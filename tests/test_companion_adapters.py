@@ -95,12 +95,17 @@ def pv(value: float):
     return mavlink.MAVLink_param_value_message(b"GUID_OPTIONS", value, mavlink.MAV_PARAM_TYPE_INT32, 1, 0)
 
 
+def angle_max(cd: float):
+    return mavlink.MAVLink_param_value_message(b"ANGLE_MAX", cd, mavlink.MAV_PARAM_TYPE_INT16, 1, 0)
+
+
 def test_ardupilot_sets_guid_options_bit3_and_verifies() -> None:
     link = Link()
     ad = ArduPilotAdapter(link, target_system=1, target_component=1)
     assert ad.ready()[0] is False and ad.thrust_mode == "climb_rate"
     ad.prepare(0.0)
     assert link.sent[-1].get_type() == "PARAM_REQUEST_READ"
+    ad.on_param_value(angle_max(3000.0), 0.05)
     ad.on_param_value(pv(1.0), 0.1)  # bit 0 set by the user: keep it, add bit 3
     s = link.sent[-1]
     assert s.get_type() == "PARAM_SET" and s.param_id == "GUID_OPTIONS" and int(s.param_value) == 9
@@ -114,8 +119,38 @@ def test_ardupilot_without_confirmation_falls_back_to_climb_rate() -> None:
     ad = ArduPilotAdapter(link, param_tries=3, param_retry_s=1.0)
     for i in range(10):
         ad.prepare(float(i))
-    assert sum(m.get_type() == "PARAM_REQUEST_READ" for m in link.sent) == 3
-    assert ad.ready()[0] and ad.thrust_mode == "climb_rate"
+    reads = [m.param_id for m in link.sent if m.get_type() == "PARAM_REQUEST_READ"]
+    assert reads.count("GUID_OPTIONS") == 3 and reads.count("ANGLE_MAX") == 3
+    # neither answered: ready, with climb-rate thrust and no known lean limit (both logged)
+    assert ad.ready()[0] and ad.thrust_mode == "climb_rate" and ad.lean_limit_deg is None
+
+
+def test_ardupilot_reads_angle_max_and_waits_for_it() -> None:
+    link = Link()
+    ad = ArduPilotAdapter(link, use_thrust=False)
+    assert ad.ready() == (False, "ANGLE_MAX not yet read from the autopilot")
+    ad.prepare(0.0)
+    assert link.sent[-1].get_type() == "PARAM_REQUEST_READ" and link.sent[-1].param_id == "ANGLE_MAX"
+    ad.on_param_value(angle_max(float("nan")), 0.1)  # garbage: ignored, still waiting
+    assert ad.lean_limit_deg is None and not ad.ready()[0]
+    ad.on_param_value(angle_max(4500.0), 0.2)
+    assert ad.lean_limit_deg == 45.0 and ad.ready() == (True, "")
+    n = len(link.sent)
+    ad.prepare(5.0)  # known: not asked again
+    assert len(link.sent) == n
+    assert PX4Adapter(Link()).lean_limit_deg is None
+
+
+def test_daemon_refuses_a_lander_that_leans_further_than_angle_max() -> None:
+    from types import SimpleNamespace
+
+    from companion.daemon import lean_limit_reason
+
+    core = SimpleNamespace(cfg=SimpleNamespace(vehicle=SimpleNamespace(max_tilt_deg=40.0)))
+    why = lean_limit_reason(30.0, core)
+    assert "vehicle.max_tilt_deg 40 deg" in why and "lean limit 30 deg" in why and "ANGLE_MAX" in why
+    assert lean_limit_reason(45.0, core) == "" and lean_limit_reason(40.0, core) == ""
+    assert lean_limit_reason(None, core) == "" and lean_limit_reason(30.0, None) == ""
 
 
 def test_ardupilot_guided_nogps_and_takeover() -> None:

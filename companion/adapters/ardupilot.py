@@ -5,13 +5,18 @@ unless GUID_OPTIONS bit 3 ("SetAttitudeTarget interprets thrust as thrust")
 is set.  With ``use_thrust`` the adapter reads GUID_OPTIONS, sets bit 3 with
 PARAM_SET and only calls itself ready once a PARAM_VALUE shows the bit; if
 that never happens it falls back to climb-rate thrust (and says so).  Hold is
-LOITER.  Copter mode numbers: STABILIZE 0, GUIDED 4, LOITER 5, RTL 6, LAND 9,
+LOITER.  It also reads ANGLE_MAX: Copter's GUIDED angle control scales
+roll and pitch so that their combined lean stays within it
+(ModeGuided::angle_control_run), so a landing planned for a steeper lean
+would be flown by a different vehicle than the guidance models; the daemon
+refuses to start one (``lean_limit_deg``).  Copter mode numbers: STABILIZE 0, GUIDED 4, LOITER 5, RTL 6, LAND 9,
 GUIDED_NOGPS 20.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 
 from ..mavlink_codec import MAVLinkMessage, mavlink
 from .base import Adapter, Send
@@ -22,6 +27,7 @@ COPTER_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITE
 GUIDED_NOGPS = 20
 LOITER = 5
 GUID_OPTIONS = "GUID_OPTIONS"
+ANGLE_MAX = "ANGLE_MAX"  # centidegrees
 BIT_THRUST = 1 << 3
 
 
@@ -45,6 +51,14 @@ class ArduPilotAdapter(Adapter):
         self._param_sent = 0
         self._t_param: float | None = None
         self._gave_up = False
+        self.angle_max_deg: float | None = None
+        self._angle_sent = 0
+        self._t_angle: float | None = None
+        self._angle_gave_up = False
+
+    @property
+    def lean_limit_deg(self) -> float | None:  # type: ignore[override]
+        return self.angle_max_deg
 
     @property
     def thrust_mode(self) -> str:  # type: ignore[override]
@@ -74,7 +88,24 @@ class ArduPilotAdapter(Adapter):
 
     # --------------------------------------------------------- GUID_OPTIONS
     def prepare(self, t_s: float) -> None:
-        """Read GUID_OPTIONS (then set bit 3); retried from :meth:`tick_params`."""
+        """Read ANGLE_MAX, and GUID_OPTIONS (then set bit 3); retried from :meth:`tick_params`."""
+        self._prepare_angle_max(t_s)
+        self._prepare_thrust(t_s)
+
+    def _prepare_angle_max(self, t_s: float) -> None:
+        if self.angle_max_deg is not None or self._angle_gave_up:
+            return
+        if self._t_angle is not None and t_s - self._t_angle < self.param_retry_s:
+            return
+        if self._angle_sent >= self.param_tries:
+            self._angle_gave_up = True
+            log.warning("ANGLE_MAX not read after %d tries: the lander's lean limit is not checked against it", self._angle_sent)
+            return
+        self._t_angle = t_s
+        self._angle_sent += 1
+        self.send(mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, ANGLE_MAX.encode(), -1))
+
+    def _prepare_thrust(self, t_s: float) -> None:
         if not self.use_thrust or self.thrust_verified or self._gave_up:
             return
         if self._t_param is not None and t_s - self._t_param < self.param_retry_s:
@@ -100,7 +131,17 @@ class ArduPilotAdapter(Adapter):
         )
 
     def on_param_value(self, msg: MAVLinkMessage, t_s: float) -> None:
-        if _param_id(msg) != GUID_OPTIONS:
+        pid = _param_id(msg)
+        if pid == ANGLE_MAX:
+            cd = float(msg.param_value)
+            if math.isfinite(cd) and cd > 0:
+                if self.angle_max_deg is None:
+                    log.info("ANGLE_MAX = %.0f cdeg: GUIDED lean is clipped at %.1f deg", cd, cd / 100.0)
+                self.angle_max_deg = cd / 100.0
+            else:
+                log.warning("ignoring ANGLE_MAX = %r from the autopilot", msg.param_value)
+            return
+        if pid != GUID_OPTIONS:
             return
         value = int(round(msg.param_value))
         self.guid_options = value
@@ -113,6 +154,8 @@ class ArduPilotAdapter(Adapter):
             self._send_set(value | BIT_THRUST)
 
     def ready(self) -> tuple[bool, str]:
+        if self.angle_max_deg is None and not self._angle_gave_up:
+            return False, "ANGLE_MAX not yet read from the autopilot"
         if self.use_thrust and not self.thrust_verified and not self._gave_up:
             return False, "GUID_OPTIONS bit 3 not yet confirmed by the autopilot"
         return True, ""

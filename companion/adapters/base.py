@@ -112,6 +112,12 @@ class Adapter:
     def on_param_value(self, msg: MAVLinkMessage, t_s: float) -> None:
         pass
 
+    @property
+    def lean_limit_deg(self) -> float | None:
+        """The lean angle the autopilot clips our attitude setpoints to, when it does and we know it
+        (ArduPilot: ANGLE_MAX).  None = no such clip known (PX4 offboard attitude is not tilt-limited)."""
+        return None
+
     # ------------------------------------------------------------- inputs
     def on_heartbeat(self, msg: MAVLinkMessage, t_s: float) -> str | None:
         """Update mode / armed.  Returns a reason if we just lost control (pilot took over)."""
