@@ -42,6 +42,7 @@ from scipy.spatial.transform import Rotation
 from companion.frames import GeoRef
 from config.loader import to_dict
 from sitl.attitude_control import AttitudeController
+from sitl.fast_rotation import rotation_from_quat_wxyz
 from sitl.scenario import Scenario
 from sitl.sensors import Barometer, Gps, Imu, Magnetometer, Rangefinder, SensorReading
 from sitl.target import TargetMotion, TargetState
@@ -97,7 +98,7 @@ def _q_from_rotation(R: Rotation) -> tuple[float, float, float, float]:
 
 
 def _rotation_from_q(q: list[float] | tuple[float, ...] | np.ndarray) -> Rotation:
-    return Rotation.from_quat([q[1], q[2], q[3], q[0]])
+    return rotation_from_quat_wxyz(q[0], q[1], q[2], q[3])  # = Rotation.from_quat([x, y, z, w]), cheaper
 
 
 class World:
@@ -120,6 +121,7 @@ class World:
         self._alpha_m = self.body.motor_alpha(self._h)
         self.ctl = AttitudeController(self.vehicle)
         self._n_att = sc.substeps(sc.attitude_rate_hz)
+        self._h_att = self._h * self._n_att
         self._fc: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
         self.wind = WindField(sc.wind, self._rate, self.rng("wind"))
@@ -131,6 +133,9 @@ class World:
         reach = max(abs(c) for c in self._deck) * math.sqrt(2.0)
         self._deck_top_max = (tc.p0_e_m[2] + tc.deck_height_m + tc.heave_amp_m
                               + reach * math.sin(math.radians(max(tc.roll_amp_deg, tc.pitch_amp_deg))) + 0.01)
+        self._gear = self.vehicle.gear_height_m
+        # feet above this (and no contact): nothing to check but the airborne flag (see _contact_update)
+        self._air_fast = max(self._deck_top_max, _AIRBORNE_CLEARANCE_M)
 
         s = sc.sensors
         self.imu = Imu(s.imu, self.rng("imu"))
@@ -156,7 +161,10 @@ class World:
         self._dist_k0 = 0
 
         n_hist = int(HISTORY_S * self._rate) + 2
-        self._hist = np.zeros((n_hist, 11))  # t, p(3), q(4), v(3)
+        # ring buffer of (t, p(3), q(4), v(3)) tuples, one per physics step: a tuple costs a
+        # fraction of a numpy row write, and only the few rows a pose query reads become arrays
+        self._hist: list[tuple[float, ...]] = [(0.0,) * 11] * n_hist
+        self._hist_len = n_hist
         self._hist_n = 0  # samples written in total
 
         self.touchdown: TouchdownResult | None = None
@@ -301,7 +309,7 @@ class World:
         k = self._k
         b = self.body
         if k % self._n_att == 0:
-            self._fc = self.ctl.update(b.q, b.w, self._h * self._n_att, self.contact is not None)
+            self._fc = self.ctl.update(b.q, b.w, self._h_att, self.contact is not None)
         wind = self.wind.at_height(k, b.p[2]) if self._shear else self.wind.at(k)
         self._wind_now = wind
         if self._dist_on:
@@ -311,8 +319,16 @@ class World:
         k += 1
         self._k = k
         t = k * self._h
-        self._contact_update(t)
-        self._store_history()
+        p = b.p
+        if self.contact is None and p[2] - self._gear > self._air_fast:
+            self._been_airborne = True  # far above any surface: what _contact_update would do
+        else:
+            self._contact_update(t)
+        # history row (as _store_history; t always advances here, so no same-instant case)
+        q = b.q
+        v = b.v
+        self._hist[self._hist_n % self._hist_len] = (t, p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])
+        self._hist_n += 1
         if k % self._n_imu == 0:
             out.append(self.imu.sample(t, b.sf_q, b.w))
         if k % self._n_mag == 0:
@@ -328,7 +344,8 @@ class World:
         if k % self._n_gps == 0:
             if self._gps_delay > 0.0:
                 # the fix describes where the vehicle was delay_s ago (receiver latency)
-                tm = max(t - self._gps_delay, self._hist[(self._hist_n - min(self._hist_n, self._hist.shape[0])) % self._hist.shape[0], 0])
+                n_buf = self._hist_len
+                tm = max(t - self._gps_delay, self._hist[(self._hist_n - min(self._hist_n, n_buf)) % n_buf][0])
                 pd, vd = self._pos_vel_at(tm)
                 out.append(self.gps.sample(t, pd, vd))
             else:
@@ -443,16 +460,16 @@ class World:
 
     def _store_history(self) -> None:
         b = self.body
-        n = self._hist.shape[0]
+        n = self._hist_len
         t = self.t_s
-        if self._hist_n and self._hist[(self._hist_n - 1) % n, 0] == t:
+        if self._hist_n and self._hist[(self._hist_n - 1) % n][0] == t:
             i = (self._hist_n - 1) % n  # same instant (set_initial_state): replace, keep the grid uniform
         else:
             i = self._hist_n % n
             self._hist_n += 1
         q = b.q
         v = b.v
-        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])
+        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])  # as in _substep
 
     def truth(self) -> TruthState:
         b = self.body
@@ -484,11 +501,12 @@ class World:
 
     def _interp_row(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(older row, newer row, weight of newer) bracketing a recent instant in the substep history."""
-        n_buf = self._hist.shape[0]
+        hist = self._hist
+        n_buf = self._hist_len
         n = min(self._hist_n, n_buf)
         newest = (self._hist_n - 1) % n_buf
-        t_new = self._hist[newest, 0]
-        t_old = self._hist[(self._hist_n - n) % n_buf, 0]
+        t_new = hist[newest][0]
+        t_old = hist[(self._hist_n - n) % n_buf][0]
         if t_s > t_new + 1e-9 or t_s < t_old - 1e-9:
             raise ValueError(
                 f"pose requested at t={t_s:.4f} s but history covers [{t_old:.4f}, {t_new:.4f}] s "
@@ -500,10 +518,10 @@ class World:
         frac = back - j
         i1 = (newest - j) % n_buf
         if j >= n - 1 or frac < 1e-9:
-            r = self._hist[i1]
+            r = np.array(hist[i1])
             return r, r, 1.0
         i0 = (newest - j - 1) % n_buf
-        return self._hist[i0], self._hist[i1], 1.0 - frac  # t = newer.t - frac * h
+        return np.array(hist[i0]), np.array(hist[i1]), 1.0 - frac  # t = newer.t - frac * h
 
     def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""

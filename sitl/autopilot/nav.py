@@ -33,6 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from companion.frames import GeoRef, wrap_pi
+from sitl.fast_rotation import rotation_from_quat_wxyz
 
 from .params import NavParams
 
@@ -472,7 +473,7 @@ class NavEstimator:
             t_s=self.t_s,
             attitude_valid=self.attitude_valid,
             position_valid=self.horizontal_valid and self.vertical_valid,
-            R_e_q=Rotation.from_quat([x, y, z, w]),
+            R_e_q=rotation_from_quat_wxyz(w, x, y, z),  # = Rotation.from_quat([x, y, z, w]), cheaper
             rates_q_radps=np.array(self.rates),
             p_e_m=np.array(self.pos),
             v_e_mps=np.array(self.vel),
