@@ -43,6 +43,10 @@ class AttitudeController:
         self._k_att_y = 2.0 * g.att_p_yaw
         self._arm = params.arm_m
         self._tau = params.torque_ratio_m
+        # the rate-loop gains as plain attributes (update runs at the attitude rate)
+        self._kp_rp, self._ki_rp, self._kd_rp = g.rate_p_rp, g.rate_i_rp, g.rate_d_rp
+        self._kp_y, self._ki_y = g.rate_p_yaw, g.rate_i_yaw
+        self._ilim = g.integrator_limit
         self.q_sp: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
         self.thrust_norm = 0.0
         self._uz = 0.0
@@ -85,7 +89,6 @@ class AttitudeController:
         if not self.motors_on:
             self._prev_w = None
             return (0.0, 0.0, 0.0, 0.0)
-        g = self._g
         sw, sx, sy, sz = self.q_sp
         yff = self.yaw_rate_ff
         if yff is not None:
@@ -116,12 +119,12 @@ class AttitudeController:
         self.rate_sp = (rsx, rsy, rsz)
         p, qq, r = w
         erx, ery, erz = rsx - p, rsy - qq, rsz - r
-        ki_rp, ki_y = g.rate_i_rp, g.rate_i_yaw
+        ki_rp, ki_y = self._ki_rp, self._ki_y
         if landed:
             # PX4 resets the rate integrators on the ground (no wind-up against the floor)
             self._ix = self._iy = self._iz = 0.0
         else:
-            lim = g.integrator_limit
+            lim = self._ilim
             ix = self._ix + ki_rp * erx * dt
             iy = self._iy + ki_rp * ery * dt
             iz = self._iz + ki_y * erz * dt
@@ -135,10 +138,10 @@ class AttitudeController:
             dpx = (p - pw[0]) / dt
             dpy = (qq - pw[1]) / dt
         self._prev_w = (p, qq, r)
-        kp_rp, kd_rp = g.rate_p_rp, g.rate_d_rp
+        kp_rp, kd_rp = self._kp_rp, self._kd_rp
         alx = kp_rp * erx + self._ix - kd_rp * dpx
         aly = kp_rp * ery + self._iy - kd_rp * dpy
-        alz = g.rate_p_yaw * erz + self._iz
+        alz = self._kp_y * erz + self._iz
         jx, jy, jz = self._jx, self._jy, self._jz
         tx = jx * alx + (jz - jy) * qq * r
         ty = jy * aly + (jx - jz) * r * p

@@ -59,15 +59,20 @@ def _quat_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
     ])
 
 
-def _rot_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+def _rot_zyx_rows(yaw: float, pitch: float, roll: float) -> tuple[float, ...]:
+    """Rz(yaw) Ry(pitch) Rx(roll), row-major, as 9 floats."""
     cy, sy = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cr, sr = math.cos(roll), math.sin(roll)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return (
+        cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+        sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+        -sp, cp * sr, cp * cr,
+    )
+
+
+def _rot_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    return np.array(_rot_zyx_rows(yaw, pitch, roll)).reshape(3, 3)
 
 
 class TargetMotion:
@@ -76,6 +81,8 @@ class TargetMotion:
     def __init__(self, cfg: TargetConfig) -> None:
         self.cfg = cfg
         self._p0 = np.array(cfg.p0_e_m, dtype=float)
+        # the same numbers as plain floats: numpy scalar arithmetic is several times slower
+        self._x0, self._y0, self._z0 = (float(c) for c in self._p0)
         self._psi0 = math.radians(cfg.heading_deg)
         self._w = math.radians(cfg.turn_rate_dps)
         self._v = cfg.speed_mps
@@ -85,7 +92,7 @@ class TargetMotion:
         """x, y, heading, vx, vy of the reference point at time t."""
         c = self.cfg
         t = max(t, 0.0)
-        x0, y0 = self._p0[0], self._p0[1]
+        x0, y0 = self._x0, self._y0
         psi0, v, w = self._psi0, self._v, self._w
         if c.motion == "stationary":
             return x0, y0, psi0, 0.0, 0.0
@@ -121,20 +128,24 @@ class TargetMotion:
         x, y, psi, _, _ = self._planar(t)
         h = self.cfg.deck_height_m
         if self.cfg.motion != "ship":
-            return x, y, self._p0[2] + h
+            return x, y, self._z0 + h
         heave, roll, pitch, *_ = self._deck(t)
-        zc = _rot_zyx(psi, pitch, roll)[:, 2] * h
-        return x + zc[0], y + zc[1], self._p0[2] + heave + zc[2]
+        r = _rot_zyx_rows(psi, pitch, roll)
+        return x + r[2] * h, y + r[5] * h, self._z0 + heave + r[8] * h
 
     def state(self, t: float) -> TargetState:
         if self._static is not None:
             return self._static if self._static.t_s == t else dataclasses.replace(self._static, t_s=float(t))
         x, y, psi, vx, vy = self._planar(t)
         heave, roll, pitch, dheave, droll, dpitch = self._deck(t)
-        R = _rot_zyx(psi, pitch, roll)
-        p_ref = np.array([x, y, self._p0[2] + heave])
-        v_ref = np.array([vx, vy, dheave])
-        pad = p_ref + R[:, 2] * self.cfg.deck_height_m
+        r = _rot_zyx_rows(psi, pitch, roll)
+        R = np.array(r).reshape(3, 3)
+        z = self._z0 + heave
+        h = self.cfg.deck_height_m
+        p_ref = np.array((x, y, z))
+        v_ref = np.array((vx, vy, dheave))
+        # p_ref + R[:, 2] h, in floats (the same two roundings per axis as the array expression)
+        pad = np.array((x + r[2] * h, y + r[5] * h, z + r[8] * h))
         if self.cfg.motion == "ship":
             # pad velocity by central difference of the closed form (adds the roll / pitch lever arm)
             e = 1e-4
@@ -142,7 +153,7 @@ class TargetMotion:
             pb = np.array(self.pad_position(max(t - e, 0.0)))
             pad_v = (pa - pb) / (t + e - max(t - e, 0.0))
         else:
-            pad_v = v_ref.copy()  # a level deck translates with the reference point
+            pad_v = np.array((vx, vy, dheave))  # a level deck translates with the reference point
         st = TargetState(float(t), p_ref, v_ref, psi, roll, pitch, pad, pad_v, R, _quat_zyx(psi, pitch, roll))
         if self.cfg.motion == "stationary":
             self._static = st

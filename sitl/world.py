@@ -258,10 +258,10 @@ class World:
         scipy Rotation costs tens of microseconds).  Non-unit input is normalised;
         zero / non-finite input is ignored.
         """
-        q = tuple(float(c) for c in q_e_q_wxyz)
-        if len(q) != 4:
-            raise ValueError(f"command_attitude_q: expected a quaternion (w, x, y, z), got {len(q)} values")
-        self.ctl.set_target(q, float(thrust_norm), yaw_rate_radps)  # type: ignore[arg-type]
+        if len(q_e_q_wxyz) != 4:
+            raise ValueError(f"command_attitude_q: expected a quaternion (w, x, y, z), got {len(q_e_q_wxyz)} values")
+        w, x, y, z = q_e_q_wxyz
+        self.ctl.set_target((float(w), float(x), float(y), float(z)), float(thrust_norm), yaw_rate_radps)
 
     def command_motors_off(self) -> None:
         self.ctl.set_motors_off()

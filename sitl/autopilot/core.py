@@ -371,6 +371,7 @@ class Autopilot:
         use_thrust = not (type_mask & TM_THROTTLE_IGNORE)
         c = self.counters
         rates = None
+        q_xyzw: tuple[float, float, float, float] | None = None
         if use_att:
             if R_e_q is None or not math.isfinite(quat_norm):
                 c.reject("nan")
@@ -378,9 +379,11 @@ class Autopilot:
             if abs(quat_norm - 1.0) > self.params.offboard.quat_norm_tol:
                 c.reject("quaternion_norm")
                 return False
-            if not np.all(np.isfinite(R_e_q.as_quat())):
+            qx, qy, qz, qw = R_e_q.as_quat().tolist()  # once: read again below for the target
+            if not math.isfinite(qx + qy + qz + qw):  # any NaN / inf makes the sum non-finite
                 c.reject("nan")
                 return False
+            q_xyzw = (qx, qy, qz, qw)
         if use_rates or use_yaw_rate:
             if body_rates_q_radps is None:
                 c.reject("nan")
@@ -418,9 +421,9 @@ class Autopilot:
             thrust=th,
             yaw_rate_radps=float(rates[2]) if (use_att and use_yaw_rate and rates is not None) else None,
         )
-        if use_att:
-            x, y, z, w = R_e_q.as_quat()
-            self._target_q = (float(w), float(x), float(y), float(z))
+        if q_xyzw is not None:
+            x, y, z, w = q_xyzw
+            self._target_q = (w, x, y, z)
         elif self._target_q is None or not self._external_in_control():
             # rates only: integrate from the attitude the vehicle has when they take effect
             self._target_q = self.nav_est.q

@@ -227,20 +227,58 @@ class NavEstimator:
             wcx, wcy = self._wc
             if wcx != 0.0 or wcy != 0.0:
                 h = 0.5 * dt
-                self.q = _qnorm(_qmul((1.0, wcx * h, wcy * h, 0.0), self.q))
+                # q = _qnorm(_qmul((1, wcx h, wcy h, 0), q)), written out (this runs per IMU sample)
+                aw, ax_, ay_, az_ = 1.0, wcx * h, wcy * h, 0.0
+                bw, bx_, by_, bz_ = self.q
+                w = aw * bw - ax_ * bx_ - ay_ * by_ - az_ * bz_
+                x = aw * bx_ + ax_ * bw + ay_ * bz_ - az_ * by_
+                y = aw * by_ - ax_ * bz_ + ay_ * bw + az_ * bx_
+                z = aw * bz_ + ax_ * by_ - ay_ * bx_ + az_ * bw
+                n = math.sqrt(w * w + x * x + y * y + z * z)
+                if w < 0.0:
+                    n = -n
+                w, x, y, z = w / n, x / n, y / n, z / n
+                self.q = (w, x, y, z)
                 kb = p.att_vel_ki * dt  # gyro bias learns from the same correction (Mahony integral)
-                cbx, cby, cbz = _e_to_body(self.q, (wcx, wcy, 0.0))
-                bx -= kb * cbx
-                by -= kb * cby
-                bz -= kb * cbz
+                # (cbx, cby, cbz) = _e_to_body(q, (wcx, wcy, 0)), written out
+                x, y, z = -x, -y, -z
+                vz = 0.0
+                tx = 2.0 * (y * vz - z * wcy)
+                ty = 2.0 * (z * wcx - x * vz)
+                tz = 2.0 * (x * wcy - y * wcx)
+                bx -= kb * (wcx + w * tx + (y * tz - z * ty))
+                by -= kb * (wcy + w * ty + (z * tx - x * tz))
+                bz -= kb * (vz + w * tz + (x * ty - y * tx))
                 self.bias = [bx, by, bz]
         wx, wy, wz = gx - bx, gy - by, gz - bz
         self.rates = (wx, wy, wz)
-        self.q = _qnorm(_qmul(self.q, _qexp(wx + cx, wy + cy, wz + cz, dt)))
-        # Translational prediction with the specific force rotated into E.
-        fx, fy, fz = _rot_body_to_e(self.q, (ax, ay, az))
-        acc = (fx, fy, fz - G_MPS2)
-        self.acc = acc
+        # q = _qnorm(_qmul(q, _qexp(w + c, dt))), written out: same operations, no calls or tuples
+        ex_, ey_, ez_ = wx + cx, wy + cy, wz + cz
+        ang = math.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) * dt
+        if ang < 1e-12:
+            bw, bx_, by_, bz_ = 1.0, 0.5 * ex_ * dt, 0.5 * ey_ * dt, 0.5 * ez_ * dt
+        else:
+            sn = math.sin(0.5 * ang) / (ang / dt)
+            bw, bx_, by_, bz_ = math.cos(0.5 * ang), ex_ * sn, ey_ * sn, ez_ * sn
+        aw, ax_, ay_, az_ = self.q
+        w = aw * bw - ax_ * bx_ - ay_ * by_ - az_ * bz_
+        x = aw * bx_ + ax_ * bw + ay_ * bz_ - az_ * by_
+        y = aw * by_ - ax_ * bz_ + ay_ * bw + az_ * bx_
+        z = aw * bz_ + ax_ * by_ - ay_ * bx_ + az_ * bw
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if w < 0.0:
+            n = -n
+        w, x, y, z = w / n, x / n, y / n, z / n
+        self.q = (w, x, y, z)
+        # Translational prediction with the specific force rotated into E (_rot_body_to_e written out).
+        tx = 2.0 * (y * az - z * ay)
+        ty = 2.0 * (z * ax - x * az)
+        tz = 2.0 * (x * ay - y * ax)
+        fx = ax + w * tx + (y * tz - z * ty)
+        fy = ay + w * ty + (z * tx - x * tz)
+        fz = az + w * tz + (x * ty - y * tx)
+        az_e = fz - G_MPS2
+        self.acc = (fx, fy, az_e)
         va = self._va
         if va is not None:
             # the tilt observer integrates in its own heading (reported yaw + learnt offset)
@@ -248,7 +286,7 @@ class NavEstimator:
             hx, hy = hc * fx - hs * fy, hs * fx + hc * fy
             va[0] += hx * dt
             va[1] += hy * dt
-            va[2] += acc[2] * dt
+            va[2] += az_e * dt
             F = self._F
             F[0] += hx * dt
             F[1] += hy * dt
@@ -258,9 +296,13 @@ class NavEstimator:
             self._hist.append((t_s, va[0] - sh[0], va[1] - sh[1], va[2] - sh[2], F[0], F[1], F[2], self._Ft))
         if self.horizontal_valid or self.vertical_valid:
             pos, vel = self.pos, self.vel
-            for i in range(3):
-                pos[i] += vel[i] * dt + 0.5 * acc[i] * dt * dt
-                vel[i] += acc[i] * dt
+            v0, v1, v2 = vel
+            pos[0] += v0 * dt + 0.5 * fx * dt * dt
+            pos[1] += v1 * dt + 0.5 * fy * dt * dt
+            pos[2] += v2 * dt + 0.5 * az_e * dt * dt
+            vel[0] = v0 + fx * dt
+            vel[1] = v1 + fy * dt
+            vel[2] = v2 + az_e * dt
 
     def on_mag(self, t_s: float, yaw_enu_rad: float) -> None:
         y = float(yaw_enu_rad)
