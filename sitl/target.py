@@ -87,6 +87,9 @@ class TargetMotion:
         self._w = math.radians(cfg.turn_rate_dps)
         self._v = cfg.speed_mps
         self._static: TargetState | None = None
+        # the last state built: the World asks for the same instant several times per step (its
+        # truth, the rangefinder ray, the target's GPS fix); states are immutable, so share it
+        self._last: TargetState | None = None
 
     def _planar(self, t: float) -> tuple[float, float, float, float, float]:
         """x, y, heading, vx, vy of the reference point at time t."""
@@ -136,6 +139,9 @@ class TargetMotion:
     def state(self, t: float) -> TargetState:
         if self._static is not None:
             return self._static if self._static.t_s == t else dataclasses.replace(self._static, t_s=float(t))
+        last = self._last
+        if last is not None and last.t_s == t:
+            return last
         x, y, psi, vx, vy = self._planar(t)
         heave, roll, pitch, dheave, droll, dpitch = self._deck(t)
         r = _rot_zyx_rows(psi, pitch, roll)
@@ -157,4 +163,5 @@ class TargetMotion:
         st = TargetState(float(t), p_ref, v_ref, psi, roll, pitch, pad, pad_v, R, _quat_zyx(psi, pitch, roll))
         if self.cfg.motion == "stationary":
             self._static = st
+        self._last = st
         return st

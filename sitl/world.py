@@ -499,8 +499,11 @@ class World:
             },
         )
 
-    def _interp_row(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(older row, newer row, weight of newer) bracketing a recent instant in the substep history."""
+    def _interp_row(self, t_s: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+        """(older row, newer row, weight of newer) bracketing a recent instant in the substep history.
+
+        The rows are the history's tuples (t, p(3), q(4), v(3)); the same tuple twice when the
+        instant falls on a stored step."""
         hist = self._hist
         n_buf = self._hist_len
         n = min(self._hist_n, n_buf)
@@ -518,18 +521,25 @@ class World:
         frac = back - j
         i1 = (newest - j) % n_buf
         if j >= n - 1 or frac < 1e-9:
-            r = np.array(hist[i1])
+            r = hist[i1]
             return r, r, 1.0
         i0 = (newest - j - 1) % n_buf
-        return np.array(hist[i0]), np.array(hist[i1]), 1.0 - frac  # t = newer.t - frac * h
+        return hist[i0], hist[i1], 1.0 - frac  # t = newer.t - frac * h
 
-    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
-        a, c, u = self._interp_row(t_s)
+    # The interpolations below are written per component in floats where numpy would only apply
+    # the same elementwise operation (identical IEEE results, no small-array overhead); the dot
+    # products and the norm stay numpy's (``x.dot(x)`` is what np.linalg.norm computes).
+    @staticmethod
+    def _lerp3(a: tuple[float, ...], c: tuple[float, ...], i: int, u: float) -> np.ndarray:
+        a0, a1, a2 = a[i], a[i + 1], a[i + 2]
+        return np.array((a0 + (c[i] - a0) * u, a1 + (c[i + 1] - a1) * u, a2 + (c[i + 2] - a2) * u))
+
+    def _quat_at(self, t_s: float, rows: tuple | None = None) -> np.ndarray:
+        """Quaternion (w,x,y,z) at a recent instant: slerp of the substep history."""
+        a, c, u = rows if rows is not None else self._interp_row(t_s)
         if a is c:
-            return c[1:4].copy(), c[4:8].copy()
-        p = a[1:4] + (c[1:4] - a[1:4]) * u
-        qa, qc = a[4:8], c[4:8].copy()
+            return np.array(c[4:8])
+        qa, qc = np.array(a[4:8]), np.array(c[4:8])
         dot = float(qa @ qc)
         if dot < 0:
             qc, dot = -qc, -dot
@@ -538,12 +548,20 @@ class World:
         else:
             th = math.acos(dot)
             q = (math.sin((1 - u) * th) * qa + math.sin(u * th) * qc) / math.sin(th)
-        return p, q / np.linalg.norm(q)
+        return q / math.sqrt(q.dot(q))
+
+    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
+        rows = self._interp_row(t_s)
+        a, c, u = rows
+        if a is c:
+            return np.array(c[1:4]), np.array(c[4:8])
+        return self._lerp3(a, c, 1, u), self._quat_at(t_s, rows)
 
     def _pos_vel_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity at a recent instant (linear interpolation)."""
         a, c, u = self._interp_row(t_s)
-        return a[1:4] + (c[1:4] - a[1:4]) * u, a[8:11] + (c[8:11] - a[8:11]) * u
+        return self._lerp3(a, c, 1, u), self._lerp3(a, c, 8, u)
 
     def camera_pose(self, R_q_c: Rotation, p_q_c_m: np.ndarray, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """True camera pose (R_e_c, p_e_c_m) for extrinsic T_C^Q at ``t_s`` (default now), cf. (2.26).
@@ -568,7 +586,7 @@ class World:
     def vehicle_yaw(self, t_s: float | None = None) -> float:
         """True ENU yaw (Z-Y-X) of the vehicle at a recent instant: vehicle_pose's heading without a Rotation."""
         t = self.t_s if t_s is None else float(t_s)
-        return quat_yaw(self._pose_at(t)[1])
+        return quat_yaw(self._quat_at(t))
 
     def pad_pose(self, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """(R_e_m, p_e_m) of the pad centre at ``t_s`` (default now); exact at any t >= 0."""
