@@ -88,6 +88,14 @@ class OUBias:
         self.b = self.a * self.b + self.q * self.rng.standard_normal(self.b.shape)
         return self.b
 
+    def step1(self) -> float:
+        """:meth:`step` for a single bias, in floats: the same draw (a scalar ``standard_normal``
+        is the same stream as a one-element one) and the same arithmetic, without the array
+        temporaries.  Returns the new bias."""
+        b = self.a * float(self.b[0]) + float(self.q[0]) * self.rng.standard_normal()
+        self.b = np.array((b,))
+        return b
+
 
 class Imu:
     """Accelerometer (2.19): specific force + white noise (bias calibrated out, as the thesis says);
@@ -155,7 +163,7 @@ class Magnetometer:
         return float(self.bias.b[0])
 
     def sample(self, t_s: float, yaw_rad: float) -> MagReading:
-        b = float(self.bias.step()[0])
+        b = self.bias.step1()
         y = yaw_rad + b + self.cfg.noise_rad * float(self.rng.standard_normal())
         return MagReading(t_s, math.remainder(y, 2.0 * math.pi))
 
@@ -220,7 +228,7 @@ class Barometer:
     def sample(self, t_s: float, z_e_m: float, airspeed_mps: float = 0.0) -> BaroReading:
         """``airspeed_mps`` adds the static-port error: the dynamic pressure of the relative
         wind reads as altitude, -k v^2 / (2 g) (the gust sensitivity the thesis notes for 2.24)."""
-        alt = z_e_m + float(self.bias.step()[0]) + self.cfg.noise_m * float(self.rng.standard_normal())
+        alt = z_e_m + self.bias.step1() + self.cfg.noise_m * float(self.rng.standard_normal())
         k = self.cfg.airspeed_error_coeff
         if k:
             alt -= k * airspeed_mps * airspeed_mps / (2.0 * 9.80665)

@@ -31,6 +31,7 @@ from pathlib import Path
 from config.loader import ConfigError, load_config, param, resolve
 
 Vec3 = tuple[float, float, float]
+_sqrt, _sin, _cos = math.sqrt, math.sin, math.cos  # module-level: one lookup less in RigidBody.step
 
 
 @dataclass(frozen=True)
@@ -246,11 +247,11 @@ class RigidBody:
         bx = r00 * ae + r10 * an + r20 * au
         by = r01 * ae + r11 * an + r21 * au
         bz = r02 * ae + r12 * an + r22 * au
-        mut = self._mut
-        mul = self._mul
-        dx = (mut[0] * abs(bx) + mul[0]) * bx
-        dy = (mut[1] * abs(by) + mul[1]) * by
-        dz = (mut[2] * abs(bz) + mul[2]) * bz + uz  # thrust is along body z (2.9)
+        mut0, mut1, mut2 = self._mut
+        mul0, mul1, mul2 = self._mul
+        dx = (mut0 * abs(bx) + mul0) * bx
+        dy = (mut1 * abs(by) + mul1) * by
+        dz = (mut2 * abs(bz) + mul2) * bz + uz  # thrust is along body z (2.9)
         m = self._m
         # specific force in body axes (thrust + drag + disturbance), for the IMU (2.19)
         fxe = r00 * dx + r01 * dy + r02 * dz + dfx
@@ -277,34 +278,34 @@ class RigidBody:
         # rotation (2.16): J dw = M_t - sgn(w) mu^r w^2 + D_Q - w x J w
         w = self.w
         p_, q_, r_ = w
-        mur = self._mur
+        mur0, mur1, mur2 = self._mur
         jx, jy, jz = self._jx, self._jy, self._jz
         # explicit midpoint (RK2): the gyroscopic term makes Euler gain energy in a tumble
         ux, uy, uz_ = mx + dmx, my + dmy, mz + dmz
         hh = 0.5 * h
-        pm = p_ + hh * (ux - mur[0] * p_ * abs(p_) - (jz - jy) * q_ * r_) / jx
-        qm = q_ + hh * (uy - mur[1] * q_ * abs(q_) - (jx - jz) * r_ * p_) / jy
-        rm = r_ + hh * (uz_ - mur[2] * r_ * abs(r_) - (jy - jx) * p_ * q_) / jz
-        p1 = p_ + h * (ux - mur[0] * pm * abs(pm) - (jz - jy) * qm * rm) / jx
-        q1 = q_ + h * (uy - mur[1] * qm * abs(qm) - (jx - jz) * rm * pm) / jy
-        r1 = r_ + h * (uz_ - mur[2] * rm * abs(rm) - (jy - jx) * pm * qm) / jz
+        pm = p_ + hh * (ux - mur0 * p_ * abs(p_) - (jz - jy) * q_ * r_) / jx
+        qm = q_ + hh * (uy - mur1 * q_ * abs(q_) - (jx - jz) * r_ * p_) / jy
+        rm = r_ + hh * (uz_ - mur2 * r_ * abs(r_) - (jy - jx) * p_ * q_) / jz
+        p1 = p_ + h * (ux - mur0 * pm * abs(pm) - (jz - jy) * qm * rm) / jx
+        q1 = q_ + h * (uy - mur1 * qm * abs(qm) - (jx - jz) * rm * pm) / jy
+        r1 = r_ + h * (uz_ - mur2 * rm * abs(rm) - (jy - jx) * pm * qm) / jz
         w[0], w[1], w[2] = p1, q1, r1
         # attitude: q <- q (x) exp(0.5 h w_mid), exact for constant rate over the step
         ox = 0.5 * (p_ + p1)
         oy = 0.5 * (q_ + q1)
         oz = 0.5 * (r_ + r1)
-        n = math.sqrt(ox * ox + oy * oy + oz * oz)
+        n = _sqrt(ox * ox + oy * oy + oz * oz)
         half = 0.5 * h * n
         if n > 1e-12:
-            s = math.sin(half) / n
-            cw, cx, cy, cz = math.cos(half), ox * s, oy * s, oz * s
+            s = _sin(half) / n
+            cw, cx, cy, cz = _cos(half), ox * s, oy * s, oz * s
         else:
             cw, cx, cy, cz = 1.0, 0.5 * h * ox, 0.5 * h * oy, 0.5 * h * oz
         nw = qw * cw - qx * cx - qy * cy - qz * cz
         nx = qw * cx + qx * cw + qy * cz - qz * cy
         ny = qw * cy - qx * cz + qy * cw + qz * cx
         nz = qw * cz + qx * cy - qy * cx + qz * cw
-        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        inv = 1.0 / _sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
         qq = self.q
         qq[0], qq[1], qq[2], qq[3] = nw * inv, nx * inv, ny * inv, nz * inv
 

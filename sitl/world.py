@@ -570,9 +570,10 @@ class World:
         """
         t = self.t_s if t_s is None else float(t_s)
         p, q = self._pose_at(t)
-        x, y, z, w = R_q_c.as_quat()
-        q_ec = quat_mul(q, (w, x, y, z))
-        M = quat_to_matrix(q)
+        x, y, z, w = R_q_c.as_quat().tolist()
+        ql = q.tolist()  # the same numbers as floats: numpy-scalar arithmetic is several times slower
+        q_ec = quat_mul(ql, (w, x, y, z))
+        M = quat_to_matrix(ql)
         o = np.asarray(p_q_c_m, dtype=float)
         p_c = p + np.array(M) @ o
         return _rotation_from_q(q_ec), p_c
@@ -586,7 +587,7 @@ class World:
     def vehicle_yaw(self, t_s: float | None = None) -> float:
         """True ENU yaw (Z-Y-X) of the vehicle at a recent instant: vehicle_pose's heading without a Rotation."""
         t = self.t_s if t_s is None else float(t_s)
-        return quat_yaw(self._quat_at(t))
+        return quat_yaw(self._quat_at(t).tolist())
 
     def pad_pose(self, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """(R_e_m, p_e_m) of the pad centre at ``t_s`` (default now); exact at any t >= 0."""

@@ -32,6 +32,17 @@ def test_ou_bias_stationary_std_and_correlation_time():
     assert np.corrcoef(x0, x1)[0, 1] == pytest.approx(math.exp(-1.0), abs=0.05)  # (2.21) decay over tau
 
 
+def test_ou_bias_scalar_step_is_the_vector_step():
+    # step1 (magnetometer, barometer) is a float rewrite of step: the same stream, the same numbers
+    a = OUBias(0.3, 5.0, 0.1, np.random.default_rng(4))
+    b = OUBias(0.3, 5.0, 0.1, np.random.default_rng(4))
+    xa = [float(a.step()[0]) for _ in range(500)]
+    xb = [b.step1() for _ in range(500)]
+    assert xa == xb
+    assert np.array_equal(a.b, b.b) and b.b.shape == (1,)
+    assert a.rng.random() == b.rng.random()  # and leaves the generator in the same state
+
+
 def test_gyro_and_accel_noise_and_bias_statistics():
     cfg = ImuConfig(rate_hz=250, accel_noise_mps2=0.08, gyro_noise_radps=0.01, gyro_bias_sigma_radps=0.003,
                     gyro_bias_tau_s=300)
