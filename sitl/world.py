@@ -14,6 +14,7 @@ API (stable; others code against it)::
     w.command_motors_off()
     readings = w.step(dt_s)                         # list[SensorReading], time-ordered
     w.truth() -> TruthState
+    w.kinematics() -> (p_e_m, v_e_mps, q_e_q_wxyz, pad_p_e_m, pad_v_e_mps)   # those truth() fields only (fast)
     w.camera_pose(R_q_c, p_q_c_m, t_s=None) -> (R_e_c, p_e_c_m)   # interpolated in the last ~2.5 s
     w.pad_pose(t_s=None) -> (R_e_m, p_e_m)          # exact at any t >= 0 (closed-form target motion)
     w.vehicle_pose(t_s=None) -> (R_e_q, p_e_m)      # as camera_pose with an identity extrinsic
@@ -498,6 +499,14 @@ class World:
                 "baro_m": self.baro.bias_now, "mag_rad": self.mag.bias_now, "gyro_q_radps": self.imu.bias_now,
             },
         )
+
+    def kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(p_e_m, v_e_mps, q_e_q_wxyz, pad_p_e_m, pad_v_e_mps)`` now: the same arrays as those
+        :meth:`truth` fields, without building the rest of a TruthState (for a scorer that
+        runs at the control rate and needs only the relative kinematics)."""
+        b = self.body
+        ts = self.target.state(self.t_s)
+        return np.array(b.p), np.array(b.v), np.array(b.q), ts.pad_p_e_m, ts.pad_v_e_mps
 
     def _interp_row(self, t_s: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
         """(older row, newer row, weight of newer) bracketing a recent instant in the substep history.
