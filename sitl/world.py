@@ -314,7 +314,12 @@ class World:
         wind = self.wind.at_height(k, b.p[2]) if self._shear else self.wind.at(k)
         self._wind_now = wind
         if self._dist_on:
-            b.step(self._h, self._alpha_m, self._fc, wind, *self._disturbance(k))
+            # this step's draw straight from the block when it is there (_disturbance refills);
+            # positional arguments: a star-call costs more than the indexing
+            i = k - self._dist_k0
+            buf = self._dist_buf
+            d = buf[i] if i < len(buf) else self._disturbance(k)
+            b.step(self._h, self._alpha_m, self._fc, wind, d[0], d[1], d[2], d[3], d[4], d[5])
         else:
             b.step(self._h, self._alpha_m, self._fc, wind)
         k += 1
