@@ -126,6 +126,9 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     On saturation roll/pitch win over collective, and yaw gets what headroom is
     left (as PX4's mixer prioritises), so a saturated vehicle stays upright.
     """
+    # max() / min() written out as the builtins evaluate them (keep the first extreme, replace
+    # on strictly greater / smaller), so the result is the same float, sign of zero included:
+    # the mixer runs at the attitude rate and the builtin calls were a third of its cost
     a = mx / arm  # f4 - f2
     b = my / arm  # f1 - f3
     c = mz / tau if tau > 0 else 0.0  # (f1 + f3) - (f2 + f4)
@@ -135,8 +138,20 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     f3 = q - 0.5 * b
     f4 = q + 0.5 * a
     f2 = q - 0.5 * a
-    hi = max(f1, f2, f3, f4)
-    lo = min(f1, f2, f3, f4)
+    hi = f1
+    if f2 > hi:
+        hi = f2
+    if f3 > hi:
+        hi = f3
+    if f4 > hi:
+        hi = f4
+    lo = f1
+    if f2 < lo:
+        lo = f2
+    if f3 < lo:
+        lo = f3
+    if f4 < lo:
+        lo = f4
     if hi - lo > f_max:  # cannot fit even the tilt torques: scale them
         s = f_max / (hi - lo)
         a *= s
@@ -156,19 +171,52 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     # yaw: +y on rotors 1, 3; -y on 2, 4
     y = 0.25 * c
     if y > 0:
-        y = min(y, f_max - max(f1, f3), min(f2, f4))
+        m = f1  # y = min(y, f_max - max(f1, f3), min(f2, f4))
+        if f3 > m:
+            m = f3
+        m = f_max - m
+        if m < y:
+            y = m
+        m = f2
+        if f4 < m:
+            m = f4
+        if m < y:
+            y = m
     elif y < 0:
-        y = max(y, -min(f1, f3), max(f2, f4) - f_max)
+        m = f1  # y = max(y, -min(f1, f3), max(f2, f4) - f_max)
+        if f3 < m:
+            m = f3
+        m = -m
+        if m > y:
+            y = m
+        m = f2
+        if f4 > m:
+            m = f4
+        m = m - f_max
+        if m > y:
+            y = m
     f1 += y
     f3 += y
     f2 -= y
     f4 -= y
-    return (
-        min(max(f1, 0.0), f_max),
-        min(max(f2, 0.0), f_max),
-        min(max(f3, 0.0), f_max),
-        min(max(f4, 0.0), f_max),
-    )
+    # each rotor min(max(f, 0), f_max)
+    if 0.0 > f1:
+        f1 = 0.0
+    if f_max < f1:
+        f1 = f_max
+    if 0.0 > f2:
+        f2 = 0.0
+    if f_max < f2:
+        f2 = f_max
+    if 0.0 > f3:
+        f3 = 0.0
+    if f_max < f3:
+        f3 = f_max
+    if 0.0 > f4:
+        f4 = 0.0
+    if f_max < f4:
+        f4 = f_max
+    return (f1, f2, f3, f4)
 
 
 class RigidBody:

@@ -182,3 +182,47 @@ def test_bad_initial_state_and_quaternion_are_refused_clearly():
     with pytest.raises(ValueError, match="quaternion"):
         w.command_attitude_q((1.0, 0.0, 0.0), 0.5)
     assert np.all(np.isfinite(w.truth().p_e_m))
+
+
+def _mix_reference(uz, mx, my, mz, arm, tau, f_max):  # noqa: ANN001, ANN202 - the readable form of sitl.vehicle.mix
+    a, b = mx / arm, my / arm
+    c = mz / tau if tau > 0 else 0.0
+    q = 0.25 * uz
+    f1, f3, f4, f2 = q + 0.5 * b, q - 0.5 * b, q + 0.5 * a, q - 0.5 * a
+    hi, lo = max(f1, f2, f3, f4), min(f1, f2, f3, f4)
+    if hi - lo > f_max:
+        s = f_max / (hi - lo)
+        a *= s
+        b *= s
+        f1, f3, f4, f2 = q + 0.5 * b, q - 0.5 * b, q + 0.5 * a, q - 0.5 * a
+        hi, lo = max(f1, f2, f3, f4), min(f1, f2, f3, f4)
+    shift = f_max - hi if hi > f_max else (-lo if lo < 0.0 else 0.0)
+    f1, f2, f3, f4 = f1 + shift, f2 + shift, f3 + shift, f4 + shift
+    y = 0.25 * c
+    if y > 0:
+        y = min(y, f_max - max(f1, f3), min(f2, f4))
+    elif y < 0:
+        y = max(y, -min(f1, f3), max(f2, f4) - f_max)
+    f1, f3, f2, f4 = f1 + y, f3 + y, f2 - y, f4 - y
+    return tuple(min(max(f, 0.0), f_max) for f in (f1, f2, f3, f4))
+
+
+def test_mix_is_its_builtin_min_max_form_bit_for_bit():
+    # mix writes min()/max() out as comparisons (speed); it must stay the same function,
+    # including the sign of zero and NaN / inf propagation
+    import random
+    import struct
+
+    rnd = random.Random(11)
+    special = [0.0, -0.0, 1.0, -1.0, 5.5, 1e-300, float("nan"), float("inf"), -float("inf")]
+
+    def pick(scale: float) -> float:
+        return rnd.choice(special) if rnd.random() < 0.15 else rnd.uniform(-scale, scale)
+
+    def bits(t) -> tuple:  # noqa: ANN001
+        return tuple(struct.pack("<d", x) for x in t)
+
+    for _ in range(20000):
+        args = (rnd.choice([pick(30.0), rnd.uniform(0.0, 40.0)]), pick(3.0), pick(3.0), pick(0.5), 0.21,
+                rnd.choice([0.016, 0.0]), rnd.choice([5.5, 11.0, 0.0]))
+        assert bits(mix(*args)) == bits(_mix_reference(*args)), args
