@@ -91,9 +91,9 @@ class OUBias:
     def step1(self) -> float:
         """:meth:`step` for a single bias, in floats: the same draw (a scalar ``standard_normal``
         is the same stream as a one-element one) and the same arithmetic, without the array
-        temporaries.  Returns the new bias."""
+        temporaries.  Returns the new bias; ``b`` is updated in place."""
         b = self.a * float(self.b[0]) + float(self.q[0]) * self.rng.standard_normal()
-        self.b = np.array((b,))
+        self.b[0] = b
         return b
 
 
