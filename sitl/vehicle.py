@@ -31,6 +31,7 @@ from pathlib import Path
 from config.loader import ConfigError, load_config, param, resolve
 
 Vec3 = tuple[float, float, float]
+_sqrt, _sin, _cos = math.sqrt, math.sin, math.cos  # module-level: one lookup less in RigidBody.step
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,9 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     On saturation roll/pitch win over collective, and yaw gets what headroom is
     left (as PX4's mixer prioritises), so a saturated vehicle stays upright.
     """
+    # max() / min() written out as the builtins evaluate them (keep the first extreme, replace
+    # on strictly greater / smaller), so the result is the same float, sign of zero included:
+    # the mixer runs at the attitude rate and the builtin calls were a third of its cost
     a = mx / arm  # f4 - f2
     b = my / arm  # f1 - f3
     c = mz / tau if tau > 0 else 0.0  # (f1 + f3) - (f2 + f4)
@@ -134,8 +138,20 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     f3 = q - 0.5 * b
     f4 = q + 0.5 * a
     f2 = q - 0.5 * a
-    hi = max(f1, f2, f3, f4)
-    lo = min(f1, f2, f3, f4)
+    hi = f1
+    if f2 > hi:
+        hi = f2
+    if f3 > hi:
+        hi = f3
+    if f4 > hi:
+        hi = f4
+    lo = f1
+    if f2 < lo:
+        lo = f2
+    if f3 < lo:
+        lo = f3
+    if f4 < lo:
+        lo = f4
     if hi - lo > f_max:  # cannot fit even the tilt torques: scale them
         s = f_max / (hi - lo)
         a *= s
@@ -155,19 +171,52 @@ def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_ma
     # yaw: +y on rotors 1, 3; -y on 2, 4
     y = 0.25 * c
     if y > 0:
-        y = min(y, f_max - max(f1, f3), min(f2, f4))
+        m = f1  # y = min(y, f_max - max(f1, f3), min(f2, f4))
+        if f3 > m:
+            m = f3
+        m = f_max - m
+        if m < y:
+            y = m
+        m = f2
+        if f4 < m:
+            m = f4
+        if m < y:
+            y = m
     elif y < 0:
-        y = max(y, -min(f1, f3), max(f2, f4) - f_max)
+        m = f1  # y = max(y, -min(f1, f3), max(f2, f4) - f_max)
+        if f3 < m:
+            m = f3
+        m = -m
+        if m > y:
+            y = m
+        m = f2
+        if f4 > m:
+            m = f4
+        m = m - f_max
+        if m > y:
+            y = m
     f1 += y
     f3 += y
     f2 -= y
     f4 -= y
-    return (
-        min(max(f1, 0.0), f_max),
-        min(max(f2, 0.0), f_max),
-        min(max(f3, 0.0), f_max),
-        min(max(f4, 0.0), f_max),
-    )
+    # each rotor min(max(f, 0), f_max)
+    if 0.0 > f1:
+        f1 = 0.0
+    if f_max < f1:
+        f1 = f_max
+    if 0.0 > f2:
+        f2 = 0.0
+    if f_max < f2:
+        f2 = f_max
+    if 0.0 > f3:
+        f3 = 0.0
+    if f_max < f3:
+        f3 = f_max
+    if 0.0 > f4:
+        f4 = 0.0
+    if f_max < f4:
+        f4 = f_max
+    return (f1, f2, f3, f4)
 
 
 class RigidBody:
@@ -246,11 +295,11 @@ class RigidBody:
         bx = r00 * ae + r10 * an + r20 * au
         by = r01 * ae + r11 * an + r21 * au
         bz = r02 * ae + r12 * an + r22 * au
-        mut = self._mut
-        mul = self._mul
-        dx = (mut[0] * abs(bx) + mul[0]) * bx
-        dy = (mut[1] * abs(by) + mul[1]) * by
-        dz = (mut[2] * abs(bz) + mul[2]) * bz + uz  # thrust is along body z (2.9)
+        mut0, mut1, mut2 = self._mut
+        mul0, mul1, mul2 = self._mul
+        dx = (mut0 * abs(bx) + mul0) * bx
+        dy = (mut1 * abs(by) + mul1) * by
+        dz = (mut2 * abs(bz) + mul2) * bz + uz  # thrust is along body z (2.9)
         m = self._m
         # specific force in body axes (thrust + drag + disturbance), for the IMU (2.19)
         fxe = r00 * dx + r01 * dy + r02 * dz + dfx
@@ -277,34 +326,34 @@ class RigidBody:
         # rotation (2.16): J dw = M_t - sgn(w) mu^r w^2 + D_Q - w x J w
         w = self.w
         p_, q_, r_ = w
-        mur = self._mur
+        mur0, mur1, mur2 = self._mur
         jx, jy, jz = self._jx, self._jy, self._jz
         # explicit midpoint (RK2): the gyroscopic term makes Euler gain energy in a tumble
         ux, uy, uz_ = mx + dmx, my + dmy, mz + dmz
         hh = 0.5 * h
-        pm = p_ + hh * (ux - mur[0] * p_ * abs(p_) - (jz - jy) * q_ * r_) / jx
-        qm = q_ + hh * (uy - mur[1] * q_ * abs(q_) - (jx - jz) * r_ * p_) / jy
-        rm = r_ + hh * (uz_ - mur[2] * r_ * abs(r_) - (jy - jx) * p_ * q_) / jz
-        p1 = p_ + h * (ux - mur[0] * pm * abs(pm) - (jz - jy) * qm * rm) / jx
-        q1 = q_ + h * (uy - mur[1] * qm * abs(qm) - (jx - jz) * rm * pm) / jy
-        r1 = r_ + h * (uz_ - mur[2] * rm * abs(rm) - (jy - jx) * pm * qm) / jz
+        pm = p_ + hh * (ux - mur0 * p_ * abs(p_) - (jz - jy) * q_ * r_) / jx
+        qm = q_ + hh * (uy - mur1 * q_ * abs(q_) - (jx - jz) * r_ * p_) / jy
+        rm = r_ + hh * (uz_ - mur2 * r_ * abs(r_) - (jy - jx) * p_ * q_) / jz
+        p1 = p_ + h * (ux - mur0 * pm * abs(pm) - (jz - jy) * qm * rm) / jx
+        q1 = q_ + h * (uy - mur1 * qm * abs(qm) - (jx - jz) * rm * pm) / jy
+        r1 = r_ + h * (uz_ - mur2 * rm * abs(rm) - (jy - jx) * pm * qm) / jz
         w[0], w[1], w[2] = p1, q1, r1
         # attitude: q <- q (x) exp(0.5 h w_mid), exact for constant rate over the step
         ox = 0.5 * (p_ + p1)
         oy = 0.5 * (q_ + q1)
         oz = 0.5 * (r_ + r1)
-        n = math.sqrt(ox * ox + oy * oy + oz * oz)
+        n = _sqrt(ox * ox + oy * oy + oz * oz)
         half = 0.5 * h * n
         if n > 1e-12:
-            s = math.sin(half) / n
-            cw, cx, cy, cz = math.cos(half), ox * s, oy * s, oz * s
+            s = _sin(half) / n
+            cw, cx, cy, cz = _cos(half), ox * s, oy * s, oz * s
         else:
             cw, cx, cy, cz = 1.0, 0.5 * h * ox, 0.5 * h * oy, 0.5 * h * oz
         nw = qw * cw - qx * cx - qy * cy - qz * cz
         nx = qw * cx + qx * cw + qy * cz - qz * cy
         ny = qw * cy - qx * cz + qy * cw + qz * cx
         nz = qw * cz + qx * cy - qy * cx + qz * cw
-        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        inv = 1.0 / _sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
         qq = self.q
         qq[0], qq[1], qq[2], qq[3] = nw * inv, nx * inv, ny * inv, nz * inv
 

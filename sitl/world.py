@@ -14,6 +14,7 @@ API (stable; others code against it)::
     w.command_motors_off()
     readings = w.step(dt_s)                         # list[SensorReading], time-ordered
     w.truth() -> TruthState
+    w.kinematics() -> (p_e_m, v_e_mps, q_e_q_wxyz, pad_p_e_m, pad_v_e_mps)   # those truth() fields only (fast)
     w.camera_pose(R_q_c, p_q_c_m, t_s=None) -> (R_e_c, p_e_c_m)   # interpolated in the last ~2.5 s
     w.pad_pose(t_s=None) -> (R_e_m, p_e_m)          # exact at any t >= 0 (closed-form target motion)
     w.vehicle_pose(t_s=None) -> (R_e_q, p_e_m)      # as camera_pose with an identity extrinsic
@@ -42,6 +43,7 @@ from scipy.spatial.transform import Rotation
 from companion.frames import GeoRef
 from config.loader import to_dict
 from sitl.attitude_control import AttitudeController
+from sitl.fast_rotation import rotation_from_quat_wxyz
 from sitl.scenario import Scenario
 from sitl.sensors import Barometer, Gps, Imu, Magnetometer, Rangefinder, SensorReading
 from sitl.target import TargetMotion, TargetState
@@ -97,7 +99,7 @@ def _q_from_rotation(R: Rotation) -> tuple[float, float, float, float]:
 
 
 def _rotation_from_q(q: list[float] | tuple[float, ...] | np.ndarray) -> Rotation:
-    return Rotation.from_quat([q[1], q[2], q[3], q[0]])
+    return rotation_from_quat_wxyz(q[0], q[1], q[2], q[3])  # = Rotation.from_quat([x, y, z, w]), cheaper
 
 
 class World:
@@ -120,6 +122,7 @@ class World:
         self._alpha_m = self.body.motor_alpha(self._h)
         self.ctl = AttitudeController(self.vehicle)
         self._n_att = sc.substeps(sc.attitude_rate_hz)
+        self._h_att = self._h * self._n_att
         self._fc: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
         self.wind = WindField(sc.wind, self._rate, self.rng("wind"))
@@ -131,6 +134,9 @@ class World:
         reach = max(abs(c) for c in self._deck) * math.sqrt(2.0)
         self._deck_top_max = (tc.p0_e_m[2] + tc.deck_height_m + tc.heave_amp_m
                               + reach * math.sin(math.radians(max(tc.roll_amp_deg, tc.pitch_amp_deg))) + 0.01)
+        self._gear = self.vehicle.gear_height_m
+        # feet above this (and no contact): nothing to check but the airborne flag (see _contact_update)
+        self._air_fast = max(self._deck_top_max, _AIRBORNE_CLEARANCE_M)
 
         s = sc.sensors
         self.imu = Imu(s.imu, self.rng("imu"))
@@ -156,7 +162,10 @@ class World:
         self._dist_k0 = 0
 
         n_hist = int(HISTORY_S * self._rate) + 2
-        self._hist = np.zeros((n_hist, 11))  # t, p(3), q(4), v(3)
+        # ring buffer of (t, p(3), q(4), v(3)) tuples, one per physics step: a tuple costs a
+        # fraction of a numpy row write, and only the few rows a pose query reads become arrays
+        self._hist: list[tuple[float, ...]] = [(0.0,) * 11] * n_hist
+        self._hist_len = n_hist
         self._hist_n = 0  # samples written in total
 
         self.touchdown: TouchdownResult | None = None
@@ -250,10 +259,10 @@ class World:
         scipy Rotation costs tens of microseconds).  Non-unit input is normalised;
         zero / non-finite input is ignored.
         """
-        q = tuple(float(c) for c in q_e_q_wxyz)
-        if len(q) != 4:
-            raise ValueError(f"command_attitude_q: expected a quaternion (w, x, y, z), got {len(q)} values")
-        self.ctl.set_target(q, float(thrust_norm), yaw_rate_radps)  # type: ignore[arg-type]
+        if len(q_e_q_wxyz) != 4:
+            raise ValueError(f"command_attitude_q: expected a quaternion (w, x, y, z), got {len(q_e_q_wxyz)} values")
+        w, x, y, z = q_e_q_wxyz
+        self.ctl.set_target((float(w), float(x), float(y), float(z)), float(thrust_norm), yaw_rate_radps)
 
     def command_motors_off(self) -> None:
         self.ctl.set_motors_off()
@@ -301,18 +310,31 @@ class World:
         k = self._k
         b = self.body
         if k % self._n_att == 0:
-            self._fc = self.ctl.update(b.q, b.w, self._h * self._n_att, self.contact is not None)
+            self._fc = self.ctl.update(b.q, b.w, self._h_att, self.contact is not None)
         wind = self.wind.at_height(k, b.p[2]) if self._shear else self.wind.at(k)
         self._wind_now = wind
         if self._dist_on:
-            b.step(self._h, self._alpha_m, self._fc, wind, *self._disturbance(k))
+            # this step's draw straight from the block when it is there (_disturbance refills);
+            # positional arguments: a star-call costs more than the indexing
+            i = k - self._dist_k0
+            buf = self._dist_buf
+            d = buf[i] if i < len(buf) else self._disturbance(k)
+            b.step(self._h, self._alpha_m, self._fc, wind, d[0], d[1], d[2], d[3], d[4], d[5])
         else:
             b.step(self._h, self._alpha_m, self._fc, wind)
         k += 1
         self._k = k
         t = k * self._h
-        self._contact_update(t)
-        self._store_history()
+        p = b.p
+        if self.contact is None and p[2] - self._gear > self._air_fast:
+            self._been_airborne = True  # far above any surface: what _contact_update would do
+        else:
+            self._contact_update(t)
+        # history row (as _store_history; t always advances here, so no same-instant case)
+        q = b.q
+        v = b.v
+        self._hist[self._hist_n % self._hist_len] = (t, p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])
+        self._hist_n += 1
         if k % self._n_imu == 0:
             out.append(self.imu.sample(t, b.sf_q, b.w))
         if k % self._n_mag == 0:
@@ -328,7 +350,8 @@ class World:
         if k % self._n_gps == 0:
             if self._gps_delay > 0.0:
                 # the fix describes where the vehicle was delay_s ago (receiver latency)
-                tm = max(t - self._gps_delay, self._hist[(self._hist_n - min(self._hist_n, self._hist.shape[0])) % self._hist.shape[0], 0])
+                n_buf = self._hist_len
+                tm = max(t - self._gps_delay, self._hist[(self._hist_n - min(self._hist_n, n_buf)) % n_buf][0])
                 pd, vd = self._pos_vel_at(tm)
                 out.append(self.gps.sample(t, pd, vd))
             else:
@@ -443,16 +466,16 @@ class World:
 
     def _store_history(self) -> None:
         b = self.body
-        n = self._hist.shape[0]
+        n = self._hist_len
         t = self.t_s
-        if self._hist_n and self._hist[(self._hist_n - 1) % n, 0] == t:
+        if self._hist_n and self._hist[(self._hist_n - 1) % n][0] == t:
             i = (self._hist_n - 1) % n  # same instant (set_initial_state): replace, keep the grid uniform
         else:
             i = self._hist_n % n
             self._hist_n += 1
         q = b.q
         v = b.v
-        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])
+        self._hist[i] = (t, b.p[0], b.p[1], b.p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2])  # as in _substep
 
     def truth(self) -> TruthState:
         b = self.body
@@ -482,13 +505,25 @@ class World:
             },
         )
 
-    def _interp_row(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(older row, newer row, weight of newer) bracketing a recent instant in the substep history."""
-        n_buf = self._hist.shape[0]
+    def kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(p_e_m, v_e_mps, q_e_q_wxyz, pad_p_e_m, pad_v_e_mps)`` now: the same arrays as those
+        :meth:`truth` fields, without building the rest of a TruthState (for a scorer that
+        runs at the control rate and needs only the relative kinematics)."""
+        b = self.body
+        ts = self.target.state(self.t_s)
+        return np.array(b.p), np.array(b.v), np.array(b.q), ts.pad_p_e_m, ts.pad_v_e_mps
+
+    def _interp_row(self, t_s: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+        """(older row, newer row, weight of newer) bracketing a recent instant in the substep history.
+
+        The rows are the history's tuples (t, p(3), q(4), v(3)); the same tuple twice when the
+        instant falls on a stored step."""
+        hist = self._hist
+        n_buf = self._hist_len
         n = min(self._hist_n, n_buf)
         newest = (self._hist_n - 1) % n_buf
-        t_new = self._hist[newest, 0]
-        t_old = self._hist[(self._hist_n - n) % n_buf, 0]
+        t_new = hist[newest][0]
+        t_old = hist[(self._hist_n - n) % n_buf][0]
         if t_s > t_new + 1e-9 or t_s < t_old - 1e-9:
             raise ValueError(
                 f"pose requested at t={t_s:.4f} s but history covers [{t_old:.4f}, {t_new:.4f}] s "
@@ -500,18 +535,25 @@ class World:
         frac = back - j
         i1 = (newest - j) % n_buf
         if j >= n - 1 or frac < 1e-9:
-            r = self._hist[i1]
+            r = hist[i1]
             return r, r, 1.0
         i0 = (newest - j - 1) % n_buf
-        return self._hist[i0], self._hist[i1], 1.0 - frac  # t = newer.t - frac * h
+        return hist[i0], hist[i1], 1.0 - frac  # t = newer.t - frac * h
 
-    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
-        a, c, u = self._interp_row(t_s)
+    # The interpolations below are written per component in floats where numpy would only apply
+    # the same elementwise operation (identical IEEE results, no small-array overhead); the dot
+    # products and the norm stay numpy's (``x.dot(x)`` is what np.linalg.norm computes).
+    @staticmethod
+    def _lerp3(a: tuple[float, ...], c: tuple[float, ...], i: int, u: float) -> np.ndarray:
+        a0, a1, a2 = a[i], a[i + 1], a[i + 2]
+        return np.array((a0 + (c[i] - a0) * u, a1 + (c[i + 1] - a1) * u, a2 + (c[i + 2] - a2) * u))
+
+    def _quat_at(self, t_s: float, rows: tuple | None = None) -> np.ndarray:
+        """Quaternion (w,x,y,z) at a recent instant: slerp of the substep history."""
+        a, c, u = rows if rows is not None else self._interp_row(t_s)
         if a is c:
-            return c[1:4].copy(), c[4:8].copy()
-        p = a[1:4] + (c[1:4] - a[1:4]) * u
-        qa, qc = a[4:8], c[4:8].copy()
+            return np.array(c[4:8])
+        qa, qc = np.array(a[4:8]), np.array(c[4:8])
         dot = float(qa @ qc)
         if dot < 0:
             qc, dot = -qc, -dot
@@ -520,12 +562,20 @@ class World:
         else:
             th = math.acos(dot)
             q = (math.sin((1 - u) * th) * qa + math.sin(u * th) * qc) / math.sin(th)
-        return p, q / np.linalg.norm(q)
+        return q / math.sqrt(q.dot(q))
+
+    def _pose_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and quaternion (w,x,y,z) at a recent instant: lerp + slerp of the substep history."""
+        rows = self._interp_row(t_s)
+        a, c, u = rows
+        if a is c:
+            return np.array(c[1:4]), np.array(c[4:8])
+        return self._lerp3(a, c, 1, u), self._quat_at(t_s, rows)
 
     def _pos_vel_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity at a recent instant (linear interpolation)."""
         a, c, u = self._interp_row(t_s)
-        return a[1:4] + (c[1:4] - a[1:4]) * u, a[8:11] + (c[8:11] - a[8:11]) * u
+        return self._lerp3(a, c, 1, u), self._lerp3(a, c, 8, u)
 
     def camera_pose(self, R_q_c: Rotation, p_q_c_m: np.ndarray, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """True camera pose (R_e_c, p_e_c_m) for extrinsic T_C^Q at ``t_s`` (default now), cf. (2.26).
@@ -534,9 +584,10 @@ class World:
         """
         t = self.t_s if t_s is None else float(t_s)
         p, q = self._pose_at(t)
-        x, y, z, w = R_q_c.as_quat()
-        q_ec = quat_mul(q, (w, x, y, z))
-        M = quat_to_matrix(q)
+        x, y, z, w = R_q_c.as_quat().tolist()
+        ql = q.tolist()  # the same numbers as floats: numpy-scalar arithmetic is several times slower
+        q_ec = quat_mul(ql, (w, x, y, z))
+        M = quat_to_matrix(ql)
         o = np.asarray(p_q_c_m, dtype=float)
         p_c = p + np.array(M) @ o
         return _rotation_from_q(q_ec), p_c
@@ -550,7 +601,7 @@ class World:
     def vehicle_yaw(self, t_s: float | None = None) -> float:
         """True ENU yaw (Z-Y-X) of the vehicle at a recent instant: vehicle_pose's heading without a Rotation."""
         t = self.t_s if t_s is None else float(t_s)
-        return quat_yaw(self._pose_at(t)[1])
+        return quat_yaw(self._quat_at(t).tolist())
 
     def pad_pose(self, t_s: float | None = None) -> tuple[Rotation, np.ndarray]:
         """(R_e_m, p_e_m) of the pad centre at ``t_s`` (default now); exact at any t >= 0."""
