@@ -123,7 +123,11 @@ def _param_defs(flavour: str) -> list[ParamDef]:
             ParamDef("MIS_TAKEOFF_ALT", f32, lambda p: p.takeoff.default_alt_m,
                      lambda p, v: _rep(p, takeoff=_rep(p.takeoff, default_alt_m=min(max(v, 0.5), 100.0)))),
         ]
+    i16 = mavlink.MAV_PARAM_TYPE_INT16
     return [
+        # ANGLE_MAX (centidegrees): the lean limit of every mode, GUIDED attitude targets included
+        ParamDef("ANGLE_MAX", i16, lambda p: float(round(p.hold.max_tilt_deg * 100.0)),
+                 lambda p, v: _rep(p, hold=_rep(p.hold, max_tilt_deg=min(max(v / 100.0, 10.0), 80.0)))),
         ParamDef("GUID_OPTIONS", i32, lambda p: float(p.guided.options),
                  lambda p, v: _rep(p, guided=_rep(p.guided, options=int(v) & 0xFFFF))),
         ParamDef("GUID_TIMEOUT", f32, lambda p: p.guided.timeout_s,

@@ -222,6 +222,17 @@ def test_ardupilot_param_set_guid_options_answers_param_value():
     assert pv and pv[0].param_value == pytest.approx(3.0)
 
 
+def test_ardupilot_angle_max_is_the_lean_limit_in_centidegrees():
+    ap, face = make("ardupilot")
+    run(ap, face, 0.2)
+    decode(face)
+    face.on_datagram("api", GCS.encode(M.MAVLink_param_request_read_message(1, 1, b"ANGLE_MAX", -1)))
+    pv = [m for _, m in decode(face) if m.get_type() == "PARAM_VALUE"]
+    assert pv and pv[0].param_id == "ANGLE_MAX" and pv[0].param_value == pytest.approx(ap.params.hold.max_tilt_deg * 100.0)
+    face.on_datagram("gcs", GCS.encode(M.MAVLink_param_set_message(1, 1, b"ANGLE_MAX", 3500.0, M.MAV_PARAM_TYPE_INT16)))
+    assert ap.params.hold.max_tilt_deg == pytest.approx(35.0)
+
+
 def test_px4_set_mode_message_and_do_set_mode_use_px4_encoding():
     ap, face = make("px4")
     run(ap, face, 0.5)

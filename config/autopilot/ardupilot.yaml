@@ -21,7 +21,9 @@ hold:                       # AC_PosControl (LOITER)
   max_speed_xy_mps: 5.0     # LOIT_SPEED
   max_climb_mps: 2.5        # PILOT_SPEED_UP
   max_descent_mps: 1.5      # PILOT_SPEED_DN
-  max_tilt_deg: 30.0        # ANGLE_MAX
+  max_tilt_deg: 45.0        # ANGLE_MAX (Copter's default is 30): GUIDED attitude targets are clipped to it too
+                            # (sitl/autopilot/lean.py); raised so the sitl-ardupilot preset's lander_tuned
+                            # (40 deg) can fly; the companion refuses a lander steeper than ANGLE_MAX
 land:
   speed_mps: 0.5            # LAND_SPEED
   detect_time_s: 1.0

@@ -42,6 +42,7 @@ from companion.frames import GeoRef
 
 from .control import PositionController, Quat, cos_tilt, level_attitude
 from .modes import Ack, Behaviour, ModeDef, MavResult, find_mode, hold_mode, land_mode, mode_by_number
+from .lean import clip_lean
 from .nav import NavEstimator, NavState, _qexp, _qmul, _qnorm
 from .params import AutopilotParams, Flavour, default_params
 
@@ -616,6 +617,9 @@ class Autopilot:
             w = t.body_rates_q_radps
             self._target_q = _qnorm(_qmul(self._target_q, _qexp(float(w[0]), float(w[1]), float(w[2]), dt)))
         q = self._target_q
+        if self.flavour == "ardupilot" and (t is None or t.body_rates_q_radps is None):
+            # Copter clips the lean of an attitude target to ANGLE_MAX (sitl/autopilot/lean.py)
+            q = clip_lean(q, math.radians(self.params.hold.max_tilt_deg))
         self._cmd_q = q
         self._cmd_yaw_rate = t.yaw_rate_radps if t is not None else None
         if thrust_is_climb:
