@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 
 from ..mavlink_codec import MAVLinkMessage, mavlink
 from .base import Adapter, Send
@@ -29,6 +30,31 @@ LOITER = 5
 GUID_OPTIONS = "GUID_OPTIONS"
 ANGLE_MAX = "ANGLE_MAX"  # centidegrees
 BIT_THRUST = 1 << 3
+
+
+@dataclass
+class _ParamRetry:
+    """The retry budget of one parameter exchange: at most ``tries`` sends, ``retry_s`` apart; then
+    it gives up once, logging ``give_up_msg`` (with the number of tries)."""
+
+    retry_s: float
+    tries: int
+    give_up_msg: str
+    sent: int = 0
+    t_last_s: float | None = None
+    gave_up: bool = False
+
+    def due(self, t_s: float) -> bool:
+        """Whether to send now (the send is counted); False while waiting and after giving up."""
+        if self.gave_up or (self.t_last_s is not None and t_s - self.t_last_s < self.retry_s):
+            return False
+        if self.sent >= self.tries:
+            self.gave_up = True
+            log.warning(self.give_up_msg, self.sent)
+            return False
+        self.t_last_s = t_s
+        self.sent += 1
+        return True
 
 
 def _param_id(msg: MAVLinkMessage) -> str:
@@ -44,17 +70,13 @@ class ArduPilotAdapter(Adapter):
     def __init__(self, send: Send, *, use_thrust: bool = True, param_retry_s: float = 1.0, param_tries: int = 5, **kw) -> None:
         super().__init__(send, **kw)
         self.use_thrust = use_thrust
-        self.param_retry_s = param_retry_s
-        self.param_tries = param_tries
         self.guid_options: int | None = None
         self.thrust_verified = False
-        self._param_sent = 0
-        self._t_param: float | None = None
-        self._gave_up = False
+        self._thrust_req = _ParamRetry(param_retry_s, param_tries,
+                                       "GUID_OPTIONS bit 3 not confirmed after %d tries: thrust is sent as climb rate")
         self.angle_max_deg: float | None = None
-        self._angle_sent = 0
-        self._t_angle: float | None = None
-        self._angle_gave_up = False
+        self._angle_req = _ParamRetry(param_retry_s, param_tries,
+                                      "ANGLE_MAX not read after %d tries: the lander's lean limit is not checked against it")
 
     @property
     def lean_limit_deg(self) -> float | None:  # type: ignore[override]
@@ -93,29 +115,13 @@ class ArduPilotAdapter(Adapter):
         self._prepare_thrust(t_s)
 
     def _prepare_angle_max(self, t_s: float) -> None:
-        if self.angle_max_deg is not None or self._angle_gave_up:
+        if self.angle_max_deg is not None or not self._angle_req.due(t_s):
             return
-        if self._t_angle is not None and t_s - self._t_angle < self.param_retry_s:
-            return
-        if self._angle_sent >= self.param_tries:
-            self._angle_gave_up = True
-            log.warning("ANGLE_MAX not read after %d tries: the lander's lean limit is not checked against it", self._angle_sent)
-            return
-        self._t_angle = t_s
-        self._angle_sent += 1
         self.send(mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, ANGLE_MAX.encode(), -1))
 
     def _prepare_thrust(self, t_s: float) -> None:
-        if not self.use_thrust or self.thrust_verified or self._gave_up:
+        if not self.use_thrust or self.thrust_verified or not self._thrust_req.due(t_s):
             return
-        if self._t_param is not None and t_s - self._t_param < self.param_retry_s:
-            return
-        if self._param_sent >= self.param_tries:
-            self._gave_up = True
-            log.warning("GUID_OPTIONS bit 3 not confirmed after %d tries: thrust is sent as climb rate", self._param_sent)
-            return
-        self._t_param = t_s
-        self._param_sent += 1
         if self.guid_options is None:
             self.send(mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, GUID_OPTIONS.encode(), -1))
         else:
@@ -149,13 +155,13 @@ class ArduPilotAdapter(Adapter):
             if not self.thrust_verified:
                 log.info("GUID_OPTIONS = %d: thrust is read as thrust", value)
             self.thrust_verified = True
-        elif self.use_thrust and not self._gave_up:
-            self._t_param = t_s
+        elif self.use_thrust and not self._thrust_req.gave_up:
+            self._thrust_req.t_last_s = t_s
             self._send_set(value | BIT_THRUST)
 
     def ready(self) -> tuple[bool, str]:
-        if self.angle_max_deg is None and not self._angle_gave_up:
+        if self.angle_max_deg is None and not self._angle_req.gave_up:
             return False, "ANGLE_MAX not yet read from the autopilot"
-        if self.use_thrust and not self.thrust_verified and not self._gave_up:
+        if self.use_thrust and not self.thrust_verified and not self._thrust_req.gave_up:
             return False, "GUID_OPTIONS bit 3 not yet confirmed by the autopilot"
         return True, ""
