@@ -43,7 +43,7 @@ from companion.frames import GeoRef
 from .control import PositionController, Quat, cos_tilt, level_attitude
 from .modes import Ack, Behaviour, ModeDef, MavResult, find_mode, hold_mode, land_mode, mode_by_number
 from .lean import clip_lean
-from .nav import NavEstimator, NavState, _qexp, _qmul, _qnorm
+from .nav import NavEstimator, NavState, _qexp, _qmul, _qmul_unit
 from .params import AutopilotParams, Flavour, default_params
 
 # SET_ATTITUDE_TARGET type_mask bits (ATTITUDE_TARGET_TYPEMASK)
@@ -615,7 +615,7 @@ class Autopilot:
         if t is not None and t.body_rates_q_radps is not None:
             # rates mode: integrate the target attitude with the commanded body rates
             w = t.body_rates_q_radps
-            self._target_q = _qnorm(_qmul(self._target_q, _qexp(float(w[0]), float(w[1]), float(w[2]), dt)))
+            self._target_q = _qmul_unit(self._target_q, _qexp(float(w[0]), float(w[1]), float(w[2]), dt))
         q = self._target_q
         if self.flavour == "ardupilot" and (t is None or t.body_rates_q_radps is None):
             # Copter clips the lean of an attitude target to ANGLE_MAX (sitl/autopilot/lean.py)
@@ -649,7 +649,7 @@ class Autopilot:
             q_true = self._true_q()
             if q_true is not None:
                 w, x, y, z = self.nav_est.q
-                q_t = _qnorm(_qmul(q_true, _qmul((w, -x, -y, -z), q_t)))
+                q_t = _qmul_unit(q_true, _qmul((w, -x, -y, -z), q_t))
         fast = getattr(self.world, "command_attitude_q", None)
         if fast is not None:  # sitl.world.World: plain quaternion, no scipy on the hot path
             fast(q_t, float(self._cmd_thrust), self._cmd_yaw_rate)

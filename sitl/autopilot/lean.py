@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from .nav import _from_euler_zyx
+from .nav import _from_euler_zyx, _yaw
 
 Quat = tuple[float, float, float, float]  # (w, x, y, z), R_e_q
 
@@ -26,9 +26,8 @@ def clip_lean(q: Quat, max_lean_rad: float) -> Quat:
     lean = math.hypot(roll, pitch)
     if lean <= max_lean_rad:
         return q
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     r = max_lean_rad / lean
-    return _from_euler_zyx(yaw, pitch * r, roll * r)
+    return _from_euler_zyx(_yaw(q), pitch * r, roll * r)
 
 
 __all__ = ["clip_lean"]

@@ -59,6 +59,20 @@ def _qnorm(q: tuple[float, float, float, float]) -> tuple[float, float, float, f
     return (w / n, x / n, y / n, z / n)
 
 
+def _qmul_unit(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """``_qnorm(_qmul(a, b))`` in one call (the same operations): the IMU-rate attitude steps."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
+
+
 def _qexp(wx: float, wy: float, wz: float, dt: float) -> tuple[float, float, float, float]:
     """Quaternion of a rotation by body rate (wx, wy, wz) over dt."""
     ang = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
@@ -227,18 +241,7 @@ class NavEstimator:
             wcx, wcy = self._wc
             if wcx != 0.0 or wcy != 0.0:
                 h = 0.5 * dt
-                # q = _qnorm(_qmul((1, wcx h, wcy h, 0), q)), written out (this runs per IMU sample)
-                aw, ax_, ay_, az_ = 1.0, wcx * h, wcy * h, 0.0
-                bw, bx_, by_, bz_ = self.q
-                w = aw * bw - ax_ * bx_ - ay_ * by_ - az_ * bz_
-                x = aw * bx_ + ax_ * bw + ay_ * bz_ - az_ * by_
-                y = aw * by_ - ax_ * bz_ + ay_ * bw + az_ * bx_
-                z = aw * bz_ + ax_ * by_ - ay_ * bx_ + az_ * bw
-                n = math.sqrt(w * w + x * x + y * y + z * z)
-                if w < 0.0:
-                    n = -n
-                w, x, y, z = w / n, x / n, y / n, z / n
-                self.q = (w, x, y, z)
+                self.q = w, x, y, z = _qmul_unit((1.0, wcx * h, wcy * h, 0.0), self.q)
                 kb = p.att_vel_ki * dt  # gyro bias learns from the same correction (Mahony integral)
                 # (cbx, cby, cbz) = _e_to_body(q, (wcx, wcy, 0)), written out
                 x, y, z = -x, -y, -z
@@ -252,24 +255,7 @@ class NavEstimator:
                 self.bias = [bx, by, bz]
         wx, wy, wz = gx - bx, gy - by, gz - bz
         self.rates = (wx, wy, wz)
-        # q = _qnorm(_qmul(q, _qexp(w + c, dt))), written out: same operations, no calls or tuples
-        ex_, ey_, ez_ = wx + cx, wy + cy, wz + cz
-        ang = math.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) * dt
-        if ang < 1e-12:
-            bw, bx_, by_, bz_ = 1.0, 0.5 * ex_ * dt, 0.5 * ey_ * dt, 0.5 * ez_ * dt
-        else:
-            sn = math.sin(0.5 * ang) / (ang / dt)
-            bw, bx_, by_, bz_ = math.cos(0.5 * ang), ex_ * sn, ey_ * sn, ez_ * sn
-        aw, ax_, ay_, az_ = self.q
-        w = aw * bw - ax_ * bx_ - ay_ * by_ - az_ * bz_
-        x = aw * bx_ + ax_ * bw + ay_ * bz_ - az_ * by_
-        y = aw * by_ - ax_ * bz_ + ay_ * bw + az_ * bx_
-        z = aw * bz_ + ax_ * by_ - ay_ * bx_ + az_ * bw
-        n = math.sqrt(w * w + x * x + y * y + z * z)
-        if w < 0.0:
-            n = -n
-        w, x, y, z = w / n, x / n, y / n, z / n
-        self.q = (w, x, y, z)
+        self.q = w, x, y, z = _qmul_unit(self.q, _qexp(wx + cx, wy + cy, wz + cz, dt))
         # Translational prediction with the specific force rotated into E (_rot_body_to_e written out).
         tx = 2.0 * (y * az - z * ay)
         ty = 2.0 * (z * ax - x * az)
@@ -331,7 +317,7 @@ class NavEstimator:
         err = wrap_pi(y - _yaw(self.q))
         ang = self.p.mag_kp * err * dt
         # rotate about the inertial up axis: left-multiply
-        self.q = _qnorm(_qmul((math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)), self.q))
+        self.q = _qmul_unit((math.cos(0.5 * ang), 0.0, 0.0, math.sin(0.5 * ang)), self.q)
 
     def on_gps(self, t_s: float, p_e_m: np.ndarray, v_e_mps: np.ndarray | None) -> None:
         px, py, pz = float(p_e_m[0]), float(p_e_m[1]), float(p_e_m[2])
