@@ -4,7 +4,7 @@
     python scripts/bench_attitude_estimate.py [--scenario thesis] [--seeds 1,2] [--vision synthetic]
                                               [--flavour px4] [--lander NAME]
 
-Flies ``companion.harness.fly`` and, every autopilot step, compares the
+Flies ``harness.fly.fly`` and, every autopilot step, compares the
 autopilot's estimate (``Autopilot.nav_est.q``, i.e. ``ap.nav.R_e_q``) with the
 World's true attitude. Prints, per seed and Lander phase, the tilt error (angle
 between the estimated and true E-up axis seen in body axes, i.e. the roll / pitch
@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-import companion.harness as harness
+import harness.fly as lockstep
 from guidance.params import load_lander_config
 from sitl.autopilot import Autopilot
 
@@ -83,10 +83,10 @@ def _phase_at(transitions, t: np.ndarray) -> np.ndarray:
 
 
 def fly_one(scenario: str, seed: int, vision: str, flavour: str, lander: str | None):
-    harness.Autopilot = _RecordingAutopilot  # the harness builds its autopilot by this name
+    lockstep.Autopilot = _RecordingAutopilot  # the harness builds its autopilot by this name
     cfg = load_lander_config(lander) if lander else None
     t0 = time.perf_counter()
-    res = harness.fly(scenario, seed, vision=vision, flavour=flavour, lander_cfg=cfg)
+    res = lockstep.fly(scenario, seed, vision=vision, flavour=flavour, lander_cfg=cfg)
     wall = time.perf_counter() - t0
     ap = _LAST[0]
     a = np.array(ap.log, dtype=float)

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed of whole lockstep landings (companion.harness.fly), in ONE process, on one core.
+"""Speed of whole lockstep landings (harness.fly.fly), in ONE process, on one core.
 
 For each vision mode and seed it flies one landing and prints a row: simulated
 seconds, CPU seconds (``time.process_time()`` of this single-threaded process,
@@ -39,14 +39,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.campaign import DEFAULT_LANDER, parse_seeds  # noqa: E402
+from harness.campaign import DEFAULT_LANDER, parse_seeds  # noqa: E402
 from config.loader import ConfigError, exit_on_config_error  # noqa: E402
 
 PARTS = ("world+autopilot", "lander", "camera capture", "camera process", "recorder", "harness loop")
 
 
 def fly_one(scenario: str, seed: int, vision: str, lander: str, control_hz: float, breakdown: bool) -> dict:
-    from companion.harness import fly
+    from harness.fly import fly
     from guidance.params import load_lander_config
 
     cfg = load_lander_config(lander) if lander else None
@@ -73,10 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", action="store_true", help="fly one untimed landing first (imports, caches)")
     ap.add_argument("--default-gc", action="store_true",
                     help="keep Python's default garbage-collector threshold (by default this process tunes it "
-                         "as campaign workers do: companion.campaign.tune_gc_for_batch)")
+                         "as campaign workers do: harness.campaign.tune_gc_for_batch)")
     a = ap.parse_args(argv)
     if not a.default_gc:
-        from companion.campaign import tune_gc_for_batch
+        from harness.campaign import tune_gc_for_batch
 
         tune_gc_for_batch()
     try:
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(err))
     modes = ("synthetic", "rendered") if a.vision == "both" else (a.vision,)
     if "rendered" in modes:
-        from companion.harness import vision_available
+        from harness.fly import vision_available
 
         if not vision_available():
             print("rendered vision is not available (vision.PadTracker missing)", file=sys.stderr)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.campaign import (  # noqa: E402
+from harness.campaign import (  # noqa: E402
     DEFAULT_LANDER,
     ResultStore,
     expand,
@@ -33,7 +33,7 @@ from companion.campaign import (  # noqa: E402
     summarise,
     write_tables,
 )
-from companion.campaign_report import write_report  # noqa: E402
+from harness.report import write_report  # noqa: E402
 
 
 def _table(summary: list[dict]) -> str:
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     vision = a.vision
     if vision == "auto":
-        from companion.harness import vision_available
+        from harness.fly import vision_available
 
         vision = "rendered" if vision_available() else "synthetic"
     specs = expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz, flavour=a.flavour,
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         import functools
 
-        from companion.campaign import run_one
+        from harness.campaign import run_one
 
         runner = functools.partial(run_one, plot_dir=str(out / "plots"), plot_seeds=plot_seeds)
         if a.scheduler:

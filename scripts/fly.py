@@ -49,7 +49,7 @@ def parse_seeds(text: str) -> list[int]:
 
 def _one(args: tuple) -> dict:
     scenario, seed, hz, vision, plot, flavour, lander, pad = args
-    from companion.harness import fly
+    from harness.fly import fly
     from guidance.params import load_lander_config
 
     try:
@@ -112,7 +112,7 @@ ROWS = [
 
 
 def print_table(results: list[dict], summary: dict) -> None:
-    from companion.harness import THESIS_TABLE_4_2
+    from harness.fly import THESIS_TABLE_4_2
 
     print(f"{'RMS errors (Table 4.2 layout)':<40}{'thesis':>10}{'precland':>10}")
     for stage, what, key in ROWS:
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         exit_on_config_error(err)
     if a.vision == "rendered":
-        from companion.harness import vision_available
+        from harness.fly import vision_available
 
         if not vision_available():
             print("vision package has no PadTracker: use --vision synthetic", file=sys.stderr)

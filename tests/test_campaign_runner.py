@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.campaign import (
+from harness.campaign import (
     RunSpec,
     ResultStore,
     comparable,
@@ -87,7 +87,7 @@ def test_summary_statistics_and_tables(tmp_path):
     assert a["touchdown_error_p95_m"] == pytest.approx(0.0955)
     assert a["rms_tracking_y_m"] == pytest.approx(0.2)
     assert a["failure_reasons"] == {"lost": 5}
-    from companion.campaign import reason_class
+    from harness.campaign import reason_class
 
     assert reason_class("touchdown on the ground, 0.621 m from the pad centre") == \
         reason_class("touchdown on the ground, 0.5 m from the pad centre") == "touchdown on the ground, # m from the pad centre"
@@ -118,14 +118,14 @@ def test_every_campaign_scenario_loads():
 
 
 def test_run_one_turns_an_exception_into_an_error_row():
-    from companion.campaign import run_one
+    from harness.campaign import run_one
 
     row = run_one(RunSpec("stationary", 1, vision="bogus"))
     assert row["outcome"] == "error" and "vision" in row["reason"] and row["success"] is False
 
 
 def test_the_lander_config_is_part_of_a_run_and_of_its_key(tmp_path):
-    from companion.campaign import DEFAULT_LANDER, run_one
+    from harness.campaign import DEFAULT_LANDER, run_one
 
     assert RunSpec("stationary", 1).lander == DEFAULT_LANDER == "lander_tuned"
     # Rows flown with other gains must never be taken for finished runs of the default ones.
@@ -169,7 +169,7 @@ def test_cli_writes_summary_and_report(tmp_path):
 
 
 def test_report_has_table_4_2_layout_failure_reasons_and_figures(tmp_path):
-    from companion.campaign_report import write_report
+    from harness.report import write_report
 
     rows = [_fake(s) for s in expand(["thesis", "campaign_speed_5"], range(1, 5))]
     for r in rows:
@@ -187,7 +187,7 @@ def test_report_has_table_4_2_layout_failure_reasons_and_figures(tmp_path):
 def test_campaign_workers_tune_the_collector_once_and_keep_higher_settings():
     import gc
 
-    from companion.campaign import BATCH_GC_THRESHOLD, tune_gc_for_batch
+    from harness.campaign import BATCH_GC_THRESHOLD, tune_gc_for_batch
 
     old = gc.get_threshold()
     try:
@@ -202,7 +202,7 @@ def test_campaign_workers_tune_the_collector_once_and_keep_higher_settings():
 
 
 def test_report_speed_table_comes_from_the_rows_so_it_survives_resuming(tmp_path):
-    from companion.campaign_report import write_report
+    from harness.report import write_report
 
     rows = []
     for s in expand(["thesis", "stationary"], [1, 2]):

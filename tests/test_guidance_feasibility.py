@@ -123,7 +123,7 @@ def test_a_gps_glitch_does_not_abort_the_lander():
 
 def test_lockstep_a_15_mps_target_is_aborted_early_with_the_reason():
     """campaign_speed_15 in lockstep: ABORT within seconds (not a 150 s timeout), naming the key."""
-    from companion.harness import fly
+    from harness.fly import fly
     from guidance.params import load_lander_config
 
     dbg: dict = {}

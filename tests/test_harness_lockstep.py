@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.harness import FlightResult, fly
+from harness.fly import FlightResult, fly
 from guidance.params import load_lander_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,7 +115,7 @@ def test_recorder_q0_rotation_equals_scipy():
     import numpy as np
     from scipy.spatial.transform import Rotation
 
-    from companion.harness import _rot_z_inv
+    from harness.fly import _rot_z_inv
 
     rng = np.random.default_rng(5)
     for yaw in rng.uniform(-4.0, 4.0, 50):
@@ -136,7 +136,7 @@ def test_step_inertial_is_what_the_lander_would_compute_at_that_time():
 
 
 def test_rendezvous_along_track_error_is_scored_against_the_flown_v_m():
-    from companion.harness import along_track_error_mps
+    from harness.fly import along_track_error_mps
 
     hd = np.array([0.0, math.pi / 2, math.pi / 2])
     v = np.array([[12.0, 0.0], [0.0, 12.0], [0.0, 3.0]])

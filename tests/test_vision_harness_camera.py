@@ -127,7 +127,7 @@ def test_blank_image_of_the_wrong_shape_is_a_bad_frame():
 
 def test_rendered_landing_is_the_same_with_and_without_the_shortcut(monkeypatch):
     """The thesis approach: the pad enters the view near 20 s; 22 s of flight covers both kinds of frame."""
-    from companion.harness import fly
+    from harness.fly import fly
     from guidance.params import load_lander_config
 
     skips = []

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from companion.harness_vision import OPENCV_THREADS, HarnessCamera
+from harness.camera import OPENCV_THREADS, HarnessCamera
 from sitl.camera import CameraSim
 from sitl.scenario import load_scenario
 from sitl.world import World

@@ -63,7 +63,7 @@ class DetectorConfig:
 @dataclass(frozen=True)
 class BlankImage:
     """Stands in for an image its source knows shows no tag, e.g. a simulated frame whose pad is out
-    of view (``companion.harness_vision``'s shortcut).  ``detect`` returns no tag for it without
+    of view (``harness.camera``'s shortcut).  ``detect`` returns no tag for it without
     looking, so a tracker fed one takes exactly the code path of a frame where nothing was found."""
 
     shape: tuple[int, int]  # (height, width), as the image it replaces

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.demo_plot import errors, true_rel_q0
+from harness.demo_plot import errors, true_rel_q0
 
 
 def _truth(yaw: float) -> dict:

@@ -25,7 +25,7 @@ def _truth(path: str | Path) -> dict[str, Any]:
 
 
 def load_estimates(record_dir: str | Path) -> dict[str, Any]:
-    from .flight_record import read_events
+    from companion.flight_record import read_events
 
     t, rel, phase_t, phases = [], [], [], []
     offset = None

@@ -20,7 +20,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from companion.harness import THESIS_TABLE_4_2
+from harness.fly import THESIS_TABLE_4_2
 
 #: The Table 4.2 rows: (label, summary key, thesis key, unit).
 TABLE_4_2_ROWS = (
@@ -172,7 +172,7 @@ def _speed_section(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, A
     if tot_wall > 0:
         out.append(f"| **all** | {sum(1 for r in rows if r.get('outcome') != 'error')} | | "
                    f"{tot_wall:.0f} s in all | {tot_sim / tot_wall:.1f}x |")
-    out.append("\nWall time of `companion.harness.fly` inside the worker (excludes process start-up); "
+    out.append("\nWall time of `harness.fly.fly` inside the worker (excludes process start-up); "
                "the rows' `worker` field says which host and process flew each run.")
     return out
 

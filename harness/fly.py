@@ -21,7 +21,7 @@ and 20 Hz in the relative stages (thesis 4.3.1).
 ``render_padless_frames`` (rendered vision only): by default a frame the
 renderer's geometry proves shows no pad is not rendered nor searched; the
 tracker gets the same miss a padless image gives (simulator shortcut,
-see companion/harness_vision.py).  True renders and searches every frame.
+see harness/camera.py).  True renders and searches every frame.
 """
 
 from __future__ import annotations
@@ -30,13 +30,13 @@ import dataclasses
 import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from companion.harness_vision import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
+from harness.camera import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
 from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
                                      RangeSample, TargetGpsSample, VehicleNavSample)
 from guidance.lander import Lander

@@ -1,6 +1,6 @@
 """Campaigns: N seeds x a grid of scenarios flown in lockstep, locally or on Dask (issue 6).
 
-Each run is one :func:`companion.harness.fly` call, deterministic for its
+Each run is one :func:`harness.fly.fly` call, deterministic for its
 (scenario, seed, options), so the same spec gives the same row wherever it
 runs: a local process pool (``concurrent.futures``) or a Dask distributed
 cluster (``scheduler="tcp://host:port"``, or a ``distributed.Client``).
@@ -22,7 +22,7 @@ API summary
   ``success_rate``, ``touchdown_error_p50_m``, ``touchdown_error_p95_m``, ``rms_tracking_x_m``,
   ``rms_tracking_y_m``), ``write_tables(rows, summary, out_dir)``,
   ``comparable(row)`` (the row without wall-clock fields, for determinism checks).
-The markdown / PNG report is ``companion.campaign_report.write_report``.
+The markdown / PNG report is ``harness.report.write_report``.
 """
 
 from __future__ import annotations
@@ -194,7 +194,7 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
     base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}",
             "code_version": code_version()}
     try:
-        from companion.harness import fly
+        from harness.fly import fly
 
         pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
         res = fly(spec.scenario, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
