@@ -2,6 +2,9 @@
 
 Exit status: 0 after SIGINT / SIGTERM, 2 for a bad configuration or key file
 (one line naming the file and the key), 1 when a link cannot be opened.
+Everything start-up loads (camera model, pad, lander config, key file, record
+directory) is loaded by :func:`companion.preflight.prepare` before any link
+is opened; ``--check`` runs the same and exits.
 """
 
 from __future__ import annotations
@@ -38,8 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--autopilot-url", metavar="URL", help="override links.autopilot")
     p.add_argument("--gcs-url", metavar="URL", help="override links.gcs (a direct GCS link)")
     p.add_argument("--camera", metavar="SOURCE", help="override camera.source (none | sitl://HOST:PORT | /dev/videoN | file)")
-    p.add_argument("--record-dir", metavar="DIR", help="override record_dir (flight records)")
-    p.add_argument("--check", action="store_true", help="validate the config (and key file) and exit")
+    p.add_argument("--record-dir", metavar="DIR", help="override record_dir (flight records; 'none' = no records)")
+    p.add_argument("--check", action="store_true",
+                   help="load and validate everything start-up loads (camera model, pad, lander, key, record dir) and exit")
     return p
 
 
@@ -57,52 +61,45 @@ def main(argv: list[str] | None = None) -> int:
     from config.loader import ConfigError, exit_on_config_error
 
     from .config import load_companion_config, with_overrides
+    from .preflight import prepare
 
     try:
         cfg = load_companion_config(args.config)
         cfg = with_overrides(
             cfg, autopilot_url=args.autopilot_url, gcs_url=args.gcs_url, camera=args.camera, record_dir=args.record_dir
         )
-        from .config import LinksConfig
-
-        LinksConfig(cfg.links.autopilot, cfg.links.gcs)  # re-validate overridden URLs
+        # Everything start-up loads, loaded now: before any link is opened, and the same for --check.
+        prep = prepare(cfg, args.config, create_record_dir=not args.check)
     except ConfigError as err:
-        if not err.source:
+        if not err.source:  # an override from the command line
             err = ConfigError(f"{args.config} (command line)", err.key, err.expected)
-        exit_on_config_error(err)
-    key = None
-    if cfg.signing_key:
-        from .signing import SigningKeyError, load_key
-
-        try:
-            key = load_key(cfg.signing_key)
-        except SigningKeyError as err:
-            exit_on_config_error(ConfigError(args.config, "signing_key", str(err)))
-    if not cfg.lander_inline:
-        from .config import resolve_lander_path
-
-        if not resolve_lander_path(cfg).exists():
-            exit_on_config_error(ConfigError(args.config, "lander", f"no such lander config {cfg.lander!r}"))
-    try:  # validate the landing core's config now, not at the first heartbeat
-        from .daemon import load_lander_cfg
-
-        load_lander_cfg(cfg, source=args.config)
-    except ConfigError as err:
         exit_on_config_error(err)
     except ImportError as err:
         print(f"precland: landing core unavailable ({err})", file=sys.stderr)
         return 1
     if args.check:
         print(f"{args.config}: ok")
+        rec = (f"{prep.record_dir} (oldest deleted beyond {cfg.record_max_mb:g} MB or {cfg.record_max_count} records)"
+               if prep.record_dir else "off (record_dir: null)")
+        print(f"flight records: {rec}")
+        for note in prep.notes:
+            print(f"note: {note}")
         return 0
     _setup_logging(cfg.log_level)
-    from .daemon import Daemon, StartupError, install_signal_handlers
+    from .daemon import Daemon, StartupError, default_camera_factory, install_signal_handlers
     from .sdnotify import Notifier
+
+    for note in prep.notes:
+        logging.getLogger("precland.daemon").warning("%s", note)
+    logging.getLogger("precland.daemon").info("flight records: %s", prep.record_dir or "off")
+
+    def camera_factory(c, to_local):  # the tracker preflight built (and validated)
+        return default_camera_factory(c, to_local, tracker=prep.tracker)
 
     async def _run() -> None:
         stop = asyncio.Event()
         install_signal_handlers(stop)
-        d = Daemon(cfg, notifier=Notifier(), signing_key=key)
+        d = Daemon(cfg, notifier=Notifier(), signing_key=prep.signing_key, camera_factory=camera_factory)
         await d.run(stop)
 
     try:

@@ -9,13 +9,17 @@ file and the key (exit status 2).  ``config/sitl-px4.yaml`` and
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal, Optional
+from typing import Any, Literal, Mapping, Optional
 
-from config.loader import ConfigError, from_dict, load_yaml, param, resolve
+from config.loader import CONFIG_DIR, ConfigError, from_dict, load_yaml, param
 
 from .transport import parse_url
+
+
+RECORD_DIR_AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -80,7 +84,7 @@ class CameraConfig:
     pipeline string or a video file (OpenCV VideoCapture).
     """
 
-    source: str = param("none")
+    source: str = param("none", doc="none | sitl://HOST:PORT | /dev/videoN | GStreamer pipeline | video file")
     calibration: str = param("thesis65", doc="config/cameras NAME or a path (OpenCV / ROS YAML)")
     pad: str = param("default", doc="config/pads NAME or a path")
     fixed_delay_s: float = param(0.0, min=0.0, max=1.0, unit="s", doc="capture -> driver timestamp (4.13)")
@@ -92,6 +96,24 @@ class CameraConfig:
     p_q_c_m: Optional[tuple[float, float, float]] = param(None, unit="m", doc="camera position in the body frame (thesis: 0.06 0 -0.09)")
     max_age_s: float = param(0.25, min=0.01, max=5.0, unit="s", doc="frames older than this when read are skipped (backlog)")
     connect_timeout_s: float = param(5.0, min=0.1, max=120.0, unit="s")
+
+    def __post_init__(self) -> None:
+        if self.source.strip().startswith("sitl://"):
+            try:
+                parse_sitl_source(self.source)
+            except ValueError as err:
+                raise ConfigError("", "camera.source", str(err)) from None
+
+
+def parse_sitl_source(source: str) -> tuple[str, int]:
+    """``sitl://HOST:PORT`` -> (host, port); ``ValueError`` saying what is wrong (e.g. no port)."""
+    src = source.strip()
+    rest = src[len("sitl://"):]
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"{src!r}: expected sitl://HOST:PORT with a port 1-65535 (the sitl renderer's socket, "
+                         "e.g. sitl://127.0.0.1:5600)")
+    return host.strip("[]") or "127.0.0.1", int(port)
 
 
 @dataclass(frozen=True)
@@ -133,7 +155,11 @@ class CompanionConfig:
     stale: StaleConfig = field(default_factory=StaleConfig)
     ardupilot: ArduPilotConfig = field(default_factory=ArduPilotConfig)
     signing_key: str | None = param(None, doc="MAVLink 2 signing key file (mode 0600); null = no signing")
-    record_dir: str | None = param(None, doc="flight records (.tlog + .jsonl) per landing; null = none")
+    record_dir: str | None = param(RECORD_DIR_AUTO, doc="flight records (.tlog + .jsonl) per landing; auto = the "
+                                   "state directory (see default_record_dir); null = none")
+    record_max_mb: float = param(1000.0, min=1.0, max=1e7, unit="MB",
+                                 doc="records beyond this total size are deleted, oldest first")
+    record_max_count: int = param(200, min=1, max=1_000_000, doc="at most this many records are kept, oldest deleted first")
     record_idle_s: float = param(300.0, min=10.0, max=86400.0, unit="s",
                                  doc="while idle, start a fresh core + record this often (idle-only records are deleted)")
     lander: str = param("lander", doc="config/NAME.yaml or a path; or an inline mapping in the YAML")
@@ -144,6 +170,12 @@ class CompanionConfig:
 
 def load_companion_config(path: str | Path) -> CompanionConfig:
     """Load the daemon's YAML; ``lander:`` may be a name/path or an inline mapping.
+
+    Relative paths in the file (``signing_key``, ``record_dir``, a calibration,
+    pad or lander file) are taken relative to the file's own directory, not the
+    current one (a unit started by systemd has another cwd than the shell
+    that wrote the file), and stored resolved.  A calibration / pad / lander
+    value that is neither a file there nor a shipped name is refused here.
 
     Raises :class:`config.loader.ConfigError` naming the file and the key.
     """
@@ -158,9 +190,73 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         if not err.source:  # raised from a nested __post_init__ before the source was known
             raise ConfigError(src, err.key, err.expected) from None
         raise
+    cfg = _resolve_paths(cfg, Path(os.path.abspath(path)).parent, src, lander_given="lander" in data)
     if inline is not None:
         object.__setattr__(cfg, "lander_inline", inline)
     return cfg
+
+
+def _resolve_paths(cfg: CompanionConfig, base: Path, src: str, *, lander_given: bool) -> CompanionConfig:
+    cam = replace(cfg.camera,
+                  calibration=resolve_name_or_path(cfg.camera.calibration, "cameras", base, src, "camera.calibration"),
+                  pad=resolve_name_or_path(cfg.camera.pad, "pads", base, src, "camera.pad"))
+    out = replace(cfg, camera=cam)
+    if lander_given:
+        out = replace(out, lander=resolve_name_or_path(cfg.lander, "", base, src, "lander"))
+    if cfg.signing_key:
+        out = replace(out, signing_key=str(_under(base, cfg.signing_key)))
+    if cfg.record_dir and cfg.record_dir != RECORD_DIR_AUTO:
+        out = replace(out, record_dir=str(_under(base, cfg.record_dir)))
+    return out
+
+
+def _under(base: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def resolve_name_or_path(value: str, subdir: str, base: Path, src: str, key: str) -> str:
+    """A file relative to ``base`` (the config's directory) or absolute, else a name shipped in
+    ``config/<subdir>``; neither -> ConfigError showing the resolved path and the shipped names."""
+    p = _under(base, value)
+    if p.exists():
+        return str(p)
+    shipped = CONFIG_DIR / subdir if subdir else CONFIG_DIR
+    plain = Path(value)
+    if not plain.is_absolute() and len(plain.parts) == 1 and (
+            (shipped / plain).is_file() or (shipped / f"{plain}.yaml").is_file()):
+        return value  # a shipped name (config/<subdir>/NAME.yaml): kept as a name
+    where = f"config/{subdir}/" if subdir else "config/"
+    names = sorted(f.stem for f in shipped.glob("*.yaml")) if subdir else []
+    known = f" (shipped: {', '.join(names)})" if names else ""
+    kind = {"cameras": "camera calibration", "pads": "pad layout", "": "lander config"}.get(subdir, "file")
+    if plain.is_absolute() or len(plain.parts) > 1 or plain.suffix in (".yaml", ".yml"):
+        raise ConfigError(src, key, f"no such {kind} file {p}")
+    raise ConfigError(src, key, f"no such {kind} {value!r}: no file {p} and no {where}{value}.yaml{known}")
+
+
+def default_record_dir(env: Mapping[str, str] | None = None) -> Path:
+    """Where ``record_dir: auto`` puts records.
+
+    Under systemd (``StateDirectory=precland``, which sets ``$STATE_DIRECTORY``):
+    ``/var/lib/precland/records``; otherwise ``$XDG_STATE_HOME/precland/records``
+    (``~/.local/state/precland/records``).
+    """
+    env = os.environ if env is None else env
+    state = env.get("STATE_DIRECTORY", "").split(":")[0]
+    if state:
+        return Path(state) / "records"
+    xdg = env.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(xdg) / "precland" / "records"
+
+
+def record_dir_path(cfg: CompanionConfig) -> Path | None:
+    """The directory this config's flight records go to, or None when records are off."""
+    if not cfg.record_dir:
+        return None
+    if cfg.record_dir == RECORD_DIR_AUTO:
+        return default_record_dir()
+    return Path(cfg.record_dir)
 
 
 def with_overrides(cfg: CompanionConfig, **kw: Any) -> CompanionConfig:
@@ -174,12 +270,10 @@ def with_overrides(cfg: CompanionConfig, **kw: Any) -> CompanionConfig:
     if kw.get("camera"):
         camera = replace(camera, source=kw["camera"])
     out = replace(cfg, links=links, camera=camera)
-    if kw.get("record_dir"):
-        out = replace(out, record_dir=kw["record_dir"])
+    rec = kw.get("record_dir")
+    if rec:  # "none" turns records off; a relative directory is relative to the current one (a shell argument)
+        out = replace(out, record_dir=None if rec.strip().lower() == "none" else
+                      (rec if rec == RECORD_DIR_AUTO else os.path.abspath(rec)))
     if cfg.lander_inline is not None:
         object.__setattr__(out, "lander_inline", cfg.lander_inline)
     return out
-
-
-def resolve_lander_path(cfg: CompanionConfig) -> Path:
-    return resolve(cfg.lander, "")

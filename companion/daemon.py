@@ -34,13 +34,16 @@ __all__ = ["Daemon", "StartupError", "Counters", "RateMeter", "STREAMS", "MAX_FU
            "default_core_factory", "lean_limit_reason", "load_lander_cfg", "install_signal_handlers"]
 
 
-def default_camera_factory(cfg: CompanionConfig, to_local: Callable[[float], float | None]) -> tuple[Callable[[], Any], Callable[[], Any]] | None:
-    """(open_source, make_tracker) for the configured camera, or None when there is none."""
+def default_camera_factory(cfg: CompanionConfig, to_local: Callable[[float], float | None],
+                           tracker: Any = None) -> tuple[Callable[[], Any], Callable[[], Any]] | None:
+    """(open_source, make_tracker) for the configured camera, or None when there is none.
+
+    ``tracker``: the one :func:`companion.preflight.prepare` already built (else built here)."""
     if cfg.camera.source.strip().lower() in ("", "none"):
         return None
     from . import vision_glue
 
-    return vision_glue.camera_factory(cfg, to_local)
+    return vision_glue.camera_factory(cfg, to_local, tracker=tracker)
 
 
 class Daemon(LandingSession):

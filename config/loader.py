@@ -187,6 +187,55 @@ def _join(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """``yaml.safe_load`` that refuses a key given twice in one mapping.
+
+    PyYAML keeps the last of two equal keys without a word, so a file with
+    ``control_hz`` written twice flies with whichever came second.  Here that
+    is a :class:`ConfigError` naming the file, the dotted key and both lines.
+    Keys merged in with ``<<:`` may still be overridden (that is what a merge
+    is for).  Syntax errors propagate as ``yaml.YAMLError`` for the caller to
+    word.
+    """
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_unique_keys(node, source, "", set())
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
+def _check_unique_keys(node: yaml.Node, source: str, path: str, seen_nodes: set[int]) -> None:
+    if id(node) in seen_nodes:  # an alias to a node already walked (also ends recursive aliases)
+        return
+    seen_nodes.add(id(node))
+    if isinstance(node, yaml.MappingNode):
+        first_line: dict[tuple[str, str], int] = {}
+        for k, v in node.value:
+            if k.tag == _MERGE_TAG:
+                continue
+            if isinstance(k, yaml.ScalarNode):
+                ident = (k.tag, k.value)  # resolved tag: "1" (a string) and 1 (an integer) are different keys
+                key = _join(path, k.value)
+                line = k.start_mark.line + 1
+                if ident in first_line:
+                    raise ConfigError(source, key, f"duplicate key at line {line} (first at line {first_line[ident]}); "
+                                                   "give each key once")
+                first_line[ident] = line
+                _check_unique_keys(v, source, key, seen_nodes)
+            else:
+                _check_unique_keys(v, source, path, seen_nodes)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _check_unique_keys(item, source, f"{path}[{i}]", seen_nodes)
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping; any problem is a ConfigError naming the file."""
     p = Path(path)
@@ -200,7 +249,7 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError:
         raise ConfigError(src, "", "not UTF-8 text") from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text, src)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else ""

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import yaml
 
-from config.loader import ConfigError
+from config.loader import ConfigError, parse_yaml
 
 from .camera_model import CameraModel
 
@@ -42,7 +42,7 @@ def load_calibration(path: str | Path, model: str | None = None, name: str | Non
     if text.lstrip().startswith("%YAML") or "!!opencv-matrix" in text:
         return _load_opencv(p, src, model, name)
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text, src)  # a key given twice is an error, not "the last wins"
     except yaml.YAMLError as err:
         raise ConfigError(src, "", f"not a calibration file: invalid YAML ({getattr(err, 'problem', err)})") from None
     if not isinstance(data, dict):
