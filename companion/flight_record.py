@@ -46,6 +46,15 @@ by a small background flusher thread, so a crash (even SIGKILL) loses at most
 that much.  ``fsync=True`` additionally survives power loss, at a cost on SD
 cards.
 
+A full disk (or any write error) never reaches the caller: the first failed
+write logs one warning naming the record and the error, and the record stops
+there (what was written stays readable: the readers stop at a torn frame or
+line); the landing goes on.
+
+Rotation: :func:`prune_records` deletes the oldest ``landing-*`` records of a
+directory beyond a total size and a count (the daemon runs it in a thread
+each time it starts a record: ``record_max_mb``, ``record_max_count``).
+
 Use from the daemon: one record per landing core instance (the filters'
 state depends on everything the core was fed, so a replay needs the record to
 start when the core is created).  Wrap the core with :class:`RecordingLander`
@@ -59,7 +68,10 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
+import logging
 import os
+import re
+import shutil
 import struct
 import threading
 import time
@@ -71,6 +83,8 @@ from scipy.spatial.transform import Rotation
 
 from companion.mavlink_codec import MavCodec, MAVLinkMessage, frame_crc_ok, frame_length
 from estimation import measurements as meas
+
+log = logging.getLogger("precland.record")
 
 SCHEMA_VERSION = 1
 TLOG_NAME = "flight.tlog"
@@ -177,6 +191,7 @@ class FlightRecorder:
         self._last_flush_s = t_s
         self._steps = 0
         self._closed = False
+        self._failed = False  # a write failed (disk full ...): warned once, nothing more is written
         self._splitter: MavCodec | None = None
         from config.loader import to_dict
 
@@ -235,14 +250,14 @@ class FlightRecorder:
         usec = max(0, int(round((t_s + self.mono_to_unix_s) * 1e6)))
         stamp = struct.pack(">Q", usec)
         with self._lock:
-            if self._closed:
+            if self._closed or self._failed:
                 return
             try:
                 for raw in frames:
                     if raw:
                         self._tlog.write(stamp + raw)
-            except (OSError, ValueError):
-                self.counts["write_errors"] += 1
+            except (OSError, ValueError) as err:
+                self._write_failed(err)
         self._maybe_flush(t_s)
 
     def _frames_of(self, data: bytes) -> list[bytes]:
@@ -294,14 +309,29 @@ class FlightRecorder:
     def _write_event(self, rec: dict[str, Any]) -> None:
         line = json.dumps(rec, default=_json_default, separators=(",", ":")) + "\n"
         with self._lock:
-            if self._closed:
+            if self._closed or self._failed:
                 return
             try:
                 self._events.write(line)
-            except (OSError, ValueError):
-                self.counts["write_errors"] += 1
+            except (OSError, ValueError) as err:
+                self._write_failed(err)
                 return
         self.counts["events"] += 1
+
+    def _write_failed(self, err: Exception) -> None:
+        """First write error of this record (called with the lock held): one warning, then stop writing."""
+        self.counts["write_errors"] += 1
+        if self._failed:
+            return
+        self._failed = True
+        why = getattr(err, "strerror", None) or str(err)
+        log.warning("flight record %s: write failed (%s); this record stops here, the landing goes on",
+                    self.directory, why)
+
+    @property
+    def failed(self) -> bool:
+        """True once a write failed (the record is cut short there)."""
+        return self._failed
 
     # ------------------------------------------------------------- durability
     def _maybe_flush(self, t_s: float) -> None:
@@ -315,7 +345,7 @@ class FlightRecorder:
 
     def flush(self) -> None:
         with self._lock:
-            if self._closed:
+            if self._closed or self._failed:
                 return
             try:
                 self._tlog.flush()
@@ -323,8 +353,8 @@ class FlightRecorder:
                 if self.fsync:
                     os.fsync(self._tlog.fileno())
                     os.fsync(self._events.fileno())
-            except (OSError, ValueError):
-                self.counts["write_errors"] += 1
+            except (OSError, ValueError) as err:
+                self._write_failed(err)
 
     def _flush_loop(self) -> None:
         # Safety net: the event loop may hang or stop writing; the data written so far
@@ -343,8 +373,11 @@ class FlightRecorder:
             self._flusher.join(timeout=2.0)
         with self._lock:
             self._closed = True
-            self._tlog.close()
-            self._events.close()
+            for f in (self._tlog, self._events):
+                try:
+                    f.close()
+                except (OSError, ValueError) as err:  # close flushes what is buffered: the disk may be full
+                    self._write_failed(err)
         if not keep:
             for name in (TLOG_NAME, EVENTS_NAME):
                 try:
@@ -433,6 +466,67 @@ class RecordingLander:
                 status = {"status_error": repr(err)}
             self._rec.state(now, getattr(self._lander, "phase", None), status)
         return sp
+
+
+# ------------------------------------------------------------------ rotation
+_RECORD_NAME = re.compile(r"^landing-(\d{8}T\d{6}Z)(?:-(\d+))?$")
+
+
+def list_records(record_dir: str | Path) -> list[Path]:
+    """The ``landing-<UTC stamp>[-N]`` records of a directory, oldest first (nothing else there counts)."""
+    base = Path(record_dir)
+    found = []
+    try:
+        entries = list(base.iterdir())
+    except OSError:
+        return []
+    for d in entries:
+        m = _RECORD_NAME.match(d.name)
+        if m and d.is_dir() and not d.is_symlink():
+            found.append(((m.group(1), int(m.group(2) or 0)), d))
+    return [d for _, d in sorted(found)]
+
+
+def _size_bytes(d: Path) -> int:
+    total = 0
+    for root, _dirs, files in os.walk(d):
+        for name in files:
+            try:
+                total += os.lstat(os.path.join(root, name)).st_size
+            except OSError:
+                pass
+    return total
+
+
+def prune_records(record_dir: str | Path, *, max_total_bytes: int, max_count: int,
+                  keep: tuple[Path, ...] = ()) -> list[Path]:
+    """Delete the oldest records until at most ``max_count`` remain and they total at most
+    ``max_total_bytes``; never one in ``keep`` (the record being written).  Returns what was deleted.
+
+    Only ``landing-*`` directories are touched; an error deleting one is logged and skipped.
+    """
+    keep_set = {Path(k).resolve() for k in keep}
+    recs = list_records(record_dir)
+    sizes = {d: _size_bytes(d) for d in recs}
+    count, total = len(recs), sum(sizes.values())
+    deleted: list[Path] = []
+    for d in recs:  # oldest first
+        if count <= max_count and total <= max_total_bytes:
+            break
+        if d.resolve() in keep_set:
+            continue
+        try:
+            shutil.rmtree(d)
+        except OSError as err:
+            log.warning("flight records: cannot delete old record %s (%s)", d, err.strerror or err)
+            continue
+        deleted.append(d)
+        count -= 1
+        total -= sizes[d]
+    if deleted:
+        log.info("flight records: deleted %d oldest record(s) in %s (limits %d records, %.0f MB)",
+                 len(deleted), record_dir, max_count, max_total_bytes / 1e6)
+    return deleted
 
 
 # ------------------------------------------------------------------ reading

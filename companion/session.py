@@ -27,10 +27,11 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from pathlib import Path
 from typing import Any, Callable
 
 from .adapters import AdapterState
-from .config import CompanionConfig
+from .config import CompanionConfig, record_dir_path
 from .mavlink_codec import MAVLinkMessage, mavlink
 from . import telemetry as tm
 from .link import LinkSide
@@ -104,6 +105,7 @@ class LandingSession(LinkSide):
         self._core_flew = False
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
+        self.prune_thread: threading.Thread | None = None  # the last record rotation (tests join it)
 
     def _ensure_core(self, t_s: float) -> None:
         """Create the landing core (and its flight record) once the flavour is known."""
@@ -112,13 +114,14 @@ class LandingSession(LinkSide):
         core = self.core_factory(self.cfg, self.flavour)
         self._core_created_s = t_s
         self._core_flew = False
-        if self.cfg.record_dir:
+        record_dir = record_dir_path(self.cfg)
+        if record_dir is not None:
             try:
                 from .flight_record import FlightRecorder, RecordingLander
                 from config.loader import to_dict
 
                 self.recorder = FlightRecorder.create(
-                    self.cfg.record_dir,
+                    record_dir,
                     t_s=t_s,
                     autopilot=self.flavour,
                     lander_config=getattr(core, "cfg", None),
@@ -126,10 +129,22 @@ class LandingSession(LinkSide):
                 )
                 core = RecordingLander(core, self.recorder, clock=self.clock)
                 log.info("flight record: %s", self.recorder.directory)
+                self._prune_records(record_dir, self.recorder.directory)
             except Exception as err:  # noqa: BLE001 - no record is bad, not flying is worse
-                log.error("flight record disabled: %s", err)
+                log.warning("flight record disabled for this landing core: %s", err)
                 self.recorder = None
         self.core = core
+
+    def _prune_records(self, record_dir: Path, current: Path) -> None:
+        """Delete the oldest records beyond record_max_mb / record_max_count, in a thread: deleting
+        hundreds of MB from an SD card must not stall the control loop."""
+        from .flight_record import prune_records
+
+        self.prune_thread = threading.Thread(
+            target=prune_records, args=(record_dir,), name="flight-record-prune", daemon=True,
+            kwargs={"max_total_bytes": int(self.cfg.record_max_mb * 1e6), "max_count": self.cfg.record_max_count,
+                    "keep": (current,)})
+        self.prune_thread.start()
 
     def _new_core_after_landing(self, t_s: float) -> None:
         """A landing core (and its record) serves one landing; the next gets a fresh one.

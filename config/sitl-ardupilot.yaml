@@ -15,6 +15,9 @@ target:
 lander: lander_tuned   # config/lander_tuned.yaml: Table 4.1 with the 50 Hz tracking gains, 40 deg tilt
                        # (the Pelican's thrust allows it; set vehicle.max_tilt_deg for your airframe) and the
                        # strong-wind view offset
-record_dir: null
+record_dir: auto        # a flight record per landing in $XDG_STATE_HOME/precland/records
+                        # (~/.local/state/precland/records); the oldest go beyond these:
+record_max_mb: 1000
+record_max_count: 200
 ardupilot:
   use_thrust: true        # set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is thrust
