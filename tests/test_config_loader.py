@@ -67,3 +67,42 @@ def test_config_error_survives_pickling():
     err = ConfigError("f.yaml", "a.b", "expected a number")
     back = pickle.loads(pickle.dumps(err))
     assert isinstance(back, ConfigError) and str(back) == str(err) and back.key == "a.b"
+
+
+@pytest.mark.parametrize(
+    "text, key, lines",
+    [
+        ("count: 1\nname: a\ncount: 2\n", "count", (3, 1)),
+        ("inner:\n  rate_hz: 10\n  mode: a\n  rate_hz: 20\n", "inner.rate_hz", (4, 2)),
+        ("inner: {rate_hz: 10, rate_hz: 20}\n", "inner.rate_hz", (1, 1)),
+    ],
+)
+def test_duplicate_keys_are_refused_with_file_line_and_key(tmp_path, text, key, lines):
+    """PyYAML keeps the last of two equal keys silently; a config must not fly with whichever came second."""
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p, Outer)
+    msg = str(ei.value)
+    assert msg.startswith(f"{p}: {key}: duplicate key at line {lines[0]} (first at line {lines[1]})"), msg
+    assert ei.value.key == key
+
+
+def test_duplicate_keys_in_lists_and_merges(tmp_path):
+    from config.loader import load_yaml
+
+    p = _write(tmp_path, "tags:\n  - {id: 1, size_m: 0.2}\n  - {id: 2, id: 3}\n")
+    with pytest.raises(ConfigError, match=r"tags\[1\]\.id: duplicate key at line 3"):
+        load_yaml(p)
+    # a key merged in with << may be overridden: that is what a merge is for
+    p = _write(tmp_path, "base: &b {count: 1, name: x}\nmerged:\n  <<: *b\n  count: 2\n")
+    assert load_yaml(p)["merged"] == {"count": 2, "name": "x"}
+
+
+def test_every_shipped_yaml_loads_with_unique_keys():
+    """Configs, scenarios, vehicles, cameras, pads, examples: all go through load_yaml."""
+    from config.loader import CONFIG_DIR, load_yaml
+
+    files = sorted(CONFIG_DIR.rglob("*.yaml"))
+    assert len(files) > 30
+    for f in files:
+        assert isinstance(load_yaml(f), dict)
