@@ -333,7 +333,8 @@ def test_stale_attitude_aborts_to_autopilot_hold() -> None:
         await wait_for(lambda: fake.mode == AUTO_LOITER, timeout_s=3.0)
         assert time.monotonic() - t_off < d.cfg.stale.attitude_s + 0.4  # + a few periods of slack on a loaded machine
         assert "attitude stale" in core.abort_reason
-        assert any("attitude stale" in t for t in fake.texts())
+        # the STATUSTEXT goes out after the mode command, in its own datagram: it may be read a loop pass later
+        await wait_for(lambda: any("attitude stale" in t for t in fake.texts()), timeout_s=2.0)
 
     run(_scenario(make_cfg(), body))
 
