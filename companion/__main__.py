@@ -77,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError as err:
         print(f"precland: landing core unavailable ({err})", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C while loading: no traceback
+        return 130
     if args.check:
         print(f"{args.config}: ok")
         rec = (f"{prep.record_dir} (oldest deleted beyond {cfg.record_max_mb:g} MB or {cfg.record_max_count} records)"
