@@ -4,7 +4,14 @@ Frozen dataclasses loaded with :mod:`config.loader`: every key has a default,
 a range and a unit, and a bad file stops start-up with one line naming the
 file and the key (exit status 2).  ``config/sitl-px4.yaml`` and
 ``config/sitl-ardupilot.yaml`` are the SITL presets that find
-``python -m sitl`` on loopback with no other flag.
+``python -m sitl`` on loopback with no other flag; ``config/examples/`` holds
+vehicle configs (serial link, V4L2 camera, calibration, signing, records).
+
+Relative paths in a file resolve against the file's directory
+(:func:`load_companion_config`).  Flight records are on unless
+``record_dir: null``: ``auto`` (the default) is :func:`default_record_dir`.
+What the keys name (camera model, pad, lander, key file, record directory) is
+loaded and checked by :mod:`companion.preflight`.
 """
 
 from __future__ import annotations
@@ -219,7 +226,7 @@ def resolve_name_or_path(value: str, subdir: str, base: Path, src: str, key: str
     """A file relative to ``base`` (the config's directory) or absolute, else a name shipped in
     ``config/<subdir>``; neither -> ConfigError showing the resolved path and the shipped names."""
     p = _under(base, value)
-    if p.exists():
+    if p.is_file():
         return str(p)
     shipped = CONFIG_DIR / subdir if subdir else CONFIG_DIR
     plain = Path(value)
