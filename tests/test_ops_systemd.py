@@ -9,7 +9,7 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "install-systemd"
 
 
-def _run(*args, timeout=30):
+def _run(*args, timeout=180):  # the installer runs `precland --check`: seconds on a loaded machine
     return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
