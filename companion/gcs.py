@@ -16,7 +16,15 @@ COMMAND_ACK arrives within ``--ack-timeout``; IN_PROGRESS stops the resends.
 
 - ``land``:  MAV_CMD_NAV_LAND with param2 = 2 ("precision landing required");
 - ``abort``: MAV_CMD_USER_2;
-- ``status``: prints heartbeats, STATUSTEXT and NAMED_VALUE_FLOAT for a while.
+- ``status``: prints the vehicle's heartbeats (flight mode by name), the companion's STATUSTEXT
+  and, every second, its status line (phase, time in phase, height above the pad, horizontal
+  error, estimator health, reason: the fixed set of companion/status_wire.py).
+
+``land --wait`` prints that status line at least every 2 s until the final ACK.  When nothing
+answers it says what it heard (the companion's 1:191 heartbeat or not, signed or not) and
+whether MAVLink signing is the likely cause.  ``udpin`` binds its port exclusively (no
+SO_REUSEADDR): a second ``scripts/gcs`` (or QGC, MAVProxy) on the same port fails with a clear
+message instead of the two silently sharing, and missing, the vehicle's datagrams.
 
 Exit codes: 0 accepted (ACCEPTED or IN_PROGRESS) / companion seen;
 1 refused (DENIED, FAILED, UNSUPPORTED, ...; the reason the companion sent as
@@ -28,6 +36,7 @@ STATUSTEXT is printed); 3 timeout (no vehicle, no answer); 2 bad usage.
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import socket
 import sys
@@ -35,14 +44,23 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, TextIO
 
+from companion.mav_names import mode_name, result_name
 from companion.mavlink_codec import MavCodec, MAVLinkMessage, mavlink
+from companion.status_wire import StatusView
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 COMPANION_COMPID = 191
+PROGRESS_PERIOD_S = 2.0  # land --wait: a status line at least this often
+STATUS_PERIOD_S = 1.0  # status: a status line this often
 
-def result_name(result: int) -> str:
-    e = mavlink.enums["MAV_RESULT"].get(int(result))
-    return e.name.replace("MAV_RESULT_", "") if e is not None else f"RESULT_{result}"
+__all__ = ["GcsClient", "UdpLink", "main", "parse_udp_url", "result_name"]
+
+
+_ARMED = 0x80  # MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def _autopilot_name(ap: int) -> str:
+    return {3: "ArduPilot", 12: "PX4"}.get(int(ap), "component")
 
 
 def _mav_state_name(state: int) -> str:
@@ -87,6 +105,16 @@ def parse_udp_url(url: str) -> UdpUrl:
     return UdpUrl(mode, host, int(port_s))
 
 
+class PortInUse(OSError):
+    """``udpin`` could not bind: the port is taken (the message says by whom it may be and what to do)."""
+
+
+def signed_on_wire(m: MAVLinkMessage) -> bool:
+    """Whether the datagram carried a MAVLink 2 signature (incompat flag 0x01), checked or not."""
+    buf = m.get_msgbuf()
+    return len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & 0x01)
+
+
 class UdpLink:
     """A blocking UDP MAVLink link with a receive timeout; no threads."""
 
@@ -96,8 +124,19 @@ class UdpLink:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peer: tuple[str, int] | None = None
         if self.url.mode == "in":
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self.sock.bind((self.url.host, self.url.port))
+            # No SO_REUSEADDR: with it, Linux lets a second listener bind the same UDP port and the
+            # vehicle's datagrams then go to one of the two only; each silently misses messages.
+            try:
+                self.sock.bind((self.url.host, self.url.port))
+            except OSError as err:
+                self.sock.close()
+                if err.errno == errno.EADDRINUSE:
+                    raise PortInUse(
+                        f"UDP port {self.url.port} is already bound by another program (another scripts/gcs, "
+                        f"QGroundControl, MAVProxy ...): two listeners on one port each miss messages. Close it, or "
+                        f"listen elsewhere (--url udpin://0.0.0.0:PORT, with the vehicle's GCS link sent to PORT)"
+                    ) from None
+                raise
         else:
             self.sock.bind(("0.0.0.0", 0))
             self.peer = (socket.gethostbyname(self.url.host), self.url.port)
@@ -154,8 +193,11 @@ class GcsClient:
         self.out = out
         self.clock = clock
         self._last_hb_s = -math.inf
-        self.seen: dict[tuple[int, int], MAVLinkMessage] = {}
-        self.named_values: dict[str, float] = {}
+        self.seen: dict[tuple[int, int], MAVLinkMessage] = {}  # last HEARTBEAT per (sys, comp)
+        self.signed: dict[tuple[int, int], bool] = {}  # per source: its last message was signed on the wire
+        self.sig_ok: dict[tuple[int, int], bool] = {}  # ... and the signature matched our key
+        self.status_view = StatusView()
+        self.we_sign = link.codec.mav.signing.secret_key is not None if hasattr(link, "codec") else False
         self._chunks: dict[tuple[tuple[int, int], int], str] = {}
 
     def _print(self, text: str) -> None:
@@ -174,23 +216,59 @@ class GcsClient:
         """Receive for up to ``timeout_s`` (one datagram), keep our heartbeat going, note what is seen."""
         self._heartbeat()
         msgs = self.link.recv(timeout_s)
+        now = self.clock()
         for m in msgs:
             key = (m.get_srcSystem(), m.get_srcComponent())
             t = m.get_type()
+            self.signed[key] = signed_on_wire(m)
+            self.sig_ok[key] = bool(getattr(m, "_signed", False))
             if t == "HEARTBEAT":
                 prev = self.seen.get(key)
-                changed = prev is None or (prev.system_status, prev.base_mode, prev.custom_mode) != (
-                    m.system_status, m.base_mode, m.custom_mode)
-                if changed:  # first heartbeat of each source, then only its state changes
-                    self._print(
-                        f"heartbeat sys {key[0]} comp {key[1]}: {_mav_type_name(m.type)} "
-                        f"{_mav_state_name(m.system_status)} base_mode 0x{m.base_mode:02x} custom_mode {m.custom_mode}"
-                    )
+                changed = prev is None or (prev.system_status, prev.base_mode & _ARMED, prev.custom_mode) != (
+                    m.system_status, m.base_mode & _ARMED, m.custom_mode)
+                if changed and key[0] == self.target_system:  # our vehicle only; others are noted, not printed
+                    self._print(self._heartbeat_line(key, m))
                 self.seen[key] = m
-            elif t == "NAMED_VALUE_FLOAT":
-                name = m.name if isinstance(m.name, str) else m.name.decode(errors="replace")
-                self.named_values[name.rstrip("\0")] = float(m.value)
+            elif t == "NAMED_VALUE_FLOAT" and key == (self.target_system, self.target_component):
+                self.status_view.on_message(m, now)
         return msgs
+
+    def _heartbeat_line(self, key: tuple[int, int], m: MAVLinkMessage) -> str:
+        """``heartbeat 1:1 PX4 QUADROTOR STANDBY disarmed, mode AUTO.LOITER``."""
+        who = "companion" if key[1] == self.target_component else _autopilot_name(m.autopilot)
+        line = f"heartbeat {key[0]}:{key[1]} {who} {_mav_type_name(m.type)} {_mav_state_name(m.system_status)}"
+        mode = mode_name(int(m.autopilot), int(m.custom_mode))
+        if mode is not None:
+            line += f" {'armed' if m.base_mode & _ARMED else 'disarmed'}, mode {mode}"
+        return line
+
+    def diagnose_silence(self) -> str:
+        """Why the companion may not be answering, from what was heard (printed when nothing answers)."""
+        comp = (self.target_system, self.target_component)
+        ts, tc = comp
+        heard = sorted(self.seen)
+        if comp not in self.seen:
+            if not heard:
+                return (f"nothing heard at all on {self._url_text()}: is the vehicle's GCS link sent here "
+                        f"(port, address), and is the vehicle on?")
+            others = ", ".join(f"{s}:{c}" for s, c in heard)
+            sysids = sorted({s for s, _ in heard})
+            hint = (f"; the vehicle may be system {sysids[0]} (--target-system {sysids[0]})"
+                    if ts not in sysids and len(sysids) == 1 else "")
+            return (f"no heartbeat from the companion {ts}:{tc} was seen (heard {others}): is the companion running, "
+                    f"and does the autopilot route its messages to this link?{hint}")
+        if self.signed.get(comp) and not self.we_sign:
+            return (f"the companion {ts}:{tc} was heard, and it signs its messages (MAVLink 2 signing): it ignores "
+                    f"unsigned commands. Give its key: --signing-key FILE")
+        if self.signed.get(comp) and self.we_sign and not self.sig_ok.get(comp):
+            return (f"the companion {ts}:{tc} was heard, but its signatures do not match --signing-key: "
+                    f"a different key; it ignores our commands")
+        return (f"the companion {ts}:{tc} was heard ({'signed' if self.signed.get(comp) else 'unsigned'}) but did not "
+                f"answer: check the link's return path (udpout to the right address?)")
+
+    def _url_text(self) -> str:
+        u = getattr(self.link, "url", None)
+        return f"udp{u.mode}://{u.host}:{u.port}" if u is not None else "the link"
 
     def _statustext(self, m: MAVLinkMessage) -> str | None:
         """The printable line for a STATUSTEXT, or None while a chunked (MAVLink 2 ``id``) text is incomplete."""
@@ -204,6 +282,8 @@ class GcsClient:
             if len(text) >= 50:  # a full 50-char chunk: more may follow
                 return None
             text = self._chunks.pop(key)
+        if src == (self.target_system, self.target_component) and self.status_view.on_text(text):
+            return None  # the companion's periodic "precland status: ..." goes into the status line
         sev = mavlink.enums["MAV_SEVERITY"].get(int(m.severity))
         sev_name = sev.name.replace("MAV_SEVERITY_", "") if sev is not None else str(m.severity)
         return f"[{src[0]}:{src[1]} {sev_name}] {text}"
@@ -252,7 +332,7 @@ class GcsClient:
                     return outcome
                 end = self.clock() + wait_final_s
                 while self.clock() < end:
-                    ack = self._wait_ack(command, outcome, end - self.clock())
+                    ack = self._wait_ack(command, outcome, end - self.clock(), progress=True)
                     if ack is not None and ack.result != mavlink.MAV_RESULT_IN_PROGRESS:
                         break
                 else:
@@ -267,14 +347,23 @@ class GcsClient:
             return outcome
         self._print(
             f"no COMMAND_ACK for {_cmd_name(command)} from {self.target_system}:{self.target_component} "
-            f"after {retries + 1} tries"
+            f"after {retries + 1} tries: {self.diagnose_silence()}"
         )
         return outcome
 
-    def _wait_ack(self, command: int, outcome: CommandOutcome, timeout_s: float) -> MAVLinkMessage | None:
-        """The next COMMAND_ACK for ``command`` from the target within ``timeout_s`` (printing what comes)."""
+    def _wait_ack(self, command: int, outcome: CommandOutcome, timeout_s: float,
+                  progress: bool = False) -> MAVLinkMessage | None:
+        """The next COMMAND_ACK for ``command`` from the target within ``timeout_s`` (printing what comes).
+
+        ``progress``: also print the companion's status line every PROGRESS_PERIOD_S (a landing
+        is quiet for tens of seconds between phase changes)."""
         end = self.clock() + max(0.0, timeout_s)
+        last_progress = self.clock()
         while self.clock() < end:
+            if progress and self.clock() - last_progress >= PROGRESS_PERIOD_S:
+                last_progress = self.clock()
+                line = self.status_view.line()
+                self._print(f"progress: {line}" if line else "progress: no status from the companion yet")
             for m in self.pump(min(0.1, max(0.0, end - self.clock()))):
                 t = m.get_type()
                 if t == "STATUSTEXT" and m.get_srcComponent() == self.target_component:
@@ -307,24 +396,28 @@ class GcsClient:
     def status(self, duration_s: float) -> int:
         """Print what the vehicle and companion say for ``duration_s`` (0 = until Ctrl-C)."""
         end = math.inf if duration_s <= 0 else self.clock() + duration_s
-        last_nv_print = self.clock()
+        last_print = -math.inf
+        printed_any = False
         try:
             while self.clock() < end:
                 for m in self.pump(min(0.2, max(0.0, end - self.clock()))):
-                    if m.get_type() == "STATUSTEXT":
+                    if m.get_type() == "STATUSTEXT" and m.get_srcSystem() == self.target_system:
                         line = self._statustext(m)
                         if line is not None:
                             self._print(line)
                 now = self.clock()
-                if self.named_values and now - last_nv_print >= 1.0:
-                    last_nv_print = now
-                    vals = " ".join(f"{k}={v:.3g}" for k, v in sorted(self.named_values.items()))
-                    self._print(f"values: {vals}")
+                line = self.status_view.line()
+                if line and now - last_print >= STATUS_PERIOD_S:
+                    last_print = now
+                    printed_any = True
+                    self._print(f"status: {line}")
         except KeyboardInterrupt:
             pass
+        if not printed_any and (line := self.status_view.line()):
+            self._print(f"status: {line}")  # a short window: what arrived, once
         if (self.target_system, self.target_component) in self.seen:
             return EXIT_OK
-        self._print(f"no heartbeat from companion {self.target_system}:{self.target_component}")
+        self._print(f"no heartbeat from companion {self.target_system}:{self.target_component}: {self.diagnose_silence()}")
         return EXIT_TIMEOUT
 
 
@@ -366,6 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  scripts/gcs land                          # listen on udp 14550 (sitl / PX4 SITL GCS link)\n"
             "  scripts/gcs --url udpout:192.168.1.10:14550 abort\n"
             "  scripts/gcs status --duration 0           # until Ctrl-C\n"
+            "  scripts/gcs land --wait 300               # follow the landing to touchdown, a status line every 2 s\n"
             "  scripts/gcs --signing-key ~/.precland/key land\n"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -378,7 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
     ld.add_argument("--wait", type=float, default=0.0, metavar="S",
                     help="after IN_PROGRESS, wait up to S seconds for the final ACK (ACCEPTED on touchdown)")
     sub.add_parser("abort", parents=[common], help="abort the landing (MAV_CMD_USER_2): climb / hold, hand back")
-    st = sub.add_parser("status", parents=[common], help="print heartbeats, STATUSTEXT and NAMED_VALUE_FLOAT")
+    st = sub.add_parser("status", parents=[common],
+                        help="print the vehicle's heartbeats (mode names), the companion's messages and its status line")
     st.add_argument("--duration", type=float, default=5.0, help="seconds to listen, 0 = until Ctrl-C (default 5)")
     return ap
 
@@ -410,7 +505,8 @@ def main(argv: list[str] | None = None, out: TextIO = sys.stdout) -> int:
         if args.action == "status":
             return client.status(args.duration)
         if not client.wait_vehicle(args.timeout):
-            print(f"no heartbeat from system {args.target_system} on {args.url} within {args.timeout:g} s", file=out)
+            print(f"no heartbeat from system {args.target_system} on {args.url} within {args.timeout:g} s: "
+                  f"{client.diagnose_silence()}", file=out)
             return EXIT_TIMEOUT
         if args.action == "land":
             cmd, params = mavlink.MAV_CMD_NAV_LAND, (0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0)

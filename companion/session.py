@@ -32,6 +32,7 @@ from typing import Any, Callable
 from .adapters import AdapterState
 from .config import CompanionConfig
 from .mavlink_codec import MAVLinkMessage, mavlink
+from . import status_wire
 from . import telemetry as tm
 from .link import LinkSide
 
@@ -95,6 +96,7 @@ class LandingSession(LinkSide):
         self._engaged_announced = False
         self._gcs_aborted = False
         self.last_statustext = ""
+        self._status_text_s = -math.inf  # when the periodic "precland status: PHASE: reason" last went out
         self.t_last_setpoint_s: float | None = None
         self.t_stop_commanding_s: float | None = None
         self._tick_late_s = 0.0
@@ -183,12 +185,18 @@ class LandingSession(LinkSide):
         self.statustext(f"precland denied: {reason}", mavlink.MAV_SEVERITY_WARNING)
         self._ack(dst, command, mavlink.MAV_RESULT_DENIED)
 
-    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
-        """STATUSTEXT (50 chars a chunk; longer texts go out as MAVLink 2 chunks with one id)."""
-        self.last_statustext = text
-        log.info("statustext %s", text)
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO, *, periodic: bool = False) -> None:
+        """STATUSTEXT (50 chars a chunk; longer texts go out as MAVLink 2 chunks with one id).
+
+        ``periodic``: the status tick's repeated "precland status: ..." line, kept out of the log,
+        the flight record and ``last_statustext`` (it repeats what they already hold)."""
+        if periodic:
+            log.debug("statustext %s", text)
+        else:
+            self.last_statustext = text
+            log.info("statustext %s", text)
         data = text.encode("utf-8", "replace")
-        if self.recorder is not None:
+        if self.recorder is not None and not periodic:
             self.recorder.event(self.clock(), "statustext", text=text, severity=severity)
         if len(data) <= 50:
             self.send(mavlink.MAVLink_statustext_message(severity, data, 0, 0), gcs_too=True)
@@ -407,8 +415,15 @@ class LandingSession(LinkSide):
         return True
 
     def _debug_tick(self, t: float) -> None:
-        """Live figures for a GCS plot: NAMED_VALUE_FLOAT per core status key, DEBUG_VECT for P_r."""
-        if self.core is None or (not self.landing and int(t * self.cfg.status_hz) % max(1, int(self.cfg.status_hz)) != 0):
+        """Live status for a GCS (companion/status_wire.py): the fixed NAMED_VALUE_FLOAT set, DEBUG_VECT
+        PL_REL, and every few seconds "precland status: PHASE: reason". ``status_hz`` while landing, ~1 Hz idle."""
+        if not self.landing and int(t * self.cfg.status_hz) % max(1, int(self.cfg.status_hz)) != 0:
+            return
+        if t - self._status_text_s >= status_wire.STATUS_TEXT_PERIOD_S:
+            self._status_text_s = t
+            self.statustext(status_wire.status_text(self.phase, self._phase_reason(t)), mavlink.MAV_SEVERITY_DEBUG,
+                            periodic=True)
+        if self.core is None:
             return
         try:
             with self.core_lock:
@@ -416,16 +431,23 @@ class LandingSession(LinkSide):
         except Exception:  # noqa: BLE001
             return
         ms = int(((self.timesync.to_remote(t) or t) * 1e3)) & 0xFFFFFFFF
-        for k, v in list(status.items())[:16]:
+        for msg in status_wire.encode(status, self.phase if self.landing else "IDLE", ms, int(t * 1e6)):
+            self.send(msg, gcs_too=True)
+
+    def _phase_reason(self, t: float) -> str:
+        """Why we are in the current phase (the core's last transition), or idle: why a landing
+        cannot start now / "ready to land"."""
+        if not self.landing:
             try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                continue
-            if math.isfinite(fv):
-                self.send(mavlink.MAVLink_named_value_float_message(ms, k[:10].encode(), fv), gcs_too=True)
-        rel = [status.get(k) for k in ("rel_x_m", "rel_y_m", "rel_z_m")]
-        if all(isinstance(v, (int, float)) and math.isfinite(v) for v in rel):
-            self.send(mavlink.MAVLink_debug_vect_message(b"PL_REL", int(t * 1e6), *map(float, rel)), gcs_too=True)
+                return self.start_reasons(t) or "ready to land"
+            except Exception:  # noqa: BLE001 - a status line must never break the status tick
+                return ""
+        try:
+            with self.core_lock:
+                tr = list(getattr(self.core, "transitions", None) or [])
+        except Exception:  # noqa: BLE001
+            return ""
+        return str(tr[-1][3]) if tr else ""
 
     def _on_detection(self, result: Any) -> None:
         core = self.core

@@ -349,8 +349,12 @@ class Lander:
                 "retries": float(self._retries),
                 "wind_x_mps": float(self._wind.wind_e[0]),
                 "wind_y_mps": float(self._wind.wind_e[1]),
+                # for the operator's status line (companion/status_wire.py): GPS / baro height above the target
+                "height_above_target_m": float(p_q[2] - p_s[2]),
             }
         )
+        if self._last_seen_s is not None:  # how long ago the camera last saw the pad (absent: never)
+            self._status["pad_seen_age_s"] = float(t_s - self._last_seen_s)
         if rel is not None:
             self._status.update(
                 {"rel_x_m": float(rel.p_rel_q0_m[0]), "rel_y_m": float(rel.p_rel_q0_m[1]), "rel_z_m": float(rel.p_rel_q0_m[2]),

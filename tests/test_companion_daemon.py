@@ -203,10 +203,10 @@ def make_cfg(**kw) -> CompanionConfig:
     return cfg
 
 
-async def _scenario(cfg: CompanionConfig, body, *, camera=True, **fake_kw) -> tuple[Daemon, FakeAutopilot]:
+async def _scenario(cfg: CompanionConfig, body, *, camera=True, core_factory=FakeCore, **fake_kw) -> tuple[Daemon, FakeAutopilot]:
     if camera:
         cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"))
-    d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory)
+    d = Daemon(cfg, core_factory=core_factory, camera_factory=fake_camera_factory)
     stop = asyncio.Event()
     run = asyncio.ensure_future(d.run(stop))
     while not d.endpoints:
@@ -508,3 +508,39 @@ def test_nan_command_parameters_are_denied_not_raised() -> None:
         assert not d.landing
 
     run(_scenario(make_cfg(), body))
+
+
+def test_status_wire_carries_phase_height_error_and_a_periodic_reason() -> None:
+    """Issue 14 (6): the fixed status set of companion/status_wire.py, not the first 16 status keys cut
+    to 10 characters; the phase and its reason reach a GCS even when the phase does not change."""
+    from companion import status_wire
+
+    class StatusCore(FakeCore):
+        transitions = [(0.0, Phase.IDLE, Phase.TRACKING, "pad in view at start")]
+
+        def status(self):
+            return {"phase_time_s": 4.2, "height_m": 2.41, "horiz_err_m": 0.18, "rel_accepted": 312.0,
+                    "rel_rejected": 4.0, "pad_seen_age_s": 0.05, "thrust_norm": 0.6, "wind_x_mps": 3.0,
+                    "wind_y_mps": 4.0, "dist_to_target_m": float("nan"), "rel_x_m": 0.1, "rel_y_m": -0.2,
+                    "rel_z_m": -3.0, "a_very_long_status_key_nobody_reads": 1.0}
+
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        # idle: the reason is why a landing can or cannot start now
+        await wait_for(lambda: any(t.startswith("precland status: IDLE: ") for t in fake.texts()), 4.0)
+        fake.gcs_command(mavlink.MAV_CMD_NAV_LAND, param2=2)
+        await wait_for(lambda: any(t == "precland status: TRACKING: pad in view at start" for t in fake.texts()), 4.0)
+        await asyncio.sleep(0.5)
+
+    _, fake = asyncio.run(asyncio.wait_for(_scenario(make_cfg(), body, core_factory=StatusCore), 30))
+    nvf = {m.name: m.value for m in fake.to_gcs if m.get_type() == "NAMED_VALUE_FLOAT"}
+    assert set(nvf) <= {f.wire for f in status_wire.FIELDS}  # only the table's names, never a cut key
+    assert nvf["PL_PHASE"] == status_wire.PHASES.index("TRACKING")
+    assert nvf["PL_HGT"] == pytest.approx(2.41) and nvf["PL_HSRC"] == status_wire.HEIGHT_FROM_VISION
+    assert nvf["PL_HERR"] == pytest.approx(0.18) and nvf["PL_T_PHASE"] == pytest.approx(4.2)
+    assert nvf["PL_WIND"] == pytest.approx(5.0) and nvf["PL_FIX_REJ"] == 4
+    assert "PL_DIST" not in nvf  # NaN: not known now, so not sent (never a 0)
+    texts = [m for m in fake.to_gcs if m.get_type() == "STATUSTEXT" and m.text.startswith("precland status: ")]
+    assert texts and all(m.severity == mavlink.MAV_SEVERITY_DEBUG for m in texts)
+    assert any(m.get_type() == "DEBUG_VECT" and m.name == "PL_REL" for m in fake.to_gcs)
+
