@@ -258,17 +258,17 @@ def test_qgc_actions_file_sends_the_same_commands_as_scripts_gcs():
 # ------------------------------------------------------------------ issue 14: what the operator reads
 def test_final_ack_names_come_from_the_mavlink_spec_not_pymavlink():
     """(5) pymavlink 2.4.50 has no MAV_RESULT_CANCELLED (6): the companion's answer to an abort."""
-    from companion.mav_names import result_name
-
-    assert [result_name(r) for r in (0, 2, 4, 5, 6, 9)] == [
-        "ACCEPTED", "DENIED", "FAILED", "IN_PROGRESS", "CANCELLED", "COMMAND_UNSUPPORTED_MAV_FRAME"]
     v = vehicle_factory_once(result=mavlink.MAV_RESULT_IN_PROGRESS, final=6)
     try:
         out = _Out()
         assert gcs_main(["land", "--url", f"udpout://127.0.0.1:{v.port}", "--wait", "5"], out=out) == 1
-        assert "COMMAND_ACK MAV_CMD_NAV_LAND: CANCELLED" in out.text and "RESULT_6" not in out.text
+        assert "COMMAND_ACK MAV_CMD_NAV_LAND: CANCELLED" in out.text and "RESULT_6" not in out.text, out.text
     finally:
         v.close()
+    from companion.mav_names import result_name
+
+    assert [result_name(r) for r in (0, 2, 4, 5, 6, 9)] == [
+        "ACCEPTED", "DENIED", "FAILED", "IN_PROGRESS", "CANCELLED", "COMMAND_UNSUPPORTED_MAV_FRAME"]
 
 
 def vehicle_factory_once(**kw):
