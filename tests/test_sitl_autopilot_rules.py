@@ -383,3 +383,20 @@ def test_tilt_estimate_stays_true_while_accelerating_gps_aided():
     assert worst < 1.5
     stream(ap, 3.0, level(), ht)
     assert tilt_deg(w.truth().R_e_q) < 1.5  # "level" on the estimate is level for real
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_takeoff_holds_the_altitude_asked_for_not_where_reached_fired(flavour):
+    """Issue 14 (12): `--hover` held 2.63-2.73 m for 3 m (the hold took the height at "reached")."""
+    w, ap = make(flavour, scenario=load_scenario("hover"))
+    ap.step(1.0)
+    if flavour == "ardupilot":
+        assert ap.request_mode("GUIDED")
+    assert ap.arm() and ap.takeoff(3.0)
+    ap.step(12.0)
+    z0 = float(ap.home_e_m[2])
+    heights = []  # the autopilot's own height estimate, which its hold regulates (truth adds the baro / GPS drift)
+    for _ in range(80):  # 8 s of hold
+        ap.step(0.1)
+        heights.append(float(ap.nav.p_e_m[2]) - z0)
+    assert abs(float(np.mean(heights)) - 3.0) < 0.08 and min(heights) > 2.85, (min(heights), float(np.mean(heights)))

@@ -575,12 +575,15 @@ class Autopilot:
             assert self._takeoff_z is not None
             vz_sp = min(ctl.z_to_vz(self._takeoff_z, p[2]), self.params.takeoff.climb_mps)
             if abs(self._takeoff_z - p[2]) < self.params.takeoff.reached_m:
-                self._hold_z = self._takeoff_z
+                target_z = self._takeoff_z
                 self._takeoff_z = None
                 self._say("Takeoff complete", 6)
                 if b == Behaviour.TAKEOFF:
                     self._enter(hold_mode(self.flavour), "auto")
-                    self._hold_z = p[2]
+                # Hold the takeoff altitude itself, not where "reached" (within reached_m, still
+                # climbing) fired: entering hold captures the braking point, which would otherwise
+                # leave the vehicle ~reached_m short of the altitude asked for.
+                self._hold_z = target_z
         elif b == Behaviour.LAND:
             vz_sp = -self.params.land.speed_mps
         elif b == Behaviour.RTL:
