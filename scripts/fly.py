@@ -4,6 +4,12 @@
     python scripts/fly.py --scenario thesis --seeds 1-50 [--plot DIR] [--control-hz 50|thesis]
                           [--vision rendered|synthetic] [--flavour px4|ardupilot] [--lander NAME|PATH]
                                     [--pad NAME] [--jobs N] [--verbose] --json
+    python scripts/fly.py --thesis --seeds 1-50 --json      # the thesis replication
+
+Defaults are what a vehicle flies and what scripts/campaign.py and the daemon's sitl presets use:
+the rendered camera (sitl's renderer + the AprilTag tracker) and the ``lander_tuned`` gains.
+``--thesis`` is the thesis replication: ``--vision synthetic --lander lander`` (the measurement
+model (2.27) and the thesis's Table 4.1 gains); either option can still be given on its own.
 
 The last line of output (with --json) is ONE JSON object with at least
 ``runs, success_rate, touchdown_error_p50_m, touchdown_error_p95_m,
@@ -25,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from config.loader import ConfigError, exit_on_config_error  # noqa: E402
+
+DEFAULT_LANDER = "lander_tuned"  # = harness.campaign.DEFAULT_LANDER (not imported: --help stays light)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -127,20 +135,41 @@ def print_table(results: list[dict], summary: dict) -> None:
     print(f"outcomes: {summary['outcomes']}")
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line, defaults resolved (``vision``, ``lander`` never None)."""
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    a.vision = a.vision or ("synthetic" if a.thesis else "rendered")
+    a.lander = a.lander or ("lander" if a.thesis else DEFAULT_LANDER)
+    a.parser = ap
+    return a
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="thesis", help="scenario name (config/scenarios) or YAML path")
     ap.add_argument("--seeds", default="1", help="e.g. 1-50 or 1,3,5")
     ap.add_argument("--plot", default=None, metavar="DIR", help="write a PNG per run into DIR")
     ap.add_argument("--control-hz", default="50", help="control rate in Hz, or 'thesis' (10 Hz inertial / 20 Hz relative)")
-    ap.add_argument("--vision", default="synthetic", choices=["rendered", "synthetic"])
+    ap.add_argument("--vision", default=None, choices=["rendered", "synthetic"],
+                    help="rendered (default): sitl's camera renderer + the AprilTag tracker; synthetic: the thesis's "
+                         "measurement model (2.27), faster")
     ap.add_argument("--flavour", default="px4", choices=["px4", "ardupilot"])
-    ap.add_argument("--lander", default=None, help="lander config name (config/) or path; default config/lander.yaml")
+    ap.add_argument("--lander", default=None,
+                    help=f"lander config name (config/) or path (default {DEFAULT_LANDER}: the gains the daemon presets "
+                         "fly; 'lander' = the thesis's Table 4.1)")
+    ap.add_argument("--thesis", action="store_true",
+                    help="the thesis replication: --vision synthetic --lander lander (unless given)")
     ap.add_argument("--pad", default=None, help="override the scenario's pad (config/pads), e.g. single020 = the thesis's 0.20 m tag")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
     ap.add_argument("--json", action="store_true", help="end with one JSON summary line")
     ap.add_argument("--verbose", action="store_true", help="one line per run")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    ap = a.parser
     try:
         seeds = parse_seeds(a.seeds)
     except ValueError as err:
@@ -156,8 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         from sitl.scenario import load_scenario
 
         load_scenario(a.scenario)
-        if a.lander:
-            load_lander_config(a.lander)
+        load_lander_config(a.lander)
     except ConfigError as err:
         exit_on_config_error(err)
     if a.vision == "rendered":
@@ -182,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
                 _line(r)
     summary = summarize(results, a.vision)
     print(f"scenario {a.scenario}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
-          f"vision {a.vision}, lander {a.lander or 'lander (Table 4.1)'}, seeds {a.seeds}")
+          f"vision {a.vision}, lander {a.lander}{' (thesis Table 4.1)' if a.lander == 'lander' else ''}, seeds {a.seeds}")
     print_table(results, summary)
     if a.json:
         print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}))

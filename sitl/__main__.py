@@ -53,8 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
         + ".  Console on stdin: mode NAME | arm | disarm [force] | takeoff [ALT] | land | status | modes",
     )
     p.add_argument("--flavour", choices=("px4", "ardupilot"), default="px4", help="autopilot flavour (default px4)")
-    p.add_argument("--scenario", default="hover",
-                   help="scenario name (" + ", ".join(names) + ") or a YAML path (default hover)")
+    p.add_argument("--scenario", default="thesis",
+                   help="scenario name (" + ", ".join(names) + ") or a YAML path (default thesis)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--autopilot-config", default=None, metavar="NAME|PATH",
                    help="autopilot parameters YAML (default config/autopilot/<flavour>.yaml)")

@@ -62,7 +62,7 @@ def test_bad_arguments_are_refused():
 
 def test_fly_script_ends_with_one_json_line(tmp_path):
     cmd = [sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "stationary", "--seeds", "1",
-           "--control-hz", "thesis", "--jobs", "1", "--plot", str(tmp_path), "--json"]
+           "--control-hz", "thesis", "--thesis", "--jobs", "1", "--plot", str(tmp_path), "--json"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
@@ -74,6 +74,33 @@ def test_fly_script_ends_with_one_json_line(tmp_path):
     assert summary["success_rate"] == 1.0
     assert "0.3382" in out.stdout  # the thesis's number printed beside ours
     assert list(tmp_path.glob("*.png"))
+
+
+def test_fly_script_defaults_are_what_a_vehicle_flies_and_thesis_is_named():
+    """Issue 14 (friction): one default everywhere (rendered camera + lander_tuned, as campaign.py
+    and the daemon presets); the thesis replication is `--thesis` (synthetic + lander)."""
+    import importlib.util
+
+    from harness.campaign import DEFAULT_LANDER
+
+    spec = importlib.util.spec_from_file_location("fly_script", ROOT / "scripts" / "fly.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    a = mod.parse_args([])
+    assert (a.vision, a.lander) == ("rendered", DEFAULT_LANDER) == ("rendered", "lander_tuned")
+    a = mod.parse_args(["--thesis"])
+    assert (a.vision, a.lander) == ("synthetic", "lander")
+    a = mod.parse_args(["--thesis", "--vision", "rendered"])
+    assert (a.vision, a.lander) == ("rendered", "lander")
+    import yaml
+
+    for preset in ("sitl-px4.yaml", "sitl-ardupilot.yaml"):
+        assert yaml.safe_load((ROOT / "config" / preset).read_text())["lander"] == DEFAULT_LANDER
+
+
+def test_sitl_scenario_default_is_the_documented_thesis():
+    out = subprocess.run([sys.executable, "-m", "sitl", "--help"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.returncode == 0 and "(default thesis)" in " ".join(out.stdout.split())
 
 
 def test_fly_script_bad_scenario_is_a_config_error():
