@@ -26,7 +26,7 @@ CPU totals per part, and the rows.
 
     python scripts/bench_landing.py                                # thesis, seeds 1-3, synthetic + rendered
     python scripts/bench_landing.py --vision synthetic --seeds 1-5 --lander lander_tuned
-    python scripts/bench_landing.py --scenario indoor_ugv --vision rendered --no-breakdown
+    python scripts/bench_landing.py --scenario stationary --vision rendered --no-breakdown
 """
 
 from __future__ import annotations

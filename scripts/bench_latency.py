@@ -415,7 +415,9 @@ def sample_pid_cpu(pid: int, duration_s: float) -> float:
 
 
 # ------------------------------------------------------------------ output
-def table(s: Samples, cpu_pct: float | None) -> str:
+def table(s: Samples, cpu_pct: float | None, *, control_hz: float = 50.0, live: bool = True) -> str:
+    """The printed table. ``live`` = measured now on this machine (the load average describes the
+    measurement); False for ``--mode record`` (today's load says nothing about the recorded flight)."""
     rows = [("detect", s.detect_ms), ("deliver", s.deliver_ms), ("setpoint", s.setpoint_ms)]
     if s.isolated_ms:
         rows.insert(0, ("(detector)", s.isolated_ms))
@@ -429,14 +431,18 @@ def table(s: Samples, cpu_pct: float | None) -> str:
                    f"{percentile(xs, 99):>10.2f}{max(xs):>10.2f}")
     out.append(f"frames {s.frames}, with the pad {s.detections}; (detector) = one frame alone, full search, "
                "not a latency; (det. CPU) = its CPU time, independent of other load")
-    try:
-        load = os.getloadavg()[0]
-        out.append(f"load average {load:.2f} on {os.cpu_count()} cores (other processes inflate the tails)")
-    except OSError:
-        pass
+    if live:
+        try:
+            load = os.getloadavg()[0]
+            out.append(f"load average {load:.2f} on {os.cpu_count()} cores (other processes inflate the tails)")
+        except OSError:
+            pass
     if cpu_pct is not None:
         out.append(f"CPU {cpu_pct:.1f} % of one core")
-    out.append("goal: capture -> setpoint p99 <= 10 ms (thesis: 50-120 ms); CPU <= 30 % of one core at 30 Hz")
+    period_ms = 1e3 / control_hz
+    # setpoint includes the wait for the next control tick (up to one period): its p99 cannot be below it
+    out.append(f"goal: capture -> deliver p99 <= 10 ms; capture -> setpoint p99 <= 10 ms + one control period "
+               f"({10 + period_ms:.0f} ms at {control_hz:g} Hz) (thesis: 50-120 ms); CPU <= 30 % of one core at 30 Hz")
     return "\n".join(out)
 
 
@@ -490,7 +496,7 @@ def main(argv: list[str] | None = None) -> int:
         s = from_record(args.record)
         cpu_pct = sample_pid_cpu(args.pid, args.duration) if args.pid else None
         info["record"] = args.record
-    print(table(s, cpu_pct))
+    print(table(s, cpu_pct, control_hz=args.control_hz, live=args.mode != "record"))
     if args.json:
         res = {
             "latency_p50_ms": percentile(s.setpoint_ms, 50),

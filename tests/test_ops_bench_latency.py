@@ -71,3 +71,28 @@ def test_pipeline_run_ends_with_the_json_contract():
     assert res["latency_p50_ms"] <= res["latency_p99_ms"]
     assert res["detections"] > 10 and res["resolution"] == "752x480"  # the pad was really detected
     assert res["latency_p50_ms"] > res["detect_p50_ms"] > 0  # the setpoint comes after the detection
+
+
+def test_record_mode_prints_no_load_average_and_a_goal_the_setpoint_latency_can_meet(tmp_path, capsys):
+    """Issue 14 (13): today's load average says nothing about a recorded flight; the goal line must
+    allow the wait for the next control tick the docstring describes (p99 >= one period)."""
+    rec = FlightRecorder(tmp_path / "r", t_s=0.0, auto_flush=False)
+    rec.detection(1.012, PadObservation(1.0, np.zeros(3), np.eye(3), Rotation.identity()))
+    rec.setpoint(1.020, 1.02, Setpoint(1.02, 0, 0, 0, 0.5, Phase.TRACKING))
+    rec.close()
+    assert bench_latency.main(["--mode", "record", "--record", str(tmp_path / "r")]) == 0
+    text = capsys.readouterr().out
+    assert "load average" not in text
+    goal = [ln for ln in text.splitlines() if ln.startswith("goal:")][0]
+    assert "setpoint p99 <= 10 ms (" not in goal and "30 ms at 50 Hz" in goal, goal
+
+
+def test_bench_landing_help_names_only_scenarios_that_exist():
+    import re
+
+    from sitl.scenario import list_scenarios
+
+    text = subprocess.run([sys.executable, str(REPO / "scripts" / "bench_landing.py"), "--help"], capture_output=True,
+                          text=True, timeout=60).stdout
+    named = set(re.findall(r"--scenario ([a-z0-9_]+)", text)) | set(re.findall(r"scenario.*\(default ([a-z0-9_]+)\)", text))
+    assert named and named <= set(list_scenarios()), named - set(list_scenarios())
