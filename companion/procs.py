@@ -48,6 +48,36 @@ class Ports:
         return cls(offboard=14540, gcs=14550, camera=5600, sitl_offboard_bind=14580, sitl_gcs_bind=18570)
 
 
+def ports_in_use(ports: Ports) -> list[str]:
+    """The loopback ports of ``ports`` that another program holds now (``"14550/udp"`` ...).
+
+    Binds each the way its user will (UDP without SO_REUSEADDR, TCP with it, as a server does);
+    a port that cannot be bound would make sitl or the companion exit, or two GCS listeners on
+    one UDP port silently share its datagrams."""
+    busy: list[str] = []
+    checks = [(ports.offboard, socket.SOCK_DGRAM), (ports.gcs, socket.SOCK_DGRAM),
+              (ports.sitl_offboard_bind, socket.SOCK_DGRAM), (ports.sitl_gcs_bind, socket.SOCK_DGRAM),
+              (ports.camera, socket.SOCK_STREAM)]
+    for port, kind in checks:
+        with socket.socket(socket.AF_INET, kind) as s:
+            if kind == socket.SOCK_STREAM:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                busy.append(f"{port}/{'udp' if kind == socket.SOCK_DGRAM else 'tcp'}")
+    return busy
+
+
+def exit_cause(proc: "Proc", n: int = 4) -> str:
+    """``sitl exited (code 2): config error: nosuch: no such scenario ...``: the child's last words."""
+    rc = proc.p.poll()
+    lines = [ln for ln in proc.stderr if ln.strip()] or [ln for ln in proc.stdout if ln.strip()]
+    errs = [ln for ln in lines if "error" in ln.lower() or "Errno" in ln or "cannot" in ln or "Traceback" in ln]
+    said = (errs[-n:] if errs else lines[-n:])
+    return f"{proc.name} exited (code {rc})" + (": " + " / ".join(s.strip() for s in said) if said else "")
+
+
 def _try_nice(pid: int, value: int) -> None:
     try:
         os.setpriority(os.PRIO_PROCESS, pid, value)

@@ -115,11 +115,12 @@ def status_text(phase: str, reason: str) -> str:
 
 
 def encode(status: Mapping[str, Any], phase: str, time_boot_ms: int, t_usec: int) -> list[MAVLinkMessage]:
-    """NAMED_VALUE_FLOAT per :func:`wire_values` entry, then DEBUG_VECT PL_REL when P_r is known."""
+    """NAMED_VALUE_FLOAT per :func:`wire_values` entry (PL_PHASE last), then DEBUG_VECT PL_REL when P_r is known."""
     ms = int(time_boot_ms) & 0xFFFFFFFF
-    msgs: list[MAVLinkMessage] = [
-        mavlink.MAVLink_named_value_float_message(ms, name.encode(), value) for name, value in wire_values(status, phase).items()
-    ]
+    vals = wire_values(status, phase)
+    # PL_PHASE last: a receiver that sees it knows the batch (one time_boot_ms) is complete
+    order = [k for k in vals if k != "PL_PHASE"] + (["PL_PHASE"] if "PL_PHASE" in vals else [])
+    msgs: list[MAVLinkMessage] = [mavlink.MAVLink_named_value_float_message(ms, k.encode(), vals[k]) for k in order]
     rel = [_finite(status.get(k)) for k in ("rel_x_m", "rel_y_m", "rel_z_m")]
     if all(v is not None for v in rel):
         msgs.append(mavlink.MAVLink_debug_vect_message(DEBUG_VECT_NAME, int(t_usec), *rel))  # type: ignore[arg-type]
@@ -140,7 +141,7 @@ class StatusView:
     """What a GCS knows of the companion's status, from the messages of :func:`encode` / :func:`status_text`."""
 
     def __init__(self) -> None:
-        self.values: dict[str, float] = {}  # wire name -> value (our table)
+        self._batch: dict[str, tuple[float, int]] = {}  # wire name -> (value, time_boot_ms of its batch)
         self.other: dict[str, float] = {}  # NAMED_VALUE_FLOATs not in our table (another sender)
         self.reason: str = ""
         self.reason_phase: str = ""
@@ -152,7 +153,7 @@ class StatusView:
         if t == "NAMED_VALUE_FLOAT":
             name = _name_of(m)
             if name in FIELD_BY_WIRE:
-                self.values[name] = float(m.value)
+                self._batch[name] = (float(m.value), int(m.time_boot_ms))
                 self.t_rx_s = t_s
             else:
                 self.other[name] = float(m.value)
@@ -170,6 +171,16 @@ class StatusView:
         phase, _, reason = body.partition(": ")
         self.reason_phase, self.reason = phase.strip(), reason.strip()
         return True
+
+    @property
+    def values(self) -> dict[str, float]:
+        """The newest status set: the values sent with the last PL_PHASE (one batch shares its
+        ``time_boot_ms``). A figure the core no longer has (the vision error after the pad was
+        lost) is left out of a batch, so it must not linger from an older one."""
+        ph = self._batch.get("PL_PHASE")
+        if ph is None:
+            return {k: v for k, (v, _) in self._batch.items()}
+        return {k: v for k, (v, ms) in self._batch.items() if ms == ph[1]}
 
     @property
     def phase(self) -> str | None:
