@@ -32,7 +32,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
@@ -362,6 +362,24 @@ def along_track_error_mps(v_e_mps: np.ndarray, heading_rad: np.ndarray, v_m_flow
     return v_m - np.sum(np.asarray(v_e_mps, dtype=float) * h, axis=-1)
 
 
+CHAR_WIDTH_FRAC = 0.013  # one 7-pt character of a phase name, as a fraction of the time panel's width
+
+
+def phase_label_levels(times_s: Sequence[float], names: Sequence[str], span_s: float, n_levels: int = 3) -> list[int]:
+    """Stacking level of each phase name above the plot, so that names of phases entered close
+    together (ACQUISITION then TRACKING 0.4 s later) do not print over each other: a name goes
+    on the lowest level where the previous name (its estimated width) has ended, cycling when
+    all levels are taken."""
+    ends: list[float] = [-math.inf] * n_levels
+    out: list[int] = []
+    for k, (t, name) in enumerate(zip(times_s, names)):
+        width = (len(name) + 1) * CHAR_WIDTH_FRAC * max(span_s, 1e-9)
+        lev = next((i for i in range(n_levels) if t >= ends[i]), k % n_levels)
+        ends[lev] = t + width
+        out.append(lev)
+    return out
+
+
 class _Recorder:
     """Truth + estimates per control step, for scoring only."""
 
@@ -409,7 +427,10 @@ class _Recorder:
         else:
             p_q, _ = self.lander._veh.at(t)
             p_s, _ = self.lander._target_at(t)
-        gps_rel = (p_s - p_q)[:2]
+        # Before the first vehicle / target GPS fix the core's positions are placeholders (zeros):
+        # no GPS-relative figure exists yet (plotting them drew a spike from 0).
+        known = self.lander._veh.t_s is not None and self.lander._tgt.t_s is not None
+        gps_rel = (p_s - p_q)[:2] if known else np.full(2, np.nan)
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,
                           est_p, est_v, gps_rel, heading, st.get("e_cross_track_m", float("nan")),
@@ -538,25 +559,33 @@ class _Recorder:
         pp = np.array([r[4] for r in rows])
         rel_e = np.array([r[5] for r in rows])
         gps_rel = np.array([r[10] for r in rows])
-        fig = plt.figure(figsize=(13, 8))
-        ax = fig.add_subplot(2, 2, (1, 3), projection="3d")
+        fig = plt.figure(figsize=(14, 8))
+        # tight_layout ignores a 3-D axes' z label: leave it its own gap before the time panels
+        gs = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.1), left=0.02, right=0.97, bottom=0.08, top=0.9,
+                              wspace=0.28, hspace=0.12)
+        ax = fig.add_subplot(gs[:, 0], projection="3d")
         ax.plot(pq[:, 0], pq[:, 1], pq[:, 2], label="quadrotor")
         ax.plot(pp[:, 0], pp[:, 1], pp[:, 2], label="pad")
-        ax.set_xlabel("East [m]"); ax.set_ylabel("North [m]"); ax.set_zlabel("Up [m]")
+        ax.set_xlabel("East [m]"); ax.set_ylabel("North [m]"); ax.set_zlabel("Up [m]", labelpad=6)
         ax.set_title(f"{res.scenario} seed {res.seed}: {res.outcome} ({res.touchdown_error_m:.3f} m)")
         ax.legend()
+        span = float(t[-1] - t[0]) if len(t) > 1 else 1.0
+        levels = phase_label_levels([tr[0] for tr in res.phases], [tr[2] for tr in res.phases], span)
         for i, name in enumerate(("x (East)", "y (North)")):
-            a = fig.add_subplot(2, 2, 2 * (i + 1))
+            a = fig.add_subplot(gs[i, 1])
             a.plot(t, rel_e[:, i], label="actual relative error")
             a.plot(t, gps_rel[:, i], label="relative error from GPS", alpha=0.7)
-            for tr in res.phases:
+            for tr, lev in zip(res.phases, levels):
                 a.axvline(tr[0], color="k", lw=0.6, ls="--")
-                a.text(tr[0], a.get_ylim()[1], tr[2][:4], fontsize=7, rotation=90, va="top")
+                if i == 0:  # names once, above the top panel, stacked where phases follow closely
+                    near_end = tr[0] > t[0] + span * (1.0 - CHAR_WIDTH_FRAC * (len(tr[2]) + 1))
+                    a.text(tr[0], 1.02 + 0.07 * lev, tr[2], fontsize=7, ha="right" if near_end else "left",
+                           va="bottom", transform=a.get_xaxis_transform(), clip_on=False)
             a.set_ylabel(f"{name} [m]")
             a.grid(True, alpha=0.3)
             if i == 0:
                 a.legend(fontsize=8)
+                a.tick_params(labelbottom=False)
         fig.axes[-1].set_xlabel("time [s]")
-        fig.tight_layout()
         fig.savefig(path, dpi=90)
         plt.close(fig)

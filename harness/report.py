@@ -65,6 +65,15 @@ def _scenario_facts(name: str) -> dict[str, float]:
                 "description": ""}
 
 
+def scenario_styles(names: Sequence[str]) -> dict[str, tuple[Any, str]]:
+    """A distinct (colour, marker) per scenario: 10 colours x 4 markers before one repeats."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    markers = "osD^"
+    return {n: (cmap(i % 10), markers[(i // 10) % len(markers)]) for i, n in enumerate(names)}
+
+
 def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out: Path,
            facts: dict[str, dict[str, float]]) -> list[str]:
     import matplotlib
@@ -114,25 +123,29 @@ def _plots(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], ou
     plt.close(fig)
     made.append("touchdown_scatter.png")
 
-    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axs = plt.subplots(1, 2, figsize=(13, 4.2))
+    # One colour + marker per scenario in both panels and a legend beside them: scenarios at the
+    # same speed / wind and success rate sit on one point, where text labels printed over each other.
+    styles = scenario_styles(names)
     for s in summary:
         f = facts[s["scenario"]]
-        for ax, k, lab in ((axs[0], "target_speed_mps", "target speed [m/s]"), (axs[1], "wind_mps", "mean wind [m/s]")):
+        color, marker = styles[s["scenario"]]
+        for j, (ax, k, lab) in enumerate(((axs[0], "target_speed_mps", "target speed [m/s]"),
+                                          (axs[1], "wind_mps", "mean wind [m/s]"))):
             if math.isfinite(f[k]):
-                ax.scatter(f[k], 100 * s["success_rate"], s=25)
-                ax.annotate(s["scenario"].replace("campaign_", ""), (f[k], 100 * s["success_rate"]), fontsize=6,
-                            xytext=(3, 3), textcoords="offset points")
+                ax.scatter(f[k], 100 * s["success_rate"], s=30, color=color, marker=marker, alpha=0.85,
+                           label=s["scenario"].replace("campaign_", "") if j == 0 else None)
                 ax.set_xlabel(lab)
     speed = sorted((facts[s["scenario"]]["target_speed_mps"], 100 * s["success_rate"]) for s in summary
                    if s["scenario"].startswith("campaign_speed_"))
     if speed:
         axs[0].plot(*zip(*speed), "k-", lw=0.8, alpha=0.6, label="speed sweep")
-        axs[0].legend(fontsize=7)
     for ax in axs:
         ax.set_ylabel("success rate [%]")
         ax.set_ylim(-5, 105)
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.87, 1))
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="center right", fontsize=7, frameon=False)
     fig.savefig(out / "success_vs_speed_wind.png", dpi=90)
     plt.close(fig)
     made.append("success_vs_speed_wind.png")

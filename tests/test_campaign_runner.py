@@ -215,3 +215,13 @@ def test_report_speed_table_comes_from_the_rows_so_it_survives_resuming(tmp_path
     assert "| stationary | 2 | 10.0 | 2.00 | 5.0x |" in text
     assert "| **all** | 4 | | 12 s in all | 8.3x |" in text
     assert "commit abc1234" in text and "+dirty" not in text
+
+
+def test_report_scenario_styles_are_distinct_so_points_need_no_overlapping_labels():
+    """Issue 14 (friction, plots): success vs speed / wind named each point with text that printed over its
+    neighbours; each scenario now has its own colour + marker and a legend."""
+    from harness.report import scenario_styles
+
+    names = [f"s{i}" for i in range(30)]
+    styles = scenario_styles(names)
+    assert len({(tuple(c), m) for c, m in styles.values()}) == len(names)

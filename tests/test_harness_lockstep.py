@@ -182,3 +182,27 @@ def test_fast_target_rendezvous_rms_uses_the_adapted_speed():
     assert math.isfinite(along)
     # scored against the configured 6 m/s instead, the same flight gives 4.3 (the vehicle passes 6 m/s)
     assert along > 5.0, along
+
+
+def test_plot_data_gps_relative_error_has_no_sample_before_the_first_fix():
+    """Issue 14 (friction, plots): the GPS curve started with a spike from 0 (the core's placeholder
+    positions before its first vehicle / target GPS fix)."""
+    dbg: dict = {}
+    fly("stationary", 1, vision="synthetic", max_sim_s=15.0, _debug=dbg)
+    rows = dbg["recorder"].rows
+    gps_rel = np.array([r[10] for r in rows])
+    rel_e = np.array([r[5] for r in rows])[:, :2]
+    assert not np.any(np.all(gps_rel == 0.0, axis=1))  # never the (0, 0) placeholder
+    first = int(np.argmax(np.isfinite(gps_rel[:, 0])))
+    assert np.isfinite(gps_rel[first]).all() and np.linalg.norm(gps_rel[first] - rel_e[first]) < 10.0
+
+
+def test_phase_names_entered_close_together_go_on_different_label_rows():
+    from harness.fly import phase_label_levels
+
+    names = ["RENDEZVOUS", "ACQUISITION", "TRACKING", "DESCENT", "FINAL", "LANDED"]
+    times = [1.0, 5.8, 6.2, 14.0, 38.0, 39.8]
+    lev = phase_label_levels(times, names, span_s=40.0)
+    assert lev[1] != lev[2] and lev[4] != lev[5]  # 0.4 s and 1.8 s apart: stacked
+    assert lev[0] != lev[1] or times[1] - times[0] > 0.013 * 11 * 40  # RENDEZVOUS' width before ACQUISITION
+    assert lev[3] == 0  # room again: back on the first row
