@@ -140,8 +140,11 @@ def _name_of(m: MAVLinkMessage) -> str:
 class StatusView:
     """What a GCS knows of the companion's status, from the messages of :func:`encode` / :func:`status_text`."""
 
+    HOLD_MS = 1000
+
     def __init__(self) -> None:
         self._batch: dict[str, tuple[float, int]] = {}  # wire name -> (value, time_boot_ms of its batch)
+        self._batch_phase: dict[int, float] = {}  # time_boot_ms of a complete batch -> its PL_PHASE
         self.other: dict[str, float] = {}  # NAMED_VALUE_FLOATs not in our table (another sender)
         self.reason: str = ""
         self.reason_phase: str = ""
@@ -154,6 +157,11 @@ class StatusView:
             name = _name_of(m)
             if name in FIELD_BY_WIRE:
                 self._batch[name] = (float(m.value), int(m.time_boot_ms))
+                if name == "PL_PHASE":
+                    self._batch_phase[int(m.time_boot_ms)] = float(m.value)
+                    if len(self._batch_phase) > 32:
+                        for k in sorted(self._batch_phase)[:-16]:
+                            del self._batch_phase[k]
                 self.t_rx_s = t_s
             else:
                 self.other[name] = float(m.value)
@@ -176,11 +184,18 @@ class StatusView:
     def values(self) -> dict[str, float]:
         """The newest status set: the values sent with the last PL_PHASE (one batch shares its
         ``time_boot_ms``). A figure the core no longer has (the vision error after the pad was
-        lost) is left out of a batch, so it must not linger from an older one."""
+        lost) is left out of a batch, so it must not linger from an older one.  A datagram lost
+        on the link (a radio, a starved receiver) is bridged by the same figure of a batch up to
+        ``HOLD_MS`` older *in the same phase*: nothing is carried across a phase change."""
         ph = self._batch.get("PL_PHASE")
         if ph is None:
             return {k: v for k, (v, _) in self._batch.items()}
-        return {k: v for k, (v, ms) in self._batch.items() if ms == ph[1]}
+        now_ms, phase = ph[1], ph[0]
+
+        def current(ms: int) -> bool:
+            return ms == now_ms or (0 <= now_ms - ms <= self.HOLD_MS and self._batch_phase.get(ms) == phase)
+
+        return {k: v for k, (v, ms) in self._batch.items() if current(ms)}
 
     @property
     def phase(self) -> str | None:

@@ -58,3 +58,15 @@ def test_the_reason_comes_from_the_periodic_status_text():
 
 def test_docs_gcs_md_lists_the_wire_table():
     assert sw.wire_table_markdown() in (REPO / "docs" / "gcs.md").read_text()
+
+
+def test_a_lost_datagram_is_bridged_within_the_phase_only():
+    view = sw.StatusView()
+    _through_the_wire(sw.encode({"height_m": 3.0, "horiz_err_m": 0.2, "phase_time_s": 1.0}, "DESCENT", 1000, 0), view)
+    batch = sw.encode({"height_m": 2.9, "horiz_err_m": 0.25, "phase_time_s": 1.2}, "DESCENT", 1200, 0)
+    _through_the_wire([m for m in batch if m.name != "PL_HGT"], view)  # PL_HGT lost on the way
+    line = view.line()
+    assert "DESCENT 1.2 s" in line and "height 3.00 m" in line and "error 0.25 m" in line
+    batch = sw.encode({"height_m": 2.8, "phase_time_s": 0.1}, "FINAL", 1400, 0)
+    _through_the_wire([m for m in batch if m.name != "PL_HGT"], view)
+    assert "height" not in view.line() and "error" not in view.line()  # not across a phase change
