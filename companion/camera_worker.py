@@ -86,6 +86,7 @@ class CameraWorker:
         self._thread: threading.Thread | None = None
         self._last_id: int | None = None
         self._last_t: float | None = None
+        self.last_t_read_s = math.nan  # when the frame being delivered was read (latency breakdown)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="camera-worker", daemon=True)
@@ -146,6 +147,7 @@ class CameraWorker:
                 pass
 
     def _process(self, frame: Any) -> None:
+        self.last_t_read_s = self.clock()
         fid = int(getattr(frame, "frame_id", 0))
         t_cap = float(frame.t_capture_s)
         if not math.isfinite(t_cap) or t_cap > self.clock() + 0.2:

@@ -7,8 +7,10 @@ Two jobs, two modules, one object:
 - the landing session (:mod:`companion.session`): GCS start / abort / progress / hand-back and
   the control tick;
 
-and this module runs them: the periodic jobs on absolute deadlines (control at ``control_hz``,
-1 Hz housekeeping, TIMESYNC requests, live figures), the camera thread
+and this module runs them: the control step (:mod:`companion.control_clock`: as soon as a frame's
+measurement has been fed to the core, else ``1 / control_hz`` after the last step; never two steps
+closer than ``MIN_STEP_GAP_FRACTION`` of the period), the periodic jobs on absolute deadlines (1 Hz
+housekeeping, TIMESYNC requests, live figures), the camera thread
 (:mod:`companion.camera_worker`) whose detections are handed to the core on the loop, the
 sd_notify watchdog fed only while healthy, and shutdown.
 """
@@ -22,6 +24,7 @@ import time
 from typing import Any, Callable
 
 from .config import CompanionConfig
+from .control_clock import ControlLoop
 from .link import LINK_HANDLERS, MAX_FUTURE_STAMP_S, STREAMS, Counters, RateMeter, StartupError, log
 from .mavlink_codec import mavlink
 from .session import (MAV_CMD_USER_1, MAV_CMD_USER_2, MAV_RESULT_CANCELLED,
@@ -31,7 +34,12 @@ from .session import (MAV_CMD_USER_1, MAV_CMD_USER_2, MAV_RESULT_CANCELLED,
 # What tests, tools and the CLI import from here (the daemon's public names live in link / session).
 __all__ = ["Daemon", "StartupError", "Counters", "RateMeter", "STREAMS", "MAX_FUTURE_STAMP_S", "MAV_CMD_USER_1",
            "MAV_CMD_USER_2", "MAV_RESULT_CANCELLED", "PRECISION_LAND_REQUIRED", "default_camera_factory",
-           "default_core_factory", "lean_limit_reason", "load_lander_cfg", "install_signal_handlers"]
+           "default_core_factory", "lean_limit_reason", "load_lander_cfg", "install_signal_handlers",
+           "MIN_STEP_GAP_FRACTION"]
+
+# Two control steps are never closer than this share of the control period (4 ms at 50 Hz): a
+# frame's measurement steps the core at once unless a step ran just before; then it waits that long.
+MIN_STEP_GAP_FRACTION = 0.2
 
 
 def default_camera_factory(cfg: CompanionConfig, to_local: Callable[[float], float | None]) -> tuple[Callable[[], Any], Callable[[], Any]] | None:
@@ -67,6 +75,7 @@ class Daemon(LandingSession):
         self.watchdog: Any = None
         self._healthy = True
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._control: ControlLoop | None = None
 
     async def _every(self, period_s: float, fn: Callable[[float], None], *, track: bool = False) -> None:
         """Call ``fn(t)`` on absolute deadlines (no drift from the work's own duration)."""
@@ -84,6 +93,20 @@ class Daemon(LandingSession):
             if next_t < now - period_s:  # fell far behind (suspend, debugger): do not burst
                 next_t = now
             await asyncio.sleep(max(0.0, next_t - now))
+
+    def _control_step(self, t: float, late_s: float, measured: bool) -> None:
+        """One control step (:meth:`LandingSession.control_tick`), due on the tick or kicked by a frame."""
+        self._tick_late_s = late_s
+        try:
+            self.control_tick(t)
+        except Exception:  # noqa: BLE001 - the control loop must survive a bug in one step
+            log.exception("control step failed")
+
+    def _on_frame_result(self, result: Any) -> None:
+        """On the loop: feed the frame's result to the core, then step it if it saw the pad."""
+        self._on_detection(result)
+        if self.landing and self._control is not None and type(result).__name__ == "PadObservation":
+            self._control.kick()
 
     def _slow_tick(self, t: float) -> None:
         """1 Hz: heartbeat, streams, params, timesync, status line, record rotation."""
@@ -144,8 +167,10 @@ class Daemon(LandingSession):
 
             self.watchdog = WatchdogFeeder.from_env(self.notifier)
             self.notifier.ready("links up")
+        period = 1.0 / self.cfg.control_hz
+        self._control = ControlLoop(self.clock, period, MIN_STEP_GAP_FRACTION * period, self._control_step)
         tasks = [
-            asyncio.ensure_future(self._every(1.0 / self.cfg.control_hz, self.control_tick, track=True)),
+            asyncio.ensure_future(self._control.run()),
             asyncio.ensure_future(self._every(1.0, self._slow_tick)),
             asyncio.ensure_future(self._every(1.0 / self.cfg.timesync.request_hz, self._timesync_tick)),
             asyncio.ensure_future(self._every(1.0 / self.cfg.status_hz, self._debug_tick)),
@@ -192,7 +217,7 @@ class Daemon(LandingSession):
         assert loop is not None
 
         def deliver(result: Any, frame: Any, t_done: float) -> None:
-            loop.call_soon_threadsafe(self._on_detection, result)
+            loop.call_soon_threadsafe(self._on_frame_result, result)
 
         self.camera = CameraWorker(open_source, make_tracker, lambda: self.core, self.core_lock, deliver, clock=self.clock,
                                    max_age_s=self.cfg.camera.max_age_s)

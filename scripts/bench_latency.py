@@ -58,13 +58,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+def _tree_from_argv(argv: list[str]) -> Path:
+    """The source tree measured: ``--tree DIR`` (a checkout of another commit, see ``--baseline``), else this one."""
+    for i, a in enumerate(argv):
+        if a == "--tree" and i + 1 < len(argv):
+            return Path(argv[i + 1]).resolve()
+        if a.startswith("--tree="):
+            return Path(a.split("=", 1)[1]).resolve()
+    return Path(__file__).resolve().parents[1]
+
+
+TREE = _tree_from_argv(sys.argv)
+sys.path.insert(0, str(TREE))
 
 import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 
 # ------------------------------------------------------------------ statistics
+STAGES = ("read", "detect", "handover", "to_step", "step", "encode", "send")
+
 def percentile(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs, dtype=float), q)) if xs else float("nan")
 
@@ -76,6 +89,9 @@ class Samples:
     setpoint_ms: list[float] = field(default_factory=list)
     isolated_ms: list[float] = field(default_factory=list)  # detector alone, sequential, no real-time load
     isolated_cpu_ms: list[float] = field(default_factory=list)  # ... its CPU time (thread_time)
+    # per-stage breakdown (pipeline mode): read, detect, handover, to_step (per frame used by a step),
+    # step, encode, send (per step)
+    stage_ms: dict[str, list[float]] = field(default_factory=lambda: {k: [] for k in STAGES})
     frames: int = 0
     detections: int = 0
 
@@ -83,6 +99,21 @@ class Samples:
 def cpu_seconds_self() -> float:
     t = os.times()
     return t.user + t.system
+
+
+def cpu_seconds_threads() -> dict[str, float]:
+    """utime + stime per thread of this process (name -> seconds, summed over same-named threads)."""
+    out: dict[str, float] = {}
+    names = {th.native_id: th.name for th in threading.enumerate()}
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            name = names.get(int(task.name), "other")
+            data = (task / "stat").read_text()
+        except OSError:
+            continue
+        rest = data[data.rindex(")") + 2 :].split()
+        out[name] = out.get(name, 0.0) + (int(rest[11]) + int(rest[12])) / os.sysconf("SC_CLK_TCK")
+    return out
 
 
 def cpu_seconds_pid(pid: int) -> float:
@@ -147,10 +178,47 @@ def _render_frames(n: int, height_m: float, seed: int) -> tuple[list[np.ndarray]
     return images, model, extr
 
 
+def _scheduler(clock, control_hz: float, step) -> tuple[Any, str]:
+    """The tree's own control schedule: ``companion.control_clock.ControlLoop`` where it exists
+    (a measurement kicks a step), else the fixed tick on absolute deadlines the daemon ran before."""
+    period = 1.0 / control_hz
+    try:
+        from companion.control_clock import ControlLoop
+        from companion.daemon import MIN_STEP_GAP_FRACTION
+    except ImportError:
+        ControlLoop = None  # noqa: N806 - the baseline tree
+    if ControlLoop is not None:
+        return ControlLoop(clock, period, MIN_STEP_GAP_FRACTION * period, step), "kick"
+
+    class _FixedTick:  # companion.daemon._every(1 / control_hz, control_tick) before issue 13
+        steps = measured_steps = 0
+
+        def kick(self) -> None:
+            pass
+
+        async def run(self) -> None:
+            next_t = clock()
+            while True:
+                now = clock()
+                step(now, now - next_t, False)
+                self.steps += 1
+                next_t += period
+                now = clock()
+                if next_t < now - period:
+                    next_t = now
+                await asyncio.sleep(max(0.0, next_t - now))
+
+    return _FixedTick(), "tick"
+
+
 def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
                  warmup_s: float = 1.0, n_frames: int = 45) -> tuple[Samples, float, dict[str, Any]]:
+    import socket
+
     import vision
     from companion.camera_worker import CameraWorker
+    from companion.mavlink_codec import MavCodec
+    from companion import telemetry as tm
     from estimation.measurements import (
         AttitudeSample,
         ImuSample,
@@ -175,35 +243,99 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         s.isolated_ms.append((time.perf_counter() - t0) * 1e3)
         s.isolated_cpu_ms.append((time.thread_time() - c0) * 1e3)  # CPU only: what load cannot inflate
     tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
-    pending: list[tuple[float, float]] = []  # (t_capture, t_delivered) not yet used by a step
+    # frames fed, not yet used by a step: (t_capture, t_read, t_done, t_on_loop)
+    pending: list[tuple[float, float, float, float]] = []
     measuring = [False]
     info: dict[str, Any] = {}
+    # the setpoint goes out as the daemon sends it: SET_ATTITUDE_TARGET, MAVLink 2 framing, one UDP datagram
+    codec = MavCodec(1, 191)
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    out.setblocking(False)
+    out.connect(sink.getsockname())
 
     async def main() -> float:
         loop = asyncio.get_running_loop()
         t0 = clock()
         rng = np.random.default_rng(seed)
+        started = [False]
 
-        def feed(t: float) -> None:
+        def feed(t: float, imu: bool = True) -> None:
             R = Rotation.from_euler("ZYX", [0.4, rng.normal(0, 0.01), rng.normal(0, 0.01)])
             core.on_attitude(AttitudeSample(t, R, np.zeros(3)))
-            core.on_imu(ImuSample(t, np.array([0.0, 0.0, 9.81]), np.zeros(3)))
+            if imu:
+                core.on_imu(ImuSample(t, np.array([0.0, 0.0, 9.81]), np.zeros(3)))
 
-        def on_detection(result: Any) -> None:
+        async def autopilot() -> None:
+            """What the daemon's link side feeds at its default stream rates: attitude 100 Hz, IMU 50 Hz,
+            nav + target GPS 10 Hz."""
+            k = 0
+            t_next = clock()
+            while True:
+                t = clock()
+                with lock:
+                    feed(t, imu=k % 2 == 0)
+                    if k % 10 == 0:
+                        core.on_nav(VehicleNavSample(t, np.array([0.0, 0.0, height_m]), np.zeros(3)))
+                        core.on_target_gps(TargetGpsSample(t, np.zeros(3), np.zeros(3)))
+                k += 1
+                t_next += 0.01
+                await asyncio.sleep(max(0.0, t_next - clock()))
+
+        def step(t: float, late_s: float, measured: bool) -> None:
+            with lock:
+                if not started[0] and t - t0 > 0.3:
+                    ok, why = core.start(t)
+                    started[0] = True
+                    info["start"] = [ok, why]
+                ts = time.perf_counter()
+                sp = core.step(t)
+            te = time.perf_counter()
+            msg = tm.set_attitude_target(sp, time_boot_ms=int(t * 1e3), target_system=1, target_component=1,
+                                         yaw_enu_rad=0.4)
+            data = codec.encode(msg)
+            tn = time.perf_counter()
+            try:
+                out.send(data)
+            except BlockingIOError:
+                pass
+            t_after = clock()
+            tx = time.perf_counter()
+            if measuring[0]:
+                info["steps_measured"] = info.get("steps_measured", 0) + 1
+                s.stage_ms["step"].append((te - ts) * 1e3)
+                s.stage_ms["encode"].append((tn - te) * 1e3)
+                s.stage_ms["send"].append((tx - tn) * 1e3)
+                for t_cap, t_read, t_done, t_loop in pending:
+                    s.setpoint_ms.append((t_after - t_cap) * 1e3)
+                    if math.isfinite(t_read):
+                        s.stage_ms["read"].append((t_read - t_cap) * 1e3)
+                        s.stage_ms["detect"].append((t_done - t_read) * 1e3)
+                    s.stage_ms["handover"].append((t_loop - t_done) * 1e3)
+                    s.stage_ms["to_step"].append((t - t_loop) * 1e3)
+            pending.clear()
+
+        ctl, kind = _scheduler(clock, control_hz, step)
+        info["schedule"] = kind
+
+        def on_detection(result: Any, t_read: float, t_done: float) -> None:
             t = clock()
             with lock:
                 core.on_frame_detections(result)
+            if isinstance(result, PadObservation):
+                if measuring[0]:
+                    s.deliver_ms.append((t - result.t_capture_s) * 1e3)
+                    pending.append((result.t_capture_s, t_read, t_done, t))
+                ctl.kick()
             if measuring[0]:
                 s.frames += 1
-                if isinstance(result, PadObservation):
-                    s.detections += 1
-                    s.deliver_ms.append((t - result.t_capture_s) * 1e3)
-                    pending.append((result.t_capture_s, t))
+                s.detections += isinstance(result, PadObservation)
 
         def deliver(result: Any, frame: Any, t_done: float) -> None:
             if measuring[0] and type(result).__name__ == "PadObservation":
                 s.detect_ms.append((t_done - frame.t_capture_s) * 1e3)
-            loop.call_soon_threadsafe(on_detection, result)
+            loop.call_soon_threadsafe(on_detection, result, getattr(worker, "last_t_read_s", math.nan), t_done)
 
         # inputs the core needs before it tracks: attitude history, IMU, nav, target GPS
         for k in range(60):
@@ -216,62 +348,72 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         worker = CameraWorker(lambda: _ReplaySource(images, camera_hz, clock), lambda: tracker, lambda: core, lock,
                               deliver, clock=clock)
         worker.start()
-        period = 1.0 / control_hz
-        started = False
-        t_next = clock()
-        cpu0 = wall0 = None
-        steps = 0
+        tasks = [asyncio.ensure_future(autopilot()), asyncio.ensure_future(ctl.run())]
         try:
-            while True:
-                t_next += period
-                await asyncio.sleep(max(0.0, t_next - clock()))
-                t = clock()
-                with lock:
-                    feed(t)
-                    if int((t - t0) / 0.1) != int((t - period - t0) / 0.1):
-                        core.on_nav(VehicleNavSample(t, np.array([0.0, 0.0, height_m]), np.zeros(3)))
-                        core.on_target_gps(TargetGpsSample(t, np.zeros(3), np.zeros(3)))
-                    if not started and t - t0 > 0.3:
-                        ok, why = core.start(t)
-                        started = True
-                        info["start"] = [ok, why]
-                    core.step(t)
-                t_after = clock()
-                if measuring[0]:
-                    steps += 1
-                    for t_cap, _t_del in pending:
-                        s.setpoint_ms.append((t_after - t_cap) * 1e3)
-                    pending.clear()
-                if not measuring[0] and t - t0 >= warmup_s:
-                    measuring[0] = True
-                    cpu0, wall0 = cpu_seconds_self(), clock()
-                if measuring[0] and clock() - wall0 >= duration_s:
-                    break
+            await asyncio.sleep(warmup_s)
+            measuring[0] = True
+            steps0 = ctl.steps
+            cpu0, wall0, th0 = cpu_seconds_self(), clock(), cpu_seconds_threads()
+            await asyncio.sleep(duration_s)
+            cpu = cpu_seconds_self() - cpu0
+            wall = clock() - wall0
+            th1 = cpu_seconds_threads()
+            info["cpu_pct_threads"] = {k: round(100.0 * (v - th0.get(k, 0.0)) / wall, 1) for k, v in th1.items()
+                                       if v - th0.get(k, 0.0) > 0.0}
+            measuring[0] = False
         finally:
+            for tk in tasks:
+                tk.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
             worker.stop()
-        cpu = cpu_seconds_self() - cpu0
-        wall = clock() - wall0
         info["phase"] = core.phase.value
-        info["steps"] = steps
+        info["steps"] = ctl.steps - steps0
+        info["step_rate_hz"] = round((ctl.steps - steps0) / wall, 1)
         info["worker"] = {"frames": worker.stats.frames, "detections": worker.stats.detections,
-                          "dropped": worker.stats.dropped}
+                          "dropped": worker.stats.dropped, "too_old": worker.stats.too_old}
+        info["tracker"] = {"search": tracker.stats.search_frames, "track": tracker.stats.track_frames,
+                           "window_fallbacks": tracker.stats.window_fallbacks}
         return 100.0 * cpu / wall
 
-    cpu_pct = asyncio.run(main())
+    try:
+        cpu_pct = asyncio.run(main())
+    finally:
+        sink.close()
+        out.close()
     return s, cpu_pct, info
 
 
 
 # ------------------------------------------------------------------ priority
-NICE = -5  # as the systemd unit and the demo run it: ahead of batch work on a shared machine
+NICE = -5  # as the systemd unit (scripts/precland.service.in Nice=-5) and the demo run it
+FIFO_PRIORITY = 10  # SCHED_FIFO priority of the "fifo" setting (the unit's CPUSchedulingPriority)
+PRIORITIES = ("none", "nice", "fifo")
+_priority = "nice"
+
+
+def apply_priority(kind: str, pid: int = 0) -> str:
+    """Run ``pid`` (0 = this process) as the unit would: ``none`` = nice 0, SCHED_OTHER;
+    ``nice`` = Nice=-5; ``fifo`` = CPUSchedulingPolicy=fifo, CPUSchedulingPriority=10.
+    Returns what was applied ("... (not permitted)" when the kernel refused)."""
+    try:
+        if kind == "fifo":
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+            return f"SCHED_FIFO {FIFO_PRIORITY}"
+        os.sched_setscheduler(pid, os.SCHED_OTHER, os.sched_param(0))
+        os.setpriority(os.PRIO_PROCESS, pid, NICE if kind == "nice" else 0)
+        return f"nice {NICE if kind == 'nice' else 0}"
+    except (OSError, AttributeError) as err:
+        return f"{kind} (not permitted: {err})"
 
 
 def _raise_priority() -> None:
-    """preexec for the real-time processes (and this one in pipeline mode); ignored where not permitted."""
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
+    """preexec for the real-time processes of demo mode (``--priority``; ignored where not permitted)."""
+    apply_priority(_priority)
+
+
+def _sitl_priority() -> None:
+    """sitl plays the autopilot, which has a processor of its own on a vehicle: nice -5 always."""
+    apply_priority("nice")
 
 
 # ------------------------------------------------------------------ demo mode
@@ -290,7 +432,7 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
     import socket
     import subprocess
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = TREE
     py = sys.executable
     help_text = subprocess.run([py, "-m", "sitl", "--help"], cwd=repo, capture_output=True, text=True, timeout=60).stdout
     if "--camera-port" not in help_text:
@@ -308,7 +450,7 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
     touchdown: list[str] = []
     try:
         sitl = subprocess.Popen(sitl_cmd, cwd=repo, stdout=subprocess.PIPE, stderr=open(workdir / "sitl.err", "w"),
-                                stdin=subprocess.DEVNULL, text=True, preexec_fn=_raise_priority)
+                                stdin=subprocess.DEVNULL, text=True, preexec_fn=_sitl_priority)
         procs.append(sitl)
 
         def read_stdout() -> None:
@@ -351,6 +493,14 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
         cpu = 100.0 * (c1 - c0) / (w1 - w0) if w1 > w0 else None
         info["landing_s"] = round(w1 - w0, 2)
         info["touchdown"] = json.loads(touchdown[0].split(" ", 1)[1]) if touchdown else None
+        # landed = on the pad, the land command's final ACK ACCEPTED, and no stale-input abort
+        err_text = (workdir / "companion.err").read_text(errors="replace")
+        info["stale_aborts"] = sum(1 for ln in err_text.splitlines() if "landing ended" in ln and "stale" in ln)
+        td = info["touchdown"]
+        info["landed"] = bool(td and td.get("on_pad") and "ACCEPTED" in " ".join(info.get("gcs", []))
+                              and info["stale_aborts"] == 0)
+        ends = [ln.split("landing ended:", 1)[1].strip() for ln in err_text.splitlines() if "landing ended:" in ln]
+        info["landing_end"] = ends[-1] if ends else None
     finally:
         for p in reversed(procs):
             if p.poll() is None:
@@ -427,6 +577,13 @@ def table(s: Samples, cpu_pct: float | None) -> str:
             continue
         out.append(f"{name:<12}{len(xs):>6}{percentile(xs, 50):>10.2f}{percentile(xs, 90):>10.2f}"
                    f"{percentile(xs, 99):>10.2f}{max(xs):>10.2f}")
+    if any(s.stage_ms.values()):
+        out.append("stages (capture -> setpoint sent, per frame; step / encode / send per control step):")
+        for name in STAGES:
+            xs = s.stage_ms[name]
+            if xs:
+                out.append(f"  {name:<10}{len(xs):>6}{percentile(xs, 50):>10.3f}{percentile(xs, 90):>10.3f}"
+                           f"{percentile(xs, 99):>10.3f}{max(xs):>10.3f}")
     out.append(f"frames {s.frames}, with the pad {s.detections}; (detector) = one frame alone, full search, "
                "not a latency; (det. CPU) = its CPU time, independent of other load")
     try:
@@ -440,10 +597,250 @@ def table(s: Samples, cpu_pct: float | None) -> str:
     return "\n".join(out)
 
 
+# ------------------------------------------------------------------ bench mode (the one command)
+HOG_SRC = """
+import os, sys, time
+os.setpriority(os.PRIO_PROCESS, 0, 0)  # normal priority whatever the parent runs at
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    pass
+"""
+
+
+class CpuHog:
+    """One busy process per core at normal priority (nice 0, SCHED_OTHER), each ending by itself after
+    ``max_s`` and killed on exit of the ``with`` block, whatever happens inside it."""
+
+    def __init__(self, max_s: float, n: int | None = None) -> None:
+        self.max_s = max_s
+        self.n = n or os.cpu_count() or 1
+        self.procs: list[Any] = []
+
+    def __enter__(self) -> "CpuHog":
+        import subprocess
+
+        for _ in range(self.n):
+            self.procs.append(subprocess.Popen([sys.executable, "-c", HOG_SRC, str(self.max_s)],
+                                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.DEVNULL, start_new_session=True,
+                                               preexec_fn=lambda: os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))))
+        time.sleep(0.3)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+        for p in self.procs:
+            p.wait()
+        self.procs.clear()
+
+
+def _temp_worktree(ref: str) -> tuple[Path, str]:
+    """``git worktree add --detach`` of ``ref`` in a temp dir; (path, full commit)."""
+    import subprocess
+    import tempfile
+
+    here = Path(__file__).resolve().parents[1]
+    commit = subprocess.run(["git", "rev-parse", "--verify", f"{ref}^{{commit}}"], cwd=here, capture_output=True,
+                            text=True, check=True).stdout.strip()
+    path = Path(tempfile.mkdtemp(prefix="bench-baseline-")) / "tree"
+    subprocess.run(["git", "worktree", "add", "--detach", str(path), commit], cwd=here, capture_output=True,
+                   text=True, check=True)
+    return path, commit
+
+
+def _remove_worktree(path: Path) -> None:
+    import shutil
+    import subprocess
+
+    here = Path(__file__).resolve().parents[1]
+    subprocess.run(["git", "worktree", "remove", "--force", str(path)], cwd=here, capture_output=True, text=True)
+    shutil.rmtree(path.parent, ignore_errors=True)
+
+
+def run_child(tree: Path, mode: str, args: argparse.Namespace, *, priority: str, timeout_s: float,
+              extra: list[str] | None = None) -> dict[str, Any]:
+    """This script in ``--mode mode`` on ``tree`` in a fresh process; its JSON line, with the raw
+    samples (``samples``) for pooling."""
+    import subprocess
+    import tempfile
+
+    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
+        raw = Path(f.name)
+    argv = [sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--mode", mode, "--json",
+            "--priority", priority, "--samples-out", str(raw), "--duration", str(args.duration),
+            "--camera-hz", str(args.camera_hz), "--control-hz", str(args.control_hz), "--seed", str(args.seed),
+            "--frames", str(args.frames), *(extra or [])]
+    try:
+        r = subprocess.run(argv, cwd=tree, capture_output=True, text=True, timeout=timeout_s)
+        lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+        if r.returncode != 0 or not lines:
+            return {"error": (r.stderr.strip().splitlines() or ["no output"])[-1], "samples": {}}
+        res = json.loads(lines[-1])
+        res["samples"] = json.loads(raw.read_text()) if raw.stat().st_size else {}
+        return res
+    except subprocess.TimeoutExpired:
+        return {"error": f"timed out after {timeout_s:.0f} s", "samples": {}}
+    finally:
+        raw.unlink(missing_ok=True)
+
+
+def _pool(runs: list[dict[str, Any]], key: str) -> list[float]:
+    return [x for r in runs for x in r.get("samples", {}).get(key, [])]
+
+
+def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    sp = _pool(runs, "setpoint_ms")
+    cpus = [r["cpu_pct_one_core"] for r in runs if r.get("cpu_pct_one_core") is not None]
+    out: dict[str, Any] = {"n": len(sp), "p50": percentile(sp, 50), "p90": percentile(sp, 90),
+                           "p99": percentile(sp, 99), "max": max(sp) if sp else float("nan"),
+                           "cpu": float(np.median(cpus)) if cpus else float("nan"),
+                           "detect_p50": percentile(_pool(runs, "detect_ms"), 50),
+                           "detect_p99": percentile(_pool(runs, "detect_ms"), 99),
+                           "schedule": next((r.get("schedule") for r in runs if r.get("schedule")), "tick"),
+                           "errors": [r["error"] for r in runs if "error" in r]}
+    for k in STAGES:
+        xs = _pool(runs, f"stage_{k}_ms")
+        if xs:
+            out[f"stage_{k}_p50"], out[f"stage_{k}_p99"] = percentile(xs, 50), percentile(xs, 99)
+    return out
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Quiet and loaded pipeline runs of this tree (and ``--baseline``'s, interleaved), a real-time
+    landing under the hog, optionally the priority settings under the hog; one table, one JSON line."""
+    trees: list[tuple[str, Path]] = [("current", Path(__file__).resolve().parents[1])]
+    base_path: Path | None = None
+    info: dict[str, Any] = {"load_avg_1min_start": os.getloadavg()[0], "cores": os.cpu_count(),
+                            "priority": args.priority}
+    if args.baseline:
+        base_path, commit = _temp_worktree(args.baseline)
+        trees.append(("baseline", base_path))
+        info["baseline"] = {"ref": args.baseline, "commit": commit}
+    one = args.duration + 40.0  # child time limit: rendering + detector warm-up + the measurement
+    res: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    landings: dict[str, dict[str, Any]] = {}
+    prio: dict[str, list[dict[str, Any]]] = {}
+    try:
+        for rnd in range(args.rounds):
+            order = trees if rnd % 2 == 0 else trees[::-1]  # interleaved, alternating who goes first
+            for name, tree in order:
+                print(f"# round {rnd + 1}: {name} quiet", file=sys.stderr, flush=True)
+                res.setdefault((name, "quiet"), []).append(run_child(tree, "pipeline", args, priority=args.priority,
+                                                                     timeout_s=one))
+            with CpuHog(max_s=len(order) * one + 10.0):
+                for name, tree in order:
+                    print(f"# round {rnd + 1}: {name} loaded", file=sys.stderr, flush=True)
+                    res.setdefault((name, "loaded"), []).append(run_child(tree, "pipeline", args, priority=args.priority,
+                                                                          timeout_s=one))
+        if args.priority_compare:
+            with CpuHog(max_s=len(PRIORITIES) * args.rounds * one + 10.0):
+                for rnd in range(args.rounds):
+                    for kind in PRIORITIES:
+                        print(f"# priority {kind} loaded", file=sys.stderr, flush=True)
+                        prio.setdefault(kind, []).append(run_child(trees[0][1], "pipeline", args, priority=kind,
+                                                                   timeout_s=one))
+        if args.landing != "none":
+            for name, tree in (trees if args.landing == "both" else trees[:1]):
+                print(f"# {name}: real-time landing under the hog", file=sys.stderr, flush=True)
+                with CpuHog(max_s=args.timeout + 90.0):
+                    landings[name] = run_child(tree, "demo", args, priority=args.priority, timeout_s=args.timeout + 90.0,
+                                               extra=["--timeout", str(args.timeout), "--scenario", args.scenario])
+    finally:
+        if base_path is not None:
+            _remove_worktree(base_path)
+    summ = {k: _summary(v) for k, v in res.items()}
+    print(bench_table(summ, landings, {k: _summary(v) for k, v in prio.items()}, info))
+    cur_q, cur_l = summ[("current", "quiet")], summ[("current", "loaded")]
+    land = landings.get("current", {})
+    out: dict[str, Any] = {
+        "latency_p50_ms": cur_q["p50"], "latency_p99_ms": cur_q["p99"], "cpu_pct_one_core": cur_q["cpu"],
+        "latency_p99_ms_loaded": cur_l["p99"], "latency_p50_ms_loaded": cur_l["p50"],
+        "landed_loaded": land.get("landed") if land else None,
+        "landing_loaded": {k: land.get(k) for k in ("touchdown", "landing_end", "stale_aborts", "cpu_pct_one_core",
+                                                     "latency_p50_ms", "latency_p99_ms", "error") if k in land},
+        "stages_ms": {k: [cur_q.get(f"stage_{k}_p50"), cur_q.get(f"stage_{k}_p99")] for k in STAGES},
+        "detect_p50_ms": cur_q["detect_p50"], "detect_p99_ms": cur_q["detect_p99"],
+        "rounds": args.rounds, "duration_s": args.duration, "camera_hz": args.camera_hz, "control_hz": args.control_hz,
+        "load_avg_1min_end": os.getloadavg()[0], **info,
+    }
+    if ("baseline", "quiet") in summ:
+        bq, bl = summ[("baseline", "quiet")], summ[("baseline", "loaded")]
+        bland = landings.get("baseline", {})
+        out["baseline"].update({"latency_p50_ms": bq["p50"], "latency_p99_ms": bq["p99"], "cpu_pct_one_core": bq["cpu"],
+                                "latency_p99_ms_loaded": bl["p99"],
+                                "landed_loaded": bland.get("landed") if bland else None})
+    if prio:
+        out["priority_loaded"] = {k: {"p50": v["p50"], "p99": v["p99"], "cpu": v["cpu"]}
+                                  for k, v in ((k, _summary(x)) for k, x in prio.items())}
+    errors = [e for v in summ.values() for e in v["errors"]] + [v["error"] for v in landings.values() if "error" in v]
+    if errors:
+        out["errors"] = errors
+    if args.json:
+        print(json.dumps(_finite(out)))
+    return 0 if not errors else 1
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_finite(x) for x in v]
+    return v
+
+
+def bench_table(summ: dict[tuple[str, str], dict[str, Any]], landings: dict[str, dict[str, Any]],
+                prio: dict[str, dict[str, Any]], info: dict[str, Any]) -> str:
+    def f(x: Any, w: int = 8, d: int = 2) -> str:
+        return f"{x:>{w}.{d}f}" if isinstance(x, float) and math.isfinite(x) else f"{'-':>{w}}"
+
+    out = [f"capture -> setpoint sent, 752x480 camera frames at 30 Hz, {info['cores']} cores, "
+           f"priority {info['priority']}",
+           f"{'tree':<10}{'run':<8}{'step on':<9}{'n':>6}{'p50 ms':>8}{'p90 ms':>8}{'p99 ms':>8}{'max ms':>8}"
+           f"{'CPU %':>8}{'det p50':>8}{'det p99':>8}"]
+    for (name, run), v in sorted(summ.items(), key=lambda kv: (kv[0][1] != "quiet", kv[0][0] != "current")):
+        out.append(f"{name:<10}{run:<8}{v['schedule']:<9}{v['n']:>6}{f(v['p50'])}{f(v['p90'])}{f(v['p99'])}"
+                   f"{f(v['max'])}{f(v['cpu'], 8, 1)}{f(v['detect_p50'])}{f(v['detect_p99'])}")
+    cur = summ.get(("current", "quiet"), {})
+    if any(f"stage_{k}_p50" in cur for k in STAGES):
+        out.append("where it goes (current, quiet): " + ", ".join(
+            f"{k} {cur.get(f'stage_{k}_p50', float('nan')):.2f}/{cur.get(f'stage_{k}_p99', float('nan')):.2f}"
+            for k in STAGES) + " ms (p50/p99)")
+    for kind, v in prio.items():
+        out.append(f"priority {kind:<5} under the hog: p50 {f(v['p50'], 0)} ms, p99 {f(v['p99'], 0)} ms, "
+                   f"CPU {f(v['cpu'], 0, 1)} %")
+    for name, land in landings.items():
+        if "error" in land:
+            out.append(f"landing under the hog ({name}): error: {land['error']}")
+            continue
+        td = land.get("touchdown") or {}
+        out.append(f"landing under the hog ({name}): landed {land.get('landed')}, "
+                   f"error {td.get('error_m', float('nan')):.2f} m, end '{land.get('landing_end')}', "
+                   f"stale aborts {land.get('stale_aborts')}, companion CPU {f(land.get('cpu_pct_one_core'), 0, 1)} %, "
+                   f"record latency p50/p99 {f(land.get('latency_p50_ms'), 0)}/{f(land.get('latency_p99_ms'), 0)} ms")
+    out.append(f"load average {info['load_avg_1min_start']:.2f} at the start (other processes inflate the tails); "
+               "goals: quiet p50 <= 5 ms, p99 <= 10 ms, CPU <= 15 %; loaded p99 <= 30 ms and a landing")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench_latency.py", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
-    ap.add_argument("--mode", choices=("pipeline", "demo", "record"), default="pipeline")
+    ap.add_argument("--mode", choices=("bench", "pipeline", "demo", "record"), default="bench")
+    ap.add_argument("--baseline", metavar="REF",
+                    help="bench mode: also measure this commit (checked out in a temp git worktree), interleaved")
+    ap.add_argument("--rounds", type=int, default=2, help="bench mode: interleaved rounds of quiet + loaded runs")
+    ap.add_argument("--landing", choices=("current", "both", "none"), default="current",
+                    help="bench mode: the real-time landing under the hog for this tree, both trees, or none")
+    ap.add_argument("--priority-compare", action="store_true",
+                    help="bench mode: also pipeline runs under the hog at each priority (none, nice, fifo)")
+    ap.add_argument("--priority", choices=PRIORITIES, default="nice",
+                    help="how the measured process runs: nice 0, Nice=-5 (the unit, default), SCHED_FIFO 10")
+    ap.add_argument("--tree", help="measure the sources in this directory (set by --baseline)")
+    ap.add_argument("--samples-out", help="write the raw samples here as JSON (bench mode pools them)")
     ap.add_argument("--scenario", default="bench_ueye752",
                     help="sitl scenario (demo mode; default bench_ueye752: 752x480 at 30 Hz, no simulated delay)")
     ap.add_argument("--companion-config", default="bench-px4-ueye752.yaml",
@@ -461,11 +858,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
     args = ap.parse_args(argv)
 
-    info: dict[str, Any] = {"mode": args.mode}
+    global _priority
+    _priority = args.priority
+    if args.mode == "bench":
+        return run_bench(args)
+    info: dict[str, Any] = {"mode": args.mode, "tree": str(TREE)}
     cpu_pct: float | None
     if args.mode == "pipeline":
-        _raise_priority()
-        info["nice"] = os.nice(0)
+        info["priority"] = apply_priority(args.priority)
+        sys.setswitchinterval(0.001)  # as companion.daemon.Daemon.run does (the camera thread vs the loop)
         s, cpu_pct, more = run_pipeline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
                                         n_frames=max(1, args.frames))
         info.update(more)
@@ -482,7 +883,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_latency: {err}", file=sys.stderr)
             return 1
         info.update(more)
-        info.update({"workdir": str(wd), "companion_config": args.companion_config, "nice": NICE})
+        info.update({"workdir": str(wd), "companion_config": args.companion_config, "priority": args.priority})
     else:
         if not args.record:
             print("bench_latency: --mode record needs --record DIR", file=sys.stderr)
@@ -491,6 +892,10 @@ def main(argv: list[str] | None = None) -> int:
         cpu_pct = sample_pid_cpu(args.pid, args.duration) if args.pid else None
         info["record"] = args.record
     print(table(s, cpu_pct))
+    if args.samples_out:
+        raw = {"setpoint_ms": s.setpoint_ms, "detect_ms": s.detect_ms, "deliver_ms": s.deliver_ms,
+               **{f"stage_{k}_ms": v for k, v in s.stage_ms.items()}}
+        Path(args.samples_out).write_text(json.dumps(raw))
     if args.json:
         res = {
             "latency_p50_ms": percentile(s.setpoint_ms, 50),
