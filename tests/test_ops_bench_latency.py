@@ -62,7 +62,7 @@ def test_cpu_of_a_pid_from_proc():
 
 
 def test_pipeline_run_ends_with_the_json_contract():
-    r = subprocess.run([sys.executable, str(SCRIPT), "--duration", "1.5", "--frames", "6", "--json"],
+    r = subprocess.run([sys.executable, str(SCRIPT), "--mode", "pipeline", "--duration", "1.5", "--frames", "6", "--json"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -71,3 +71,30 @@ def test_pipeline_run_ends_with_the_json_contract():
     assert res["latency_p50_ms"] <= res["latency_p99_ms"]
     assert res["detections"] > 10 and res["resolution"] == "752x480"  # the pad was really detected
     assert res["latency_p50_ms"] > res["detect_p50_ms"] > 0  # the setpoint comes after the detection
+    assert res["schedule"] == "kick"  # the daemon's schedule: a frame's measurement steps the core
+    # the per-stage breakdown is in the table
+    for name in bench_latency.STAGES:
+        assert f"  {name} " in r.stdout, name
+
+
+def test_bench_mode_adds_the_loaded_run_and_kills_its_hog():
+    r = subprocess.run([sys.executable, str(SCRIPT), "--duration", "1.5", "--frames", "6", "--rounds", "1",
+                        "--landing", "none", "--json"], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for k in ("latency_p50_ms", "latency_p99_ms", "cpu_pct_one_core", "latency_p99_ms_loaded"):
+        assert isinstance(res[k], float) and res[k] > 0, k
+    assert "landed_loaded" in res and res["landed_loaded"] is None  # no landing asked for
+    assert "current   loaded" in r.stdout and "current   quiet" in r.stdout
+    assert all(v[0] is not None and v[0] >= 0 for v in res["stages_ms"].values()), res["stages_ms"]
+
+
+def test_cpu_hog_is_busy_at_normal_priority_and_always_killed():
+    os.nice(0)
+    with bench_latency.CpuHog(max_s=30.0, n=2) as hog:
+        pids = [p.pid for p in hog.procs]
+        assert bench_latency.sample_pid_cpu(pids[0], 0.5) > 2.0
+        assert all(os.getpriority(os.PRIO_PROCESS, pid) == 0 for pid in pids)
+        assert all(os.sched_getscheduler(pid) == os.SCHED_OTHER for pid in pids)
+    for pid in pids:  # reaped and gone, long before their 30 s
+        assert not Path(f"/proc/{pid}").exists()
