@@ -7,6 +7,7 @@ from vision import CameraModel, WindowConfig, compute_window, predicted_in_camer
 
 CAM = CameraModel(width_px=752, height_px=480, fx_px=430, fy_px=430, cx_px=375.5, cy_px=239.5)
 FIXED = WindowConfig(adaptive=False)
+THESIS = WindowConfig(adaptive=False, shift_inside=False)  # 4.2.2 as written: clamp, 85 % rule
 
 
 def test_centred_on_reprojection_with_thesis_size():
@@ -17,16 +18,34 @@ def test_centred_on_reprojection_with_thesis_size():
     assert abs((w.x0 + w.x1) / 2 - u) <= 1 and abs((w.y0 + w.y1) / 2 - v) <= 1
 
 
-def test_clamped_when_small_shift_full_frame_below_85_percent():
+def test_thesis_rule_clamped_when_small_shift_full_frame_below_85_percent():
     # centre near the left edge: clamped side keeps > 85 % -> still a window
     u_target = 188 - 0.1 * 376  # loses 10 % of the width
     p = np.array([(u_target - CAM.cx_px) / CAM.fx_px, 0.0, 1.0]) * 4.0
-    w = compute_window(CAM, p, FIXED)
+    w = compute_window(CAM, p, THESIS)
     assert w is not None and w.x0 == 0 and w.x1 - w.x0 >= 0.85 * 376
     u_target = 188 - 0.2 * 376  # loses 20 %: the thesis processes the whole image
     p = np.array([(u_target - CAM.cx_px) / CAM.fx_px, 0.0, 1.0]) * 4.0
+    assert compute_window(CAM, p, THESIS) is None
+    assert compute_window(CAM, p, WindowConfig(adaptive=False, min_fraction=0.5, shift_inside=False)) is not None
+
+
+def test_window_crossing_the_border_is_shifted_inside_keeping_its_size():
+    for u_target, v_target in ((188 - 0.2 * 376, 240.0), (752 - 30.0, 240.0), (376.0, 5.0), (3.0, 470.0)):
+        p = np.array([(u_target - CAM.cx_px) / CAM.fx_px, (v_target - CAM.cy_px) / CAM.fy_px, 1.0]) * 4.0
+        ideal = compute_window(CAM, p, WindowConfig(adaptive=False, min_fraction=0.0, shift_inside=False))
+        w = compute_window(CAM, p, FIXED)
+        assert w is not None, (u_target, v_target)
+        assert 0 <= w.x0 and w.x1 <= 752 and 0 <= w.y0 and w.y1 <= 480
+        assert w.x1 - w.x0 in (376, 377) and w.y1 - w.y0 in (240, 241)  # not shrunk
+        # everything the clamped window covered is still covered (nothing near the prediction is lost)
+        assert w.x0 <= ideal.x0 and ideal.x1 <= w.x1 and w.y0 <= ideal.y0 and ideal.y1 <= w.y1
+        assert w.x0 <= u_target < w.x1 and w.y0 <= v_target < w.y1
+
+
+def test_predicted_centre_out_of_view_is_the_whole_frame():
+    p = np.array([(-20.0 - CAM.cx_px) / CAM.fx_px, 0.0, 1.0]) * 4.0  # 20 px left of the image
     assert compute_window(CAM, p, FIXED) is None
-    assert compute_window(CAM, p, WindowConfig(adaptive=False, min_fraction=0.5)) is not None
 
 
 def test_no_prediction_behind_camera_or_nan_is_full_frame():

@@ -2,7 +2,18 @@
 
 (4.10)-(4.11): w_UL = P_image - half, w_BR = P_image + half, clamped to the
 image; if clamping shrinks either side below ``min_fraction`` (85 % in the
-thesis) the whole frame is processed instead.  The caller may ask for a
+thesis) the whole frame is processed instead.
+
+Departure from 4.2.2 (``shift_inside``, on by default): a window that crosses the image border
+is *shifted* inside the image, keeping its size, instead of being clamped and, below 85 %, given
+up for the whole frame.  The shifted window contains every pixel of the ideal window that lies
+in the image (the part beyond the border does not exist either way), so it finds whatever the
+thesis's whole-frame fallback would find near the prediction, at the window's cost: the pad
+near the image edge (about 4 % of tracking frames at 752x480, issue 13) no longer costs a
+whole-frame search, which made the detector's p99 three times its median.  The whole frame is
+still searched when the predicted centre itself is outside the image (the prediction says the
+pad is not in view: no window can be trusted), and the tracker searches it after a windowed miss.
+The caller may ask for a
 smaller window (``size_px``; never below ``min_size_px``, never above the
 configured size): the tracker sizes it to the tags worth finding at the
 predicted range plus the prediction's uncertainty, because at 20 m a
@@ -26,7 +37,9 @@ from .camera_model import CameraModel
 class WindowConfig:
     width_px: int = param(376, min=16, max=8192, unit="px", doc="window size at most (thesis: 376 x 240)")
     height_px: int = param(240, min=16, max=8192, unit="px")
-    min_fraction: float = param(0.85, min=0.0, max=1.0, doc="clamped side below this fraction -> full frame")
+    min_fraction: float = param(0.85, min=0.0, max=1.0, doc="clamped side below this fraction -> full frame "
+                                "(only without shift_inside)")
+    shift_inside: bool = True  # a window crossing the border is moved inside the image, not clamped (see above)
     adaptive: bool = True
     min_size_px: int = param(96, min=16, max=4096, unit="px")
     useful_tag_px: float = param(14.0, min=6.0, max=500.0, unit="px", doc="tags smaller than this are not targeted")
@@ -65,6 +78,14 @@ def compute_window(
         h = min(h, max(float(cfg.min_size_px), float(size_px[1])))
     ideal_x0, ideal_y0 = uv[0] - w / 2.0, uv[1] - h / 2.0  # (4.10)
     ideal_x1, ideal_y1 = uv[0] + w / 2.0, uv[1] + h / 2.0  # (4.11)
+    if cfg.shift_inside:
+        if not (0.0 <= uv[0] < camera.width_px and 0.0 <= uv[1] < camera.height_px):
+            return None  # the predicted centre is out of view: the whole frame
+        x0, x1 = _shift_inside(ideal_x0, ideal_x1, camera.width_px)
+        y0, y1 = _shift_inside(ideal_y0, ideal_y1, camera.height_px)
+        if x1 - x0 >= camera.width_px and y1 - y0 >= camera.height_px:
+            return None
+        return Window(x0, y0, x1, y1)
     x0 = max(0, int(math.floor(ideal_x0)))
     y0 = max(0, int(math.floor(ideal_y0)))
     x1 = min(camera.width_px, int(math.ceil(ideal_x1)))
@@ -74,3 +95,15 @@ def compute_window(
     if x1 - x0 >= camera.width_px and y1 - y0 >= camera.height_px:
         return None
     return Window(x0, y0, x1, y1)
+
+
+def _shift_inside(lo: float, hi: float, size: int) -> tuple[int, int]:
+    """[lo, hi) rounded outwards and moved (not shrunk) into [0, size); the whole range if it is wider."""
+    a, b = int(math.floor(lo)), int(math.ceil(hi))
+    if b - a >= size:
+        return 0, size
+    if a < 0:
+        return 0, b - a
+    if b > size:
+        return size - (b - a), size
+    return a, b
