@@ -45,7 +45,10 @@ class WindowConfig:
     useful_tag_px: float = param(14.0, min=6.0, max=500.0, unit="px", doc="tags smaller than this are not targeted")
     sigma_m: float = param(0.05, min=0.0, max=10.0, unit="m", doc="assumed prediction error, fixed part")
     sigma_frac: float = param(0.02, min=0.0, max=1.0, doc="assumed prediction error per metre of range")
-    n_sigma: float = param(2.5, min=0.0, max=10.0, doc="window half-size margin in prediction sigmas")
+    # 3 sigmas, not 2.5: with a Gaussian prediction error per image axis, 2.5 sigma leaves ~2.5 % of
+    # frames with the pad outside the window on one of the two axes, each paying a window and then a
+    # whole-frame search (the detector's p99); 3 sigma leaves ~0.5 %, under the 1 % a p99 sees (issue 13).
+    n_sigma: float = param(3.0, min=0.0, max=10.0, doc="window half-size margin in prediction sigmas")
 
 
 @dataclass(frozen=True)
