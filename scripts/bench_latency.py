@@ -465,7 +465,7 @@ def run_demo(scenario: str, seed: int, timeout_s: float, workdir: Path,
         procs.append(comp)
         # scripts/gcs land --wait: retried while refused ("timesync not converged" right after start-up);
         # the accepted run follows the landing to its final ACK while the companion's CPU is sampled.
-        t_end = time.monotonic() + 60.0
+        t_end = time.monotonic() + 120.0  # TIMESYNC converges slowly on a loaded machine (round trips > 50 ms discarded)
         gcs_cmd = [py, str(repo / "scripts" / "gcs"), "land", "--url", f"udpin://127.0.0.1:{gcs}", "--timeout", "5",
                    "--wait", str(timeout_s)]
         c0 = w0 = c1 = w1 = None
