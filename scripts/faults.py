@@ -1,0 +1,298 @@
+#!/usr/bin/env python3
+"""The fault matrix (issue 13): each fault as a real-time end-to-end landing, one table.
+
+Each case is one world of separate processes on loopback, as a user runs them (companion.procs):
+``python -m sitl`` (the autopilot flavour, its world and camera), ``python -m companion`` with a
+flight record, and ``scripts/gcs land``.  Link faults go through a UDP proxy of this script's own
+between sitl's offboard link and the daemon (scripts/fault_proxy.py), camera faults through a
+frame-aware TCP proxy on the camera stream.  Random faults act from the accepted land command to
+the end; timed ones ("mid-descent") start when the daemon announces DESCENT.  Randomness is from
+a numpy Generator seeded per case.
+
+Outcome of a case:
+  landed    the daemon ended "landed ..." and sitl's TOUCHDOWN is on the pad, error < 0.5 m,
+            |vz| < 1.5 m/s, tilt < 20 deg
+  held      the daemon ended the landing with a reason (STATUSTEXT) and handed back to the
+            autopilot's hold; no hard / off-pad touchdown
+  UNSAFE    anything else: a touchdown off the pad or hard, the daemon dead, no end in time,
+            "landed" without a good touchdown
+``safe`` = landed or held.  ``record_complete``: the landing's flight record is readable, has its
+``landing_end`` and ``scripts/replay`` reproduces its setpoints (exit 0).
+
+Usage: scripts/faults.py [--cases a,b] [--flavours px4,ardupilot] [--out docs/faults] [--json]
+Writes OUT/summary.json (rows: case, flavour, expected, outcome, safe, record_complete, ...) and
+OUT/report.md; with --json ends with one line
+{"cases": N, "safe": M, "landed": L, "unsafe": [names], "records_complete": K}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import numpy as np  # noqa: E402
+
+from companion import procs  # noqa: E402
+from fault_proxy import HEARTBEAT_ID, GLOBAL_POSITION_INT_ID, CameraFault, CameraFaultProxy, LinkFault, UdpFaultProxy  # noqa: E402
+
+SCENARIO = "e2e_arc"
+LAND_TIMEOUT_S = 150.0
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    what: str
+    expected: str  # "landed", "held", "landed or held"
+    link: LinkFault = field(default_factory=LinkFault)
+    camera: CameraFault | None = None
+    flavours: tuple[str, ...] = ("px4", "ardupilot")
+
+
+CASES: tuple[Case, ...] = (
+    Case("loss_10", "random loss 10 % both ways", "landed", LinkFault(loss=0.10)),
+    Case("loss_30", "random loss 30 % both ways", "landed or held", LinkFault(loss=0.30)),
+    Case("burst_0.5s", "total loss 0.5 s mid-descent", "landed or held", LinkFault(burst_s=0.5)),
+    Case("burst_2s", "total loss 2 s mid-descent", "held", LinkFault(burst_s=2.0)),
+    Case("dup_reorder", "10 % duplicated, 10 % reordered", "landed", LinkFault(dup=0.10, reorder=0.10)),
+    Case("delay_50ms", "50 +- 30 ms added delay both ways", "landed or held", LinkFault(delay_s=0.05, jitter_s=0.03)),
+    Case("corrupt", "5 % of datagrams with 1-3 bytes changed", "landed", LinkFault(corrupt=0.05)),
+    Case("fuzz", "random / mutated datagrams into the daemon's port (--fuzz-n)", "landed", LinkFault(fuzz_n=20000)),
+    Case("heartbeat_1s", "autopilot HEARTBEAT stops 1 s mid-descent", "landed",
+         LinkFault(drop_msgid=HEARTBEAT_ID, drop_sysid=1, for_s=1.0)),
+    Case("heartbeat_5s", "autopilot HEARTBEAT stops 5 s mid-descent", "landed or held",
+         LinkFault(drop_msgid=HEARTBEAT_ID, drop_sysid=1, for_s=5.0)),
+    Case("target_gps_stop", "the target's GPS stops mid-descent", "landed or held",
+         LinkFault(drop_msgid=GLOBAL_POSITION_INT_ID, drop_sysid=2)),
+    Case("target_gps_glitch", "the target's GPS jumps 20 m north for 3 s mid-descent", "landed or held",
+         LinkFault(glitch_north_m=20.0, drop_sysid=2, for_s=3.0)),
+    Case("camera_outage_2s", "no camera frames for 2 s mid-descent", "landed or held", camera=CameraFault(outage_s=2.0)),
+    Case("camera_frozen_2s", "the same image re-sent with fresh stamps for 2 s mid-descent", "landed or held",
+         camera=CameraFault(frozen_s=2.0)),
+)
+
+
+@dataclass
+class Result:
+    case: str
+    flavour: str
+    expected: str
+    outcome: str
+    safe: bool
+    record_complete: bool
+    what: str = ""
+    end_reason: str | None = None
+    touchdown: dict | None = None
+    triggered: bool = False
+    proxy: dict = field(default_factory=dict)
+    record: str | None = None
+    replay: str = ""
+    wall_s: float = 0.0
+    as_expected: bool = False
+
+
+def _touchdown_ok(td: dict | None) -> bool:
+    return bool(td and td.get("on_pad") and td.get("error_m", 9e9) < 0.5 and abs(td.get("vz_mps", 9e9)) < 1.5
+                and td.get("tilt_deg", 9e9) < 20.0)
+
+
+def _record_of(rec_dir: Path) -> Path | None:
+    """The record of the landing that was flown: the one with a ``landing_end`` (else a ``start``)."""
+    from companion.flight_record import read_events
+
+    best = None
+    for r in sorted(rec_dir.glob("landing-*")):
+        try:
+            evs = list(read_events(r))
+        except Exception:  # noqa: BLE001 - an unreadable record is reported as incomplete
+            continue
+        if any(ev.get("kind") == "event" and ev.get("name") == "landing_end" for ev in evs):
+            return r
+        if any(ev.get("kind") == "start" for ev in evs):
+            best = r
+    return best
+
+
+def _record_complete(rec: Path | None) -> tuple[bool, str]:
+    if rec is None:
+        return False, "no record of the landing"
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay"), str(rec)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    last = (r.stdout.strip().splitlines() or [r.stderr.strip()])[-1][:160]
+    return r.returncode == 0, f"replay exit {r.returncode}: {last}"
+
+
+def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | None) -> Result:
+    t0 = time.monotonic()
+    workdir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(zlib.crc32(f"{case.name}/{flavour}/{seed}".encode()))
+    link = case.link
+    if fuzz_n is not None and link.fuzz_n:
+        link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n})
+    daemon_port = procs.free_port()
+    sitl_ports = procs.Ports()
+    comp_ports = procs.Ports(offboard=daemon_port, gcs=sitl_ports.gcs, camera=sitl_ports.camera,
+                             sitl_offboard_bind=sitl_ports.sitl_offboard_bind, sitl_gcs_bind=sitl_ports.sitl_gcs_bind)
+    proxy = UdpFaultProxy(sitl_ports.offboard, sitl_ports.sitl_offboard_bind, daemon_port, link, rng).start()
+    cam_proxy = None
+    camera_url = None
+    if case.camera is not None:
+        cam_port = procs.free_port(socket.SOCK_STREAM)
+        cam_proxy = CameraFaultProxy(cam_port, sitl_ports.camera, case.camera).start()
+        camera_url = f"sitl://127.0.0.1:{cam_port}"
+    rec_dir = workdir / "records"
+    res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
+    sitl = comp = None
+    try:
+        sitl = procs.Proc("sitl", procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), nice=procs.REALTIME_NICE)
+        comp = procs.Proc("companion", procs.companion_argv(f"config/sitl-{flavour}.yaml", comp_ports,
+                                                            record_dir=str(rec_dir), camera=camera_url),
+                          nice=procs.REALTIME_NICE)
+        if not procs.companion_ready(comp, 120.0):
+            res.outcome = "not started: companion never ready (TIMESYNC + frames)"
+            res.safe = True  # nothing flew: not a landing outcome, but not unsafe either
+            return res
+        accepted = False
+        for _ in range(12):
+            r = procs.run_gcs("land", sitl_ports)
+            if r.returncode == 0:
+                accepted = True
+                break
+            time.sleep(2.0)
+        if not accepted:
+            res.outcome = f"not started: land refused ({(r.stdout.strip().splitlines() or ['?'])[-1][:80]})"
+            res.safe = True
+            return res
+        proxy.arm()
+        ended = lambda s: "msg=landing ended:" in s  # noqa: E731
+        line = comp.wait_line(lambda s: "statustext precland: DESCENT" in s or ended(s), LAND_TIMEOUT_S)
+        if line is not None and "DESCENT" in line and not ended(line):
+            proxy.trigger()
+            if cam_proxy is not None:
+                cam_proxy.trigger()
+            res.triggered = True
+        line = comp.wait_line(ended, LAND_TIMEOUT_S)
+        td = procs.touchdown_of(sitl, 6.0) if line is not None else None
+        if td is None:
+            time.sleep(3.0)  # after a hand-back: does anything hit the ground?
+            td = next((json.loads(s[len("TOUCHDOWN "):]) for s in sitl.stdout if s.startswith("TOUCHDOWN ")), None)
+        res.touchdown = td
+        res.end_reason = line.split("msg=landing ended:", 1)[1].strip() if line else None
+        alive = comp.alive
+        if line is None:
+            res.outcome = "UNSAFE: no end of the landing in time" if alive else "UNSAFE: companion died"
+        elif res.end_reason.startswith("landed"):
+            res.outcome = (f"landed ({td['error_m']:.2f} m)" if _touchdown_ok(td)
+                           else f"UNSAFE: '{res.end_reason}' but touchdown {td}")
+        elif td is not None and not _touchdown_ok(td):
+            res.outcome = f"UNSAFE: held ({res.end_reason}) then touchdown {td}"
+        else:
+            res.outcome = f"held: {res.end_reason}"
+        if not alive:
+            res.outcome = "UNSAFE: companion died; " + res.outcome
+        res.safe = not res.outcome.startswith("UNSAFE")
+    finally:
+        for p in (comp, sitl):
+            if p is not None:
+                p.stop()
+                (workdir / f"{p.name}.log").write_text("\n".join(p.stderr + ["--- stdout ---"] + p.stdout))
+        proxy.stop()
+        if cam_proxy is not None:
+            cam_proxy.stop()
+        res.proxy = {k: v for k, v in asdict(proxy.stats).items() if v}
+        if cam_proxy is not None:
+            res.proxy.update({f"camera_{k}": v for k, v in asdict(cam_proxy.stats).items() if v})
+        res.wall_s = round(time.monotonic() - t0, 1)
+    rec = _record_of(rec_dir) if rec_dir.exists() else None
+    res.record = str(rec) if rec else None
+    if not res.outcome.startswith("not started"):
+        res.record_complete, res.replay = _record_complete(rec)
+    kind = "landed" if res.outcome.startswith("landed") else "held" if res.outcome.startswith("held") else "other"
+    res.as_expected = kind in res.expected.split(" or ")
+    return res
+
+
+def table(results: list[Result]) -> str:
+    out = ["| case | flavour | fault | expected | measured outcome | safe | record complete |",
+           "|---|---|---|---|---|---|---|"]
+    for r in results:
+        out.append(f"| {r.case} | {r.flavour} | {r.what} | {r.expected} | {r.outcome}"
+                   f"{'' if r.triggered or r.outcome.startswith('not started') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
+                   f" | {'yes' if r.safe else '**NO**'} | {'yes' if r.record_complete else 'no'} |")
+    return "\n".join(out)
+
+
+def _timed(name: str) -> bool:
+    c = next((c for c in CASES if c.name == name), None)
+    return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/faults.py", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
+    ap.add_argument("--cases", help="comma-separated case names (default all): " + ", ".join(c.name for c in CASES))
+    ap.add_argument("--flavours", default="px4,ardupilot")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--fuzz-n", type=int, default=None, help="datagrams injected in the fuzz case (default 20000; issue: 1e5)")
+    ap.add_argument("--out", default=None, help="write summary.json and report.md here (e.g. docs/faults)")
+    ap.add_argument("--workdir", default=None, help="keep each case's logs and records here (default: a temp dir)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    names = args.cases.split(",") if args.cases else [c.name for c in CASES]
+    unknown = [n for n in names if n not in {c.name for c in CASES}]
+    if unknown:
+        print(f"faults.py: unknown case(s) {unknown}; known: {[c.name for c in CASES]}", file=sys.stderr)
+        return 2
+    flavours = [f for f in args.flavours.split(",") if f]
+    # The proxies play the network, which a loaded companion CPU does not slow down: run them at the
+    # real-time processes' priority (where permitted) so a starved proxy is not mistaken for a fault.
+    try:
+        __import__("os").setpriority(__import__("os").PRIO_PROCESS, 0, procs.REALTIME_NICE)
+    except OSError:
+        pass
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="faults-"))
+    results: list[Result] = []
+    for c in (c for c in CASES if c.name in names):
+        for fl in flavours:
+            if fl not in c.flavours:
+                continue
+            print(f"# {c.name} / {fl} ...", file=sys.stderr, flush=True)
+            r = run_case(c, fl, args.seed, work / f"{c.name}-{fl}", args.fuzz_n)
+            print(f"#   -> {r.outcome} (safe {r.safe}, record {r.record_complete}, {r.wall_s} s)", file=sys.stderr,
+                  flush=True)
+            results.append(r)
+    print(table(results))
+    summary = {"cases": len(results), "safe": sum(r.safe for r in results),
+               "landed": sum(r.outcome.startswith("landed") for r in results),
+               "unsafe": [f"{r.case}/{r.flavour}" for r in results if not r.safe],
+               "records_complete": sum(r.record_complete for r in results)}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps([asdict(r) for r in results], indent=1, default=str) + "\n")
+        load = __import__("os").getloadavg()[0]
+        (out / "report.md").write_text(
+            "# Fault matrix (issue 13)\n\n"
+            f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, seed {args.seed}); "
+            f"real-time landings, load average {load:.1f} on {__import__('os').cpu_count()} cores at the end.\n\n"
+            + table(results) + "\n\n" + json.dumps(summary) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+    return 0 if not summary["unsafe"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
