@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -135,7 +137,19 @@ def _record_complete(rec: Path | None) -> tuple[bool, str]:
     return r.returncode == 0, f"replay exit {r.returncode}: {last}"
 
 
-def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | None) -> Result:
+FIFO_PRIORITY = 10  # scripts/precland.service.in: CPUSchedulingPolicy=fifo, CPUSchedulingPriority=10
+
+
+def _with_priority(argv: list[str], priority: str) -> list[str]:
+    """``fifo``: run under SCHED_FIFO 10 as the systemd unit runs the daemon (sitl, the autopilot, too:
+    it has a processor of its own on a vehicle); ``nice``: nice -5 only (procs.REALTIME_NICE)."""
+    if priority == "fifo" and shutil.which("chrt"):
+        return ["chrt", "-f", str(FIFO_PRIORITY), *argv]
+    return argv
+
+
+def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | None,
+             priority: str = "fifo") -> Result:
     t0 = time.monotonic()
     workdir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(zlib.crc32(f"{case.name}/{flavour}/{seed}".encode()))
@@ -157,9 +171,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
     sitl = comp = None
     try:
-        sitl = procs.Proc("sitl", procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), nice=procs.REALTIME_NICE)
-        comp = procs.Proc("companion", procs.companion_argv(f"config/sitl-{flavour}.yaml", comp_ports,
-                                                            record_dir=str(rec_dir), camera=camera_url),
+        sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
+                          nice=procs.REALTIME_NICE)
+        comp = procs.Proc("companion", _with_priority(procs.companion_argv(
+            f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority),
                           nice=procs.REALTIME_NICE)
         if not procs.companion_ready(comp, 120.0):
             res.outcome = "not started: companion never ready (TIMESYNC + frames)"
@@ -249,8 +264,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fuzz-n", type=int, default=None, help="datagrams injected in the fuzz case (default 20000; issue: 1e5)")
     ap.add_argument("--out", default=None, help="write summary.json and report.md here (e.g. docs/faults)")
     ap.add_argument("--workdir", default=None, help="keep each case's logs and records here (default: a temp dir)")
+    ap.add_argument("--priority", choices=("fifo", "nice"), default="fifo",
+                    help="how sitl and the daemon run: SCHED_FIFO 10 as the systemd unit (default), or nice -5")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the worlds' finally blocks stop their processes
     names = args.cases.split(",") if args.cases else [c.name for c in CASES]
     unknown = [n for n in names if n not in {c.name for c in CASES}]
     if unknown:
@@ -270,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             if fl not in c.flavours:
                 continue
             print(f"# {c.name} / {fl} ...", file=sys.stderr, flush=True)
-            r = run_case(c, fl, args.seed, work / f"{c.name}-{fl}", args.fuzz_n)
+            r = run_case(c, fl, args.seed, work / f"{c.name}-{fl}", args.fuzz_n, args.priority)
             print(f"#   -> {r.outcome} (safe {r.safe}, record {r.record_complete}, {r.wall_s} s)", file=sys.stderr,
                   flush=True)
             results.append(r)
@@ -286,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
         load = __import__("os").getloadavg()[0]
         (out / "report.md").write_text(
             "# Fault matrix (issue 13)\n\n"
-            f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, seed {args.seed}); "
+            f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, seed {args.seed}, "
+            f"sitl and daemon at priority {args.priority}); "
             f"real-time landings, load average {load:.1f} on {__import__('os').cpu_count()} cores at the end.\n\n"
             + table(results) + "\n\n" + json.dumps(summary) + "\n")
     if args.json:
