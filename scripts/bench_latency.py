@@ -1,14 +1,34 @@
 #!/usr/bin/env python3
 """Latency from frame capture to the setpoint that used it, and the companion's CPU use.
 
-Two ways to measure (``--mode``):
+One command (the default, ``--mode bench``)::
 
-``pipeline`` (default)
+    python scripts/bench_latency.py --baseline bench-baseline-s4 --json
+
+runs, each in a fresh process, ``--rounds`` interleaved rounds of: the ``pipeline`` measurement
+on a quiet machine, then the same with a CPU hog on every core (``CpuHog``: one busy process per
+core at nice 0, SCHED_OTHER, each ending by itself and killed at the end of its block), for this
+tree and, with ``--baseline REF``, for REF checked out in a temporary ``git worktree`` (removed
+afterwards; the same measurement code runs on REF's sources, with REF's own control schedule);
+then a whole real-time landing (``demo``) under the hog; with ``--priority-compare`` also the loaded
+pipeline at each priority (``--priority``: none = nice 0, nice = -5, fifo = SCHED_FIFO 10 as the
+systemd unit runs the daemon; default fifo).  One table, and with ``--json`` one JSON line:
+``latency_p50_ms``, ``latency_p99_ms``, ``cpu_pct_one_core`` (quiet, this tree),
+``latency_p99_ms_loaded``, ``landed_loaded`` (the landing under the hog: on the pad, final ACK
+ACCEPTED, no stale-input abort), ``stages_ms`` (p50, p99 per stage), ``baseline`` {the same keys}.
+
+The single measurements (``--mode``):
+
+``pipeline``
     The daemon's own camera path in one process, in real time: the
     companion's ``CameraWorker`` thread (AprilTag detection + pose off the
     loop) hands each result to an asyncio loop with ``call_soon_threadsafe``,
-    where a real ``guidance.lander.Lander`` (tracking the pad) is stepped at
-    the control rate (50 Hz default), exactly as ``companion.daemon`` does.
+    where a real ``guidance.lander.Lander`` (tracking the pad) is stepped on
+    the tree's own control schedule (``companion.control_clock.ControlLoop``:
+    at once when a frame's measurement arrives, else at the control rate; a
+    tree without it: the fixed 50 Hz tick the daemon ran before), with the
+    telemetry fed at the daemon's stream rates, and each setpoint encoded as
+    SET_ATTITUDE_TARGET (MAVLink 2) and sent as a UDP datagram.
     Frames are 752x480 (config/cameras/ueye752), rendered beforehand by the
     sitl camera (rendering is the simulator's cost, not the companion's) and
     released at the camera rate (30 Hz default); a frame's capture instant
@@ -36,8 +56,10 @@ Three latencies per frame (ms):
   deliver  capture -> result fed to the landing core on the event loop
   setpoint capture -> the end of the first control step after it (the setpoint that used it)
 
-``setpoint`` includes the wait for the next control tick (up to one period,
-20 ms at 50 Hz), so its p99 is bounded below by the period.
+``setpoint`` ends when the setpoint's datagram has been sent.  Stages of it (pipeline mode, per
+frame): read (capture -> the worker has the frame), detect (tracker: attitude lookup, detection,
+pose), handover (worker -> the loop's callback), to_step (feeding the core, waiting for the step);
+per step: step (core.step), encode (SET_ATTITUDE_TARGET + MAVLink framing), send (sendto).
 
 ``--json`` ends the output with one JSON line:
 ``latency_p50_ms``, ``latency_p99_ms`` (capture -> setpoint), ``cpu_pct_one_core``,
@@ -385,10 +407,10 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
 
 # ------------------------------------------------------------------ priority
-NICE = -5  # as the systemd unit (scripts/precland.service.in Nice=-5) and the demo run it
+NICE = -5  # scripts/precland.service.in Nice=-5 (before issue 13 the unit's only priority setting)
 FIFO_PRIORITY = 10  # SCHED_FIFO priority of the "fifo" setting (the unit's CPUSchedulingPriority)
 PRIORITIES = ("none", "nice", "fifo")
-_priority = "nice"
+_priority = "fifo"
 
 
 def apply_priority(kind: str, pid: int = 0) -> str:
@@ -412,8 +434,9 @@ def _raise_priority() -> None:
 
 
 def _sitl_priority() -> None:
-    """sitl plays the autopilot, which has a processor of its own on a vehicle: nice -5 always."""
-    apply_priority("nice")
+    """sitl plays the autopilot, which has a processor of its own on a vehicle: never below the
+    daemon (SCHED_FIFO with it, else nice -5), so a starved simulator is not measured as the daemon."""
+    apply_priority("fifo" if _priority == "fifo" else "nice")
 
 
 # ------------------------------------------------------------------ demo mode
@@ -837,8 +860,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="bench mode: the real-time landing under the hog for this tree, both trees, or none")
     ap.add_argument("--priority-compare", action="store_true",
                     help="bench mode: also pipeline runs under the hog at each priority (none, nice, fifo)")
-    ap.add_argument("--priority", choices=PRIORITIES, default="nice",
-                    help="how the measured process runs: nice 0, Nice=-5 (the unit, default), SCHED_FIFO 10")
+    ap.add_argument("--priority", choices=PRIORITIES, default="fifo",
+                    help="how the measured process runs: nice 0, nice -5, or SCHED_FIFO 10 as the systemd "
+                         "unit runs the daemon (default)")
     ap.add_argument("--tree", help="measure the sources in this directory (set by --baseline)")
     ap.add_argument("--samples-out", help="write the raw samples here as JSON (bench mode pools them)")
     ap.add_argument("--scenario", default="bench_ueye752",
