@@ -14,7 +14,11 @@ lock is held for microseconds, never during detection.
 Drops are counted: frame ids that never arrived (the source or transport
 dropped them), frames older than the newest already processed, frames already
 older than ``max_age_s`` when read (a backlog: skipped so latency stays
-bounded), and frames the source refused.  Nothing raised inside the thread escapes it.
+bounded), frames the source refused, and *frozen* frames: an image identical to the previous one
+(a driver stuck on one buffer re-delivering it under fresh stamps) is dropped, never measured,
+because its pad position is from an earlier instant than its stamp says (a silent wrong
+measurement).  A real sensor's noise makes two captures never identical; the check is a CRC of a
+sparse sample of pixels (~1/35 of them, microseconds).  Nothing raised inside the thread escapes it.
 """
 
 from __future__ import annotations
@@ -23,8 +27,11 @@ import logging
 import math
 import threading
 import time
+import zlib
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol
+
+import numpy as np
 
 log = logging.getLogger("precland.camera")
 
@@ -49,6 +56,7 @@ class CameraStats:
     stale: int = 0  # older than a frame already processed
     no_attitude: int = 0  # no attitude at the capture instant (history gap)
     too_old: int = 0  # older than max_age_s when read: skipped so a backlog cannot grow the latency
+    frozen: int = 0  # the same image as the previous frame (a stuck driver): dropped
     errors: int = 0
     t_last_frame_s: float | None = None  # companion clock, when the last frame was processed
     process_ms_last: float = 0.0
@@ -87,6 +95,7 @@ class CameraWorker:
         self._last_id: int | None = None
         self._last_t: float | None = None
         self.last_t_read_s = math.nan  # when the frame being delivered was read (latency breakdown)
+        self._last_sig: int | None = None
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="camera-worker", daemon=True)
@@ -161,6 +170,13 @@ class CameraWorker:
             self.stats.dropped += fid - self._last_id - 1
         self._last_id = fid if self._last_id is None else max(self._last_id, fid)
         self._last_t = t_cap
+        img = getattr(frame, "image", None)
+        if isinstance(img, np.ndarray) and img.ndim == 2 and img.size:
+            sig = zlib.crc32(np.ascontiguousarray(img[::7, ::5]).data)
+            if sig == self._last_sig:
+                self.stats.frozen += 1
+                return
+            self._last_sig = sig
         if self.clock() - t_cap > self.max_age_s:
             # Behind (a loaded CPU, a slow detector): frames queued in the socket would each be
             # processed later than the last.  Skip the old ones; the newest is read next.

@@ -144,7 +144,8 @@ class Daemon(LandingSession):
             "streams=" + (("low:" + ",".join(k for k, v in self.streams_ok.items() if not v))
                           if not all(self.streams_ok.values()) else ("ok" if self.streams_ok else "?")),
             f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}"
-            + (f"(old {cam.too_old})" if cam and cam.too_old else ""),
+            + (f"(old {cam.too_old})" if cam and cam.too_old else "")
+            + (f"(frozen {getattr(cam, 'frozen', 0)})" if cam and getattr(cam, "frozen", 0) else ""),
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
             f"future={self.counters.future_samples}",

@@ -120,3 +120,18 @@ def test_nan_or_future_capture_time_is_dropped_and_does_not_disable_the_stale_ch
     _run_until(w, lambda: len(delivered) >= 2, 3.0)
     assert [fid for fid, _ in tracker.seen] == [3, 5]  # NaN, future (t=99 > now 1.6) and repeat dropped
     assert w.stats.stale == 3
+
+
+def test_a_frozen_driver_re_delivering_one_image_under_fresh_stamps_is_dropped() -> None:
+    rng = np.random.default_rng(0)
+    a, b = (rng.integers(0, 256, (48, 64), dtype=np.uint8) for _ in range(2))
+    b_noisy = b.copy()
+    b_noisy[7, 5] ^= 1  # one grey level in one sampled pixel: a new capture, not the same buffer
+    frames = [F(1, 1.0, a), F(2, 1.1, a.copy()), F(3, 1.2, a), F(4, 1.3, b), F(5, 1.4, b_noisy)]
+    core, tracker = Core(), Tracker()
+    delivered: list = []
+    w = CameraWorker(lambda: ListSource(frames), tracker, lambda: core, threading.Lock(),
+                     lambda res, fr, t: delivered.append(res), clock=lambda: 1.5, max_age_s=10.0)
+    _run_until(w, lambda: len(delivered) >= 3, 3.0)
+    assert [fid for fid, _ in tracker.seen] == [1, 4, 5]  # 2 and 3: the image of frame 1 again
+    assert w.stats.frozen == 2

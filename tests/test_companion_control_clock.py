@@ -107,7 +107,9 @@ def test_control_loop_survives_a_failing_step():
 
     async def main() -> None:
         task = asyncio.ensure_future(ControlLoop(time.monotonic, 0.01, 0.0, step).run())
-        await asyncio.sleep(0.055)
+        t_end = time.monotonic() + 3.0  # a loaded machine may run fewer steps than the clock says
+        while n[0] < 3 and time.monotonic() < t_end:
+            await asyncio.sleep(0.01)
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
 
