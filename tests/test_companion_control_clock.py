@@ -81,21 +81,22 @@ def test_control_loop_on_asyncio_steps_on_kick_and_reports_a_stall_as_late():
     calls: list[tuple[float, float, bool]] = []
 
     async def main() -> None:
-        loop = ControlLoop(time.monotonic, 0.05, 0.01, lambda t, late, m: calls.append((t, late, m)))
+        loop = ControlLoop(time.monotonic, 0.3, 0.01, lambda t, late, m: calls.append((t, late, m)))
         task = asyncio.ensure_future(loop.run())
-        await asyncio.sleep(0.075)  # ticks at ~0 and ~0.05
+        await asyncio.sleep(0.075)  # one tick at ~0, the next at ~0.3
         t_kick = time.monotonic()
         loop.kick()
-        await asyncio.sleep(0.005)
+        while not any(c[2] for c in calls) and time.monotonic() - t_kick < 1.0:
+            await asyncio.sleep(0.001)
         kicked = [c for c in calls if c[2]]
-        assert kicked and kicked[0][0] - t_kick < 0.004  # stepped at once, not at the next tick (0.1)
-        time.sleep(0.2)  # the loop stalls (blocked): the next step must say it is late
+        assert kicked and kicked[0][0] - t_kick < 0.1  # stepped at once, not at the next tick (0.225 s on)
+        time.sleep(0.5)  # the loop stalls (blocked): the next step must say it is late
         await asyncio.sleep(0.001)
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
 
     asyncio.run(main())
-    assert any(late > 0.1 for _t, late, _m in calls)
+    assert any(late > 0.15 for _t, late, _m in calls)
 
 
 def test_control_loop_survives_a_failing_step():
