@@ -6,8 +6,8 @@ period (20 ms at 50 Hz) on top of its detection time.  Here a measurement *kicks
 core is stepped as soon as the measurement has been fed, so the setpoint that uses a frame goes
 out within its detection time plus the step.  The control period stays bounded both ways:
 
-- never two steps closer than ``min_gap_s``: a kick that comes sooner is deferred to
-  ``t_last + min_gap_s`` (an autopilot need not see setpoints faster than its own loop, and a
+- never two steps closer than ``min_gap_s``: a kick (or a tick catching up after a late
+  wake-up) that comes sooner is deferred to ``t_last + min_gap_s`` (an autopilot need not see setpoints faster than its own loop, and a
   burst of measurements must not turn into a burst of steps);
 - never a gap longer than ``period_s``: with no measurement, the step comes ``period_s`` after
   the last one (the timer restarts at every step, so a kick does not leave a long gap behind it).
@@ -46,7 +46,8 @@ class StepClock:
             raise ValueError(f"min_gap_s {min_gap_s!r}: expected 0 <= min_gap_s <= period_s ({period_s})")
         self.period_s = float(period_s)
         self.min_gap_s = float(min_gap_s)
-        self.t_last_s: float | None = None  # the last step's reference time (its deadline on the tick path)
+        self.t_last_s: float | None = None  # the tick reference: the last tick's deadline, or the last kicked step
+        self.t_prev_s: float | None = None  # when the last step really ran (the minimum gap counts from it)
         self.t_kick_s: float | None = None  # the oldest measurement not yet used by a step
 
     def kick(self, t_s: float) -> None:
@@ -54,20 +55,24 @@ class StepClock:
             self.t_kick_s = t_s
 
     def due(self, now_s: float) -> StepDue:
-        if self.t_last_s is None:
+        if self.t_last_s is None or self.t_prev_s is None:
             return StepDue(now_s, self.t_kick_s is not None)
         tick = self.t_last_s + self.period_s
+        earliest = self.t_prev_s + self.min_gap_s
         if self.t_kick_s is not None:
-            t_m = max(self.t_kick_s, self.t_last_s + self.min_gap_s)
+            t_m = max(self.t_kick_s, earliest)
             if t_m <= tick:
                 return StepDue(t_m, True)
-        return StepDue(tick, False)
+        return StepDue(max(tick, earliest), False)
 
     def stepped(self, due: StepDue, t_s: float) -> None:
-        """A step ran at ``t_s`` for ``due``.  On the tick path the next tick is counted from the
-        deadline, not from ``t_s``, so wake-up lateness does not slow the rate; after a stall of
-        more than a period it restarts from ``t_s`` (no burst of catch-up steps)."""
-        if due.measured or t_s - due.t_s > self.period_s:
+        """A step ran at ``t_s`` for ``due``.  A kicked step restarts the tick timer (no gap over a
+        period after it).  On the tick path the next tick is counted from the deadline, not from
+        ``t_s``: a late wake-up is caught up by the next tick (``min_gap_s`` later at the soonest),
+        so a loaded machine keeps the rate; after a stall of more than two periods it restarts from
+        ``t_s`` (no burst of catch-up steps for a stall)."""
+        self.t_prev_s = t_s
+        if due.measured or t_s - due.t_s > 2.0 * self.period_s:
             self.t_last_s = t_s
         else:
             self.t_last_s = due.t_s
