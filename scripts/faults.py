@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import socket
@@ -278,7 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     # The proxies play the network, which a loaded companion CPU does not slow down: run them at the
     # real-time processes' priority (where permitted) so a starved proxy is not mistaken for a fault.
     try:
-        __import__("os").setpriority(__import__("os").PRIO_PROCESS, 0, procs.REALTIME_NICE)
+        if args.priority == "fifo":  # before any thread starts: the proxies' threads inherit it
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+        else:
+            os.setpriority(os.PRIO_PROCESS, 0, procs.REALTIME_NICE)
     except OSError:
         pass
     work = Path(args.workdir or tempfile.mkdtemp(prefix="faults-"))
@@ -301,12 +305,12 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps([asdict(r) for r in results], indent=1, default=str) + "\n")
-        load = __import__("os").getloadavg()[0]
+        load = os.getloadavg()[0]
         (out / "report.md").write_text(
             "# Fault matrix (issue 13)\n\n"
             f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, seed {args.seed}, "
             f"sitl and daemon at priority {args.priority}); "
-            f"real-time landings, load average {load:.1f} on {__import__('os').cpu_count()} cores at the end.\n\n"
+            f"real-time landings, load average {load:.1f} on {os.cpu_count()} cores at the end.\n\n"
             + table(results) + "\n\n" + json.dumps(summary) + "\n")
     if args.json:
         print(json.dumps(summary))
