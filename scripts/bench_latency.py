@@ -741,7 +741,9 @@ def run_bench(args: argparse.Namespace) -> int:
         base_path, commit = _temp_worktree(args.baseline)
         trees.append(("baseline", base_path))
         info["baseline"] = {"ref": args.baseline, "commit": commit}
-    one = args.duration + 40.0  # child time limit: rendering + detector warm-up + the measurement
+    # child time limit: rendering + detector warm-up + the measurement; generous, as a child at
+    # normal priority under the hog on a loaded machine renders and warms up several times slower
+    one = args.duration + 150.0
     res: dict[tuple[str, str], list[dict[str, Any]]] = {}
     landings: dict[str, dict[str, Any]] = {}
     prio: dict[str, list[dict[str, Any]]] = {}
@@ -797,7 +799,8 @@ def run_bench(args: argparse.Namespace) -> int:
     if prio:
         out["priority_loaded"] = {k: {"p50": v["p50"], "p99": v["p99"], "cpu": v["cpu"]}
                                   for k, v in ((k, _summary(x)) for k, x in prio.items())}
-    errors = [e for v in summ.values() for e in v["errors"]] + [v["error"] for v in landings.values() if "error" in v]
+    errors = ([e for v in summ.values() for e in v["errors"]] + [v["error"] for v in landings.values() if "error" in v]
+              + [f"priority {k}: {r['error']}" for k, rs in prio.items() for r in rs if "error" in r])
     if errors:
         out["errors"] = errors
     if args.json:
