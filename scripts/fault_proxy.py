@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 import select
 import socket
 import threading
@@ -29,6 +30,17 @@ from typing import Any
 import numpy as np
 
 MAVLINK2_MAGIC = 0xFD
+FIFO_PRIORITY: int | None = None  # set by scripts/faults.py: the proxies' threads run SCHED_FIFO at it
+
+
+def _thread_priority() -> None:
+    """The calling thread (Linux: sched_setscheduler(0) is per thread) at the worlds' priority: a
+    starved proxy would queue the link and be measured as a fault of the daemon."""
+    if FIFO_PRIORITY is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+        except OSError:
+            pass
 HEARTBEAT_ID = 0
 GLOBAL_POSITION_INT_ID = 33
 
@@ -131,6 +143,7 @@ class UdpFaultProxy:
         return self.t_triggered is not None and 0.0 <= now - self.t_triggered < length_s
 
     def _run(self) -> None:
+        _thread_priority()
         while not self._stop.is_set():
             timeout = 0.05
             if self._heap:
@@ -308,6 +321,7 @@ class CameraFaultProxy:
         self._thread.join(2.0)
 
     def _accept(self) -> None:
+        _thread_priority()
         self.srv.settimeout(0.2)
         while not self._stop.is_set():
             try:
@@ -319,6 +333,7 @@ class CameraFaultProxy:
             threading.Thread(target=self._serve, args=(down,), daemon=True).start()
 
     def _serve(self, down: socket.socket) -> None:
+        _thread_priority()
         H = self.header
         try:
             up = socket.create_connection(self.up, timeout=5.0)

@@ -49,6 +49,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import numpy as np  # noqa: E402
 
 from companion import procs  # noqa: E402
+import fault_proxy  # noqa: E402
 from fault_proxy import HEARTBEAT_ID, GLOBAL_POSITION_INT_ID, CameraFault, CameraFaultProxy, LinkFault, UdpFaultProxy  # noqa: E402
 
 SCENARIO = "e2e_arc"
@@ -154,6 +155,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     t0 = time.monotonic()
     workdir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(zlib.crc32(f"{case.name}/{flavour}/{seed}".encode()))
+    fault_proxy.FIFO_PRIORITY = FIFO_PRIORITY if priority == "fifo" else None
     link = case.link
     if fuzz_n is not None and link.fuzz_n:
         link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n})
