@@ -158,7 +158,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     fault_proxy.FIFO_PRIORITY = FIFO_PRIORITY if priority == "fifo" else None
     link = case.link
     if fuzz_n is not None and link.fuzz_n:
-        link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n})
+        # all of them while the landing lasts (~20 s of it): the rate grows with the count
+        link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n, "fuzz_rate_hz": max(link.fuzz_rate_hz, fuzz_n / 20.0)})
     daemon_port = procs.free_port()
     sitl_ports = procs.Ports()
     comp_ports = procs.Ports(offboard=daemon_port, gcs=sitl_ports.gcs, camera=sitl_ports.camera,
