@@ -355,6 +355,8 @@ class CameraFaultProxy:
                 while len(buf) >= H.size:
                     fields = H.unpack(bytes(buf[:H.size]))
                     hlen, plen = fields[2], fields[8]
+                    if hlen < H.size:  # not a frame header (stream out of sync): drop the connection,
+                        return  # the daemon's source reconnects (an empty frame would loop here forever)
                     if len(buf) < hlen + plen:
                         break
                     head, payload = bytes(buf[:hlen]), bytes(buf[hlen:hlen + plen])
