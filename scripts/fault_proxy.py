@@ -355,7 +355,9 @@ class CameraFaultProxy:
                 while len(buf) >= H.size:
                     fields = H.unpack(bytes(buf[:H.size]))
                     hlen, plen = fields[2], fields[8]
-                    if hlen < H.size:  # not a frame header (stream out of sync): drop the connection,
+                    from vision.sources import MAGIC
+
+                    if fields[0] != MAGIC or hlen < H.size:  # not a frame header (stream out of sync): drop the connection,
                         return  # the daemon's source reconnects (an empty frame would loop here forever)
                     if len(buf) < hlen + plen:
                         break
