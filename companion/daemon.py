@@ -98,6 +98,8 @@ class Daemon(LandingSession):
         """One control step (:meth:`LandingSession.control_tick`), due on the tick or kicked by a frame."""
         self._tick_late_s = late_s
         try:
+            if not self.landing and self.adapter is not None:
+                self.adapter.follow_up(t)  # a hand-back's hold request, until the autopilot shows it
             self.control_tick(t)
         except Exception:  # noqa: BLE001 - the control loop must survive a bug in one step
             log.exception("control step failed")

@@ -163,3 +163,49 @@ def test_ardupilot_guided_nogps_and_takeover() -> None:
     ad.on_heartbeat(hb(20, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA), 1.5)
     assert ad.state == AdapterState.ENGAGED
     assert "STABILIZE" in ad.on_heartbeat(hb(0, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA), 3.0)
+
+
+def test_hand_back_hold_request_is_re_sent_until_the_autopilot_shows_another_mode() -> None:
+    from companion.adapters.base import HOLD_FOLLOW_UP_S
+
+    link = Link()
+    ad = PX4Adapter(link, warmup_s=0.0, retry_s=1.0)
+    ad.engage(0.0)
+    ad.on_heartbeat(hb(OFFBOARD), 0.5)
+    assert ad.state == AdapterState.ENGAGED
+    ad.release(1.0, to_hold=True)  # this request is lost (the link is down)
+    n0 = len(link.commands())
+    for k in range(1, 40):  # 50 Hz follow-up calls over 0.8 s: no re-send before retry_s
+        ad.follow_up(1.0 + 0.02 * k)
+    assert len(link.commands()) == n0
+    ad.follow_up(2.05)
+    ad.follow_up(3.1)
+    assert len(link.commands()) == n0 + 2 and ad.hold_resends == 2
+    last = link.commands()[-1]
+    assert (last.param2, last.param3) == (4.0, 3.0)  # AUTO.LOITER again
+    ad.on_heartbeat(hb(AUTO_LOITER), 3.2)  # it got there: no more requests
+    ad.follow_up(5.0)
+    assert len(link.commands()) == n0 + 2
+
+
+def test_hand_back_follow_up_never_fights_a_pilot_mode_and_gives_up() -> None:
+    from companion.adapters.base import HOLD_FOLLOW_UP_S
+
+    link = Link()
+    ad = PX4Adapter(link, warmup_s=0.0, retry_s=1.0)
+    ad.engage(0.0)
+    ad.on_heartbeat(hb(OFFBOARD), 0.5)
+    ad.release(1.0, to_hold=True)
+    ad.on_heartbeat(hb(0x00030000), 1.5)  # the pilot chose another mode (POSCTL)
+    n0 = len(link.commands())
+    ad.follow_up(3.0)
+    assert len(link.commands()) == n0
+    ad2 = PX4Adapter(Link(), warmup_s=0.0, retry_s=1.0)
+    ad2.engage(0.0)
+    ad2.on_heartbeat(hb(OFFBOARD), 0.5)
+    ad2.release(1.0, to_hold=True)
+    t = 1.0
+    while t < 1.0 + HOLD_FOLLOW_UP_S + 5.0:
+        t += 0.5
+        ad2.follow_up(t)
+    assert ad2.hold_resends <= HOLD_FOLLOW_UP_S + 1  # bounded: it gives up after HOLD_FOLLOW_UP_S

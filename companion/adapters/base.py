@@ -28,6 +28,8 @@ log = logging.getLogger("precland.adapter")
 Send = Callable[[MAVLinkMessage], bool]
 
 
+HOLD_FOLLOW_UP_S = 10.0  # how long a hand-back's hold request is re-sent while unanswered
+
 class AdapterState(str, Enum):
     IDLE = "IDLE"
     ENGAGING = "ENGAGING"
@@ -82,6 +84,11 @@ class Adapter:
         self._t_last_request: float | None = None
         self.t_lost: float | None = None
         self.mode_requests = 0
+        # hand-back follow-up: the hold request is re-sent until the autopilot shows a mode other
+        # than ours (a request lost on a dead link must not leave it in offboard with no setpoints)
+        self._hold_until_s: float | None = None
+        self._hold_sent_s = 0.0
+        self.hold_resends = 0
 
     # ----------------------------------------------------------- subclass API
     @property
@@ -180,8 +187,27 @@ class Adapter:
         if to_hold and was in (AdapterState.ENGAGING, AdapterState.ENGAGED, AdapterState.FAILED):
             self.send(self.set_mode_command(self.hold_mode))
             self.reason = f"handed back in {self.mode_name(self.hold_mode)}"
+            self._hold_until_s, self._hold_sent_s = t_s + HOLD_FOLLOW_UP_S, t_s
         else:
             self.reason = "idle"
+
+    def follow_up(self, t_s: float) -> None:
+        """After a hand-back to hold: re-send the hold request every ``retry_s`` while the heartbeat
+        still shows our offboard mode, for ``HOLD_FOLLOW_UP_S``.  Stops as soon as the autopilot
+        shows any other mode (hold, or one the pilot / a failsafe chose: never fought) or a new
+        landing engages."""
+        if self._hold_until_s is None:
+            return
+        if self.state != AdapterState.IDLE or self.custom_mode != self.offboard_mode or t_s > self._hold_until_s:
+            if t_s > self._hold_until_s and self.custom_mode == self.offboard_mode:
+                log.warning("autopilot still in %s %.0f s after the hand-back", self.mode_name(self.custom_mode),
+                            HOLD_FOLLOW_UP_S)
+            self._hold_until_s = None
+            return
+        if t_s - self._hold_sent_s >= self.retry_s:
+            self._hold_sent_s = t_s
+            self.hold_resends += 1
+            self.send(self.set_mode_command(self.hold_mode))
 
     def _command_long(self, command: int, *params: float) -> MAVLinkMessage:
         p = list(params) + [0.0] * (7 - len(params))
