@@ -181,9 +181,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
             f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority),
                           nice=procs.REALTIME_NICE)
         if not procs.companion_ready(comp, 120.0):
-            res.outcome = "not started: companion never ready (TIMESYNC + frames)"
-            res.safe = True  # nothing flew: not a landing outcome, but not unsafe either
-            return res
+            res.outcome = "not run: companion never ready (TIMESYNC + frames)"
+            return res  # nothing flew: neither safe nor unsafe, listed under not_run
         accepted = False
         for _ in range(12):
             r = procs.run_gcs("land", sitl_ports)
@@ -192,8 +191,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 break
             time.sleep(2.0)
         if not accepted:
-            res.outcome = f"not started: land refused ({(r.stdout.strip().splitlines() or ['?'])[-1][:80]})"
-            res.safe = True
+            res.outcome = f"not run: land refused ({(r.stdout.strip().splitlines() or ['?'])[-1][:80]})"
             return res
         proxy.arm()
         ended = lambda s: "msg=landing ended:" in s  # noqa: E731
@@ -237,7 +235,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         res.wall_s = round(time.monotonic() - t0, 1)
     rec = _record_of(rec_dir) if rec_dir.exists() else None
     res.record = str(rec) if rec else None
-    if not res.outcome.startswith("not started"):
+    if not res.outcome.startswith("not run"):
         res.record_complete, res.replay = _record_complete(rec)
     kind = "landed" if res.outcome.startswith("landed") else "held" if res.outcome.startswith("held") else "other"
     res.as_expected = kind in res.expected.split(" or ")
@@ -249,7 +247,7 @@ def table(results: list[Result]) -> str:
            "|---|---|---|---|---|---|---|"]
     for r in results:
         out.append(f"| {r.case} | {r.flavour} | {r.what} | {r.expected} | {r.outcome}"
-                   f"{'' if r.triggered or r.outcome.startswith('not started') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
+                   f"{'' if r.triggered or r.outcome.startswith('not run') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
                    f" | {'yes' if r.safe else '**NO**'} | {'yes' if r.record_complete else 'no'} |")
     return "\n".join(out)
 
@@ -257,6 +255,22 @@ def table(results: list[Result]) -> str:
 def _timed(name: str) -> bool:
     c = next((c for c in CASES if c.name == name), None)
     return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m))
+
+
+def summarize(results: list[Result]) -> dict[str, Any]:
+    ran = [r for r in results if not r.outcome.startswith("not run")]
+    return {"cases": len(ran), "safe": sum(r.safe for r in ran),
+            "landed": sum(r.outcome.startswith("landed") for r in ran),
+            "unsafe": [f"{r.case}/{r.flavour}" for r in ran if not r.safe],
+            "records_complete": sum(r.record_complete for r in ran),
+            "not_run": [f"{r.case}/{r.flavour}" for r in results if r.outcome.startswith("not run")]}
+
+
+def write_out(results: list[Result], out: Path, how: str, notes: str = "") -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps([asdict(r) for r in results], indent=1, default=str) + "\n")
+    (out / "report.md").write_text("# Fault matrix (issue 13)\n\n" + how + "\n\n" + table(results) + "\n\n"
+                                   + (notes + "\n\n" if notes else "") + json.dumps(summarize(results)) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -300,21 +314,11 @@ def main(argv: list[str] | None = None) -> int:
                   flush=True)
             results.append(r)
     print(table(results))
-    summary = {"cases": len(results), "safe": sum(r.safe for r in results),
-               "landed": sum(r.outcome.startswith("landed") for r in results),
-               "unsafe": [f"{r.case}/{r.flavour}" for r in results if not r.safe],
-               "records_complete": sum(r.record_complete for r in results)}
+    summary = summarize(results)
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps([asdict(r) for r in results], indent=1, default=str) + "\n")
-        load = os.getloadavg()[0]
-        (out / "report.md").write_text(
-            "# Fault matrix (issue 13)\n\n"
-            f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, seed {args.seed}, "
-            f"sitl and daemon at priority {args.priority}); "
-            f"real-time landings, load average {load:.1f} on {os.cpu_count()} cores at the end.\n\n"
-            + table(results) + "\n\n" + json.dumps(summary) + "\n")
+        write_out(results, Path(args.out), f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, "
+                  f"seed {args.seed}, sitl and daemon at priority {args.priority}); real-time landings, load average "
+                  f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end.")
     if args.json:
         print(json.dumps(summary))
     return 0 if not summary["unsafe"] else 1

@@ -15,7 +15,7 @@ CASES = {c.name: c for c in faults.CASES}
 
 def _run(tmp_path, name, flavour="px4"):
     r = faults.run_case(CASES[name], flavour, 1, tmp_path / name, fuzz_n=None)
-    if r.outcome.startswith("not started"):
+    if r.outcome.startswith("not run"):
         pytest.fail(f"{name}: the landing never started: {r.outcome}")
     return r
 
