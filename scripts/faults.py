@@ -248,7 +248,8 @@ def table(results: list[Result]) -> str:
     for r in results:
         out.append(f"| {r.case} | {r.flavour} | {r.what} | {r.expected} | {r.outcome}"
                    f"{'' if r.triggered or r.outcome.startswith('not run') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
-                   f" | {'yes' if r.safe else '**NO**'} | {'yes' if r.record_complete else 'no'} |")
+                   f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.safe else '**NO**'}"
+                   f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.record_complete else 'no'} |")
     return "\n".join(out)
 
 
