@@ -62,7 +62,7 @@ def test_cpu_of_a_pid_from_proc():
 
 
 def test_pipeline_run_ends_with_the_json_contract():
-    r = subprocess.run([sys.executable, str(SCRIPT), "--duration", "1.5", "--frames", "6", "--json"],
+    r = subprocess.run([sys.executable, str(SCRIPT), "--mode", "pipeline", "--duration", "1.5", "--frames", "6", "--json"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -74,8 +74,8 @@ def test_pipeline_run_ends_with_the_json_contract():
 
 
 def test_record_mode_prints_no_load_average_and_a_goal_the_setpoint_latency_can_meet(tmp_path, capsys):
-    """Issue 14 (13): today's load average says nothing about a recorded flight; the goal line must
-    allow the wait for the next control tick the docstring describes (p99 >= one period)."""
+    """Issue 14 (13): today's load average says nothing about a recorded flight; the goal line must be
+    one the schedule the docstring describes can meet (the step follows the frame, no tick wait)."""
     rec = FlightRecorder(tmp_path / "r", t_s=0.0, auto_flush=False)
     rec.detection(1.012, PadObservation(1.0, np.zeros(3), np.eye(3), Rotation.identity()))
     rec.setpoint(1.020, 1.02, Setpoint(1.02, 0, 0, 0, 0.5, Phase.TRACKING))
@@ -84,7 +84,8 @@ def test_record_mode_prints_no_load_average_and_a_goal_the_setpoint_latency_can_
     text = capsys.readouterr().out
     assert "load average" not in text
     goal = [ln for ln in text.splitlines() if ln.startswith("goal:")][0]
-    assert "setpoint p99 <= 10 ms (" not in goal and "30 ms at 50 Hz" in goal, goal
+    assert "setpoint p99 <= 10 ms" in goal and "CPU <= 15 %" in goal, goal
+    assert "at once when a frame's measurement arrives" in " ".join((bench_latency.__doc__ or "").split())
 
 
 def test_bench_landing_help_names_only_scenarios_that_exist():
@@ -96,3 +97,30 @@ def test_bench_landing_help_names_only_scenarios_that_exist():
                           text=True, timeout=60).stdout
     named = set(re.findall(r"--scenario ([a-z0-9_]+)", text)) | set(re.findall(r"scenario.*\(default ([a-z0-9_]+)\)", text))
     assert named and named <= set(list_scenarios()), named - set(list_scenarios())
+    assert res["schedule"] == "kick"  # the daemon's schedule: a frame's measurement steps the core
+    # the per-stage breakdown is in the table
+    for name in bench_latency.STAGES:
+        assert f"  {name} " in r.stdout, name
+
+
+def test_bench_mode_adds_the_loaded_run_and_kills_its_hog():
+    r = subprocess.run([sys.executable, str(SCRIPT), "--duration", "1.5", "--frames", "6", "--rounds", "1",
+                        "--landing", "none", "--json"], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for k in ("latency_p50_ms", "latency_p99_ms", "cpu_pct_one_core", "latency_p99_ms_loaded"):
+        assert isinstance(res[k], float) and res[k] > 0, k
+    assert "landed_loaded" in res and res["landed_loaded"] is None  # no landing asked for
+    assert "current   loaded" in r.stdout and "current   quiet" in r.stdout
+    assert all(v[0] is not None and v[0] >= 0 for v in res["stages_ms"].values()), res["stages_ms"]
+
+
+def test_cpu_hog_is_busy_at_normal_priority_and_always_killed():
+    os.nice(0)
+    with bench_latency.CpuHog(max_s=30.0, n=2) as hog:
+        pids = [p.pid for p in hog.procs]
+        assert bench_latency.sample_pid_cpu(pids[0], 0.5) > 2.0
+        assert all(os.getpriority(os.PRIO_PROCESS, pid) == 0 for pid in pids)
+        assert all(os.sched_getscheduler(pid) == os.SCHED_OTHER for pid in pids)
+    for pid in pids:  # reaped and gone, long before their 30 s
+        assert not Path(f"/proc/{pid}").exists()
