@@ -71,6 +71,10 @@ def test_pipeline_run_ends_with_the_json_contract():
     assert res["latency_p50_ms"] <= res["latency_p99_ms"]
     assert res["detections"] > 10 and res["resolution"] == "752x480"  # the pad was really detected
     assert res["latency_p50_ms"] > res["detect_p50_ms"] > 0  # the setpoint comes after the detection
+    assert res["schedule"] == "kick"  # the daemon's schedule: a frame's measurement steps the core
+    # the per-stage breakdown is in the table
+    for name in bench_latency.STAGES:
+        assert f"  {name} " in r.stdout, name
 
 
 def test_record_mode_prints_no_load_average_and_a_goal_the_setpoint_latency_can_meet(tmp_path, capsys):
@@ -97,10 +101,6 @@ def test_bench_landing_help_names_only_scenarios_that_exist():
                           text=True, timeout=60).stdout
     named = set(re.findall(r"--scenario ([a-z0-9_]+)", text)) | set(re.findall(r"scenario.*\(default ([a-z0-9_]+)\)", text))
     assert named and named <= set(list_scenarios()), named - set(list_scenarios())
-    assert res["schedule"] == "kick"  # the daemon's schedule: a frame's measurement steps the core
-    # the per-stage breakdown is in the table
-    for name in bench_latency.STAGES:
-        assert f"  {name} " in r.stdout, name
 
 
 def test_bench_mode_adds_the_loaded_run_and_kills_its_hog():
