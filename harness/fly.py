@@ -158,6 +158,7 @@ def fly(
     link: LinkRates = LinkRates(),
     pad: str | None = None,
     render_padless_frames: bool = False,
+    mode: Literal["pilot", "px4_precland", "ardupilot_plnd"] = "pilot",
     _debug: dict | None = None,
     _part_cpu_s: dict[str, float] | None = None,
 ) -> FlightResult:
@@ -166,6 +167,11 @@ def fly(
     ``_part_cpu_s`` (a dict, for scripts/bench_landing.py) turns on per-part CPU timers and
     receives the CPU seconds (process_time) spent in each part of the loop: see :class:`_PartClock`.
     Off (None) the loop runs untimed.
+
+    ``mode``: ``pilot`` (the Lander flies, the default) or an autopilot-led landing,
+    ``px4_precland`` / ``ardupilot_plnd`` (the Lander is only the sensor, its observations go to
+    the simulated autopilot's own precision landing as LANDING_TARGET; the flavour follows the
+    mode): see harness/autopilot_led.py.
     """
     wall0 = time.perf_counter()
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -177,8 +183,17 @@ def fly(
         raise ValueError(f"vision must be 'rendered' or 'synthetic', got {vision!r}")
     if control_hz != "thesis" and not (isinstance(control_hz, (int, float)) and 2.0 <= float(control_hz) <= 200.0):
         raise ValueError(f"control_hz must be in [2, 200] Hz or 'thesis', got {control_hz!r}")
+    led = None
+    if mode != "pilot":
+        from harness.autopilot_led import FLAVOUR_OF_MODE
+
+        if mode not in FLAVOUR_OF_MODE:
+            raise ValueError(f"mode must be 'pilot', 'px4_precland' or 'ardupilot_plnd', got {mode!r}")
+        flavour = FLAVOUR_OF_MODE[mode]  # type: ignore[assignment]
     world = World(sc, seed)
     ap_params = default_params(flavour)
+    if mode == "ardupilot_plnd":  # the two PLND_* a user must set; all others stay stock
+        ap_params = dataclasses.replace(ap_params, plnd=dataclasses.replace(ap_params.plnd, plnd_enabled=1, plnd_type=1))
     if flavour == "ardupilot" and ardupilot_thrust == "thrust":
         ap_params = dataclasses.replace(ap_params, guided=dataclasses.replace(ap_params.guided, options=ap_params.guided.options | 8))
     ap = Autopilot(world, flavour, ap_params)
@@ -190,6 +205,10 @@ def fly(
     lander = Lander(cfg, flavour)
     cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"), render_padless_frames=render_padless_frames)
     rec = _Recorder(world, lander)
+    if mode != "pilot":
+        from harness.autopilot_led import AutopilotLedLanding
+
+        led = AutopilotLedLanding(mode, ap, lander, sc.camera_rate_hz)
     if _part_cpu_s is not None:  # the loop below then calls timing proxies instead of the objects themselves
         clock = _PartClock()
         ap, lander, cam, rec = (clock.wrap(ap, "world+autopilot"), clock.wrap(lander, "lander"),
@@ -221,6 +240,8 @@ def fly(
                 lander.on_imu(ImuSample(r.t_s, np.asarray(r.accel_q_mps2), np.asarray(r.gyro_q_radps)))
             elif k == "TargetGpsReading":
                 lander.on_target_gps(TargetGpsSample(r.t_s, np.asarray(r.p_e_m), np.asarray(r.v_e_mps)))
+                if led is not None:
+                    led.on_target_gps(r.p_e_m)
             elif k == "BaroReading" and r.t_s >= next_t["baro"] - 1e-9:
                 next_t["baro"] = r.t_s + 1.0 / link.baro_hz
                 lander.on_baro(BaroSample(r.t_s, float(r.alt_m)))
@@ -237,10 +258,14 @@ def fly(
             next_t["att"] = t + 1.0 / link.attitude_hz
             if nav.attitude_valid:
                 lander.on_attitude(AttitudeSample(t, nav.R_e_q, np.asarray(nav.rates_q_radps)))
+                if led is not None:
+                    led.on_attitude(nav.R_e_q)
         if nav_due:
             next_t["nav"] = t + 1.0 / link.nav_hz
             if nav.position_valid:
                 lander.on_nav(VehicleNavSample(t, np.asarray(nav.p_e_m), np.asarray(nav.v_e_mps)))
+                if led is not None:
+                    led.on_nav(t, nav.p_e_m)
         if t >= next_t["cam"] - 1e-9:
             next_t["cam"] += cam_period
             item = cam.capture(t)
@@ -249,8 +274,13 @@ def fly(
             heapq.heappush(pending, (t + delay, seq, item))
         while pending and pending[0][0] <= t + 1e-9:
             _, _, item = heapq.heappop(pending)
-            lander.on_frame_detections(cam.process(item, lander))
-        if t >= next_t["ctl"] - 1e-9:
+            obs = cam.process(item, lander)
+            lander.on_frame_detections(obs)
+            if led is not None:
+                led.on_frame(t, obs)
+        if led is not None:
+            led.tick(t)  # autopilot-led: the GCS side; no Lander setpoints
+        elif t >= next_t["ctl"] - 1e-9:
             next_t["ctl"] = t + 1.0 / ctl_rate(lander.phase)
             if not started and t >= start_tries_after:
                 ok, why = lander.start(t)
@@ -291,6 +321,8 @@ def fly(
     if _debug is not None:
         _debug.update(recorder=rec, lander=lander, world=world, autopilot=ap)
     res = rec.result(sc, seed, flavour, control_hz, vision, end_reason, wall)
+    if led is not None:
+        res = dataclasses.replace(res, reason=f"{res.reason} [{led.summary()}]")
     if plot_dir is not None:
         path = Path(plot_dir) / f"{sc.name}_seed{seed}_{flavour}_{control_hz}.png"
         rec.plot(path, res)

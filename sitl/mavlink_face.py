@@ -141,6 +141,38 @@ def _param_defs(flavour: str) -> list[ParamDef]:
     ]
 
 
+def _precland_param_defs(flavour: str) -> list[ParamDef]:
+    """PLD_* / LTEST_* (PX4) or PLND_* (ArduPilot): one per field of sitl/autopilot/precland_params.py."""
+    group = "precland" if flavour == "px4" else "plnd"
+    cls = type(getattr(default_params_cls(), group))
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.name == "land_alt_low":
+            continue  # LAND_ALT_LOW is in cm on ArduPilot; not settable here
+        is_int = f.type in (int, "int")
+        lo, hi = f.metadata.get("min"), f.metadata.get("max")
+
+        def get(p: Any, g: str = group, n: str = f.name) -> float:
+            return float(getattr(getattr(p, g), n))
+
+        def put(p: Any, v: float, g: str = group, n: str = f.name, i: bool = is_int, lo: Any = lo, hi: Any = hi) -> Any:
+            if lo is not None:
+                v = max(v, lo)
+            if hi is not None:
+                v = min(v, hi)
+            return _rep(p, **{g: _rep(getattr(p, g), **{n: int(round(v)) if i else float(v)})})
+
+        out.append(ParamDef(f.name.upper(), mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32,
+                            get, put))
+    return out
+
+
+def default_params_cls() -> Any:
+    from sitl.autopilot.params import AutopilotParams
+
+    return AutopilotParams()
+
+
 def _i32_as_float(v: int) -> float:
     """PX4 sends INT32 params byte-wise inside the float field."""
     return struct.unpack("<f", struct.pack("<i", int(v)))[0]
@@ -179,12 +211,14 @@ class MavlinkFace:
             )
         self._default_intervals = {k: (1.0 / v if v > 0 else 0.0) for k, v in rates.items()}
         self._out: list[tuple[str, bytes]] = []
-        self._params = _param_defs(autopilot.flavour)
+        self._params = _param_defs(autopilot.flavour) + _precland_param_defs(autopilot.flavour)
+        self._timesync_offset_s: dict[tuple[int, int], float] = {}  # peer -> our clock - theirs (PX4 Timesync)
         self._target_next_hb = 0.0
         self._last_target_gps_t: float | None = None
         self.timesync_answered = 0
         self.commands_handled = 0
         self.setpoint_msgs = 0
+        self.landing_targets = 0
 
     # ================================================================ driver API
     def on_datagram(self, link: str, data: bytes) -> None:
@@ -283,6 +317,10 @@ class MavlinkFace:
                 alt = alt - ap.home.alt_m  # PX4: param7 is AMSL
             return ap.takeoff(alt if math.isfinite(alt) else None).result
         if cmd == M.MAV_CMD_NAV_LAND:
+            if ap.flavour == "px4" and math.isfinite(p[1]) and int(round(p[1])) in (1, 2):
+                # param2 PRECISION_LAND_MODE: 1 opportunistic, 2 required -> navigator precland
+                ap.precland_sim().px4_required = int(round(p[1])) == 2
+                return ap.request_mode("precland", source=ls.name).result
             return ap.request_mode("land", source=ls.name).result
         if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ap.request_mode("rtl", source=ls.name).result
@@ -382,7 +420,26 @@ class MavlinkFace:
         if msg.tc1 == 0:  # a request: answer with our time
             self.timesync_answered += 1
             self._send(ls, mavlink.MAVLink_timesync_message(now_ns, int(msg.ts1)))
-        # responses to our own requests need nothing: the companion does the mapping
+        elif 0 < msg.ts1 <= now_ns:
+            # an answer to our request: PX4's Timesync offset (ours - theirs), for sync_stamp of
+            # LANDING_TARGET.time_usec; smoothed as PX4 does (exponential, here a fixed alpha)
+            off = ((msg.ts1 + now_ns) / 2.0 - msg.tc1) * 1e-9
+            key = (msg.get_srcSystem(), msg.get_srcComponent())
+            old = self._timesync_offset_s.get(key)
+            self._timesync_offset_s[key] = off if old is None or abs(off - old) > 1.0 else old + 0.3 * (off - old)
+
+    def _on_landing_target(self, ls: LinkState, msg: Any) -> None:
+        from companion.landing_target import from_message
+
+        lt = from_message(msg)
+        if lt is None:
+            ls.codec.stats.count_bad("landing_target")
+            return
+        off = self._timesync_offset_s.get((msg.get_srcSystem(), msg.get_srcComponent()))
+        # PX4 sync_stamp: time_usec + offset once synced, else the arrival time
+        t_stamp = lt.time_usec * 1e-6 + off if off is not None else None
+        self.landing_targets += 1
+        self.ap.on_landing_target(lt, self.ap.t_s, t_stamp)
 
     def _on_param_request_read(self, ls: LinkState, msg: Any) -> None:
         idx = int(msg.param_index)
@@ -681,7 +738,7 @@ class MavlinkFace:
 
 # Messages we receive and route but do not act on (not counted as unknown).
 _PASSIVE = {"HEARTBEAT", "STATUSTEXT", "NAMED_VALUE_FLOAT", "DEBUG_VECT", "COMMAND_ACK", "PARAM_VALUE",
-            "SYSTEM_TIME", "PING", "LANDING_TARGET", "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION"}
+            "SYSTEM_TIME", "PING", "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION"}
 
 MavlinkFace._handlers = {
     "COMMAND_LONG": MavlinkFace._on_command,
@@ -692,6 +749,7 @@ MavlinkFace._handlers = {
     "PARAM_REQUEST_READ": MavlinkFace._on_param_request_read,
     "PARAM_REQUEST_LIST": MavlinkFace._on_param_request_list,
     "PARAM_SET": MavlinkFace._on_param_set,
+    "LANDING_TARGET": MavlinkFace._on_landing_target,
 }
 
 

@@ -140,6 +140,7 @@ class Autopilot:
         self._cmd_q: Quat = level_attitude(math.radians(getattr(sc.start, "yaw_deg", 90.0)))
         self._cmd_thrust = self.hover_thrust if airborne else 0.0
         self._nav_cache: NavState | None = None
+        self._precland_sim: Any = None  # sitl/autopilot/precland.py, made on the first LANDING_TARGET / precland mode
         if airborne:
             self._command_world()
         else:
@@ -202,7 +203,7 @@ class Autopilot:
             return LANDED_ON_GROUND
         if self.behaviour == Behaviour.TAKEOFF:
             return LANDED_TAKEOFF
-        if self.behaviour == Behaviour.LAND or (self.behaviour == Behaviour.RTL and self._rtl_landing):
+        if self.behaviour in (Behaviour.LAND, Behaviour.PRECLAND) or (self.behaviour == Behaviour.RTL and self._rtl_landing):
             return LANDED_LANDING
         return LANDED_IN_AIR
 
@@ -262,7 +263,7 @@ class Autopilot:
         if m == self.mode:
             return Ack(MavResult.ACCEPTED, f"already in {m.name}")
         b = m.behaviour
-        if b in (Behaviour.HOLD, Behaviour.GUIDED, Behaviour.RTL, Behaviour.TAKEOFF) and not self.nav_est.valid:
+        if b in (Behaviour.HOLD, Behaviour.GUIDED, Behaviour.RTL, Behaviour.TAKEOFF, Behaviour.PRECLAND) and not self.nav_est.valid:
             return Ack(MavResult.DENIED, f"{m.name}: no position estimate")
         if b == Behaviour.OFFBOARD and not self.setpoint_stream_ok():
             return Ack(MavResult.DENIED, "OFFBOARD: no setpoint stream "
@@ -285,7 +286,7 @@ class Autopilot:
         if not self.nav_est.valid:
             return Ack(MavResult.TEMPORARILY_REJECTED, "Arming denied: estimator not ready")
         b = self.behaviour
-        if b in (Behaviour.LAND, Behaviour.RTL):
+        if b in (Behaviour.LAND, Behaviour.RTL, Behaviour.PRECLAND):
             return Ack(MavResult.DENIED, f"Arming denied: not armable in {self.mode.name}")
         if b == Behaviour.OFFBOARD and not self.setpoint_stream_ok():
             return Ack(MavResult.DENIED, "Arming denied: offboard setpoints not streaming")
@@ -338,6 +339,35 @@ class Autopilot:
         self._enter(m, "companion", force_reenter=True)
         self._takeoff_z = float(self.home_e_m[2]) + alt_rel_m
         return Ack(MavResult.ACCEPTED, "takeoff")
+
+    # ---------------------------------------------------------------- precision landing (issue 15)
+    def precland_sim(self) -> Any:
+        """The autopilot's own precision landing (PX4 LTE + precland / ArduPilot AC_PrecLand)."""
+        if self._precland_sim is None:
+            from .precland import PrecLandSim
+
+            self._precland_sim = PrecLandSim(self)
+        return self._precland_sim
+
+    def on_landing_target(self, lt: Any, t_rx_s: float | None = None, t_stamp_s: float | None = None) -> None:
+        """A LANDING_TARGET (companion.landing_target.LandingTarget), arrived at ``t_rx_s`` (default now);
+        ``t_stamp_s``: its time_usec mapped to our clock (PX4 sync_stamp), None = unknown."""
+        self.precland_sim().on_landing_target(lt, self.t_s if t_rx_s is None else t_rx_s, t_stamp_s)
+
+    def reposition(self, x_e_m: float, y_e_m: float) -> Ack:
+        """A GCS "go here" in a hold mode (PX4 MAV_CMD_DO_REPOSITION, ArduPilot GUIDED goto): the hold point moves."""
+        if self.behaviour not in (Behaviour.HOLD, Behaviour.GUIDED) or self._guided_angle or not self.armed:
+            return Ack(MavResult.DENIED, f"reposition: not in a hold mode ({self.mode.name})")
+        if not (math.isfinite(x_e_m) and math.isfinite(y_e_m)):
+            return Ack(MavResult.DENIED, "reposition: bad position")
+        self._hold_xy = np.array([float(x_e_m), float(y_e_m)])
+        return Ack(MavResult.ACCEPTED, "reposition")
+
+    def _precland_flies(self, b: Behaviour) -> bool:
+        if b == Behaviour.PRECLAND:
+            return True
+        return b == Behaviour.LAND and self.flavour == "ardupilot" and bool(self.params.plnd.plnd_enabled) \
+            and self.params.plnd.plnd_type == 1
 
     def set_params(self, params: AutopilotParams) -> None:
         """Replace the parameters at run time (PARAM_SET); the flavour cannot change."""
@@ -450,8 +480,11 @@ class Autopilot:
         self._rtl_landing = False
         self._guided_angle = False
         self.pos_ctl.reset_xy()
-        if m.behaviour in (Behaviour.HOLD, Behaviour.LAND, Behaviour.GUIDED, Behaviour.TAKEOFF, Behaviour.RTL):
+        if m.behaviour in (Behaviour.HOLD, Behaviour.LAND, Behaviour.GUIDED, Behaviour.TAKEOFF, Behaviour.RTL,
+                           Behaviour.PRECLAND):
             self._capture_hold()
+        if self._precland_flies(m.behaviour):
+            self.precland_sim().on_mode_enter(m.behaviour == Behaviour.PRECLAND)
         if m.behaviour == Behaviour.OFFBOARD and (self._target is None or self._target.R_e_q is None):
             self._target_q = self.nav_est.q
         if m.behaviour == Behaviour.GUIDED_NOGPS:
@@ -477,6 +510,8 @@ class Autopilot:
         if self.landed and not self.armed and est.vertical_valid:
             self._ground_z = est.pos[2]  # on the ground, disarmed: track the baro's drift
         self._land_detector(dt)
+        if self._precland_sim is not None:
+            self._precland_sim.tick(dt)
         self._failsafes()
         if not self.armed:
             return
@@ -571,6 +606,7 @@ class Autopilot:
             self._idle_on_ground(yaw)
             return
         xy_sp: tuple[float, float] = (float(self._hold_xy[0]), float(self._hold_xy[1]))
+        v_ff: tuple[float, float] = (0.0, 0.0)
         if taking_off:
             assert self._takeoff_z is not None
             vz_sp = min(ctl.z_to_vz(self._takeoff_z, p[2]), self.params.takeoff.climb_mps)
@@ -581,6 +617,10 @@ class Autopilot:
                 if b == Behaviour.TAKEOFF:
                     self._enter(hold_mode(self.flavour), "auto")
                     self._hold_z = p[2]
+        elif self._precland_flies(b):
+            # the autopilot's own precision landing on LANDING_TARGET (sitl/autopilot/precland.py)
+            xy_sp, vz_pl, z_pl, v_ff = self.precland_sim().control(dt)
+            vz_sp = vz_pl if vz_pl is not None else ctl.z_to_vz(float(z_pl), p[2])
         elif b == Behaviour.LAND:
             vz_sp = -self.params.land.speed_mps
         elif b == Behaviour.RTL:
@@ -596,7 +636,7 @@ class Autopilot:
                 vz_sp = ctl.z_to_vz(self._hold_z, p[2])
         else:
             vz_sp = ctl.z_to_vz(self._hold_z, p[2])
-        q, thrust = ctl.update(dt, p, est.vel, self._hold_yaw, xy_sp=xy_sp, vz_sp=vz_sp)
+        q, thrust = ctl.update(dt, p, est.vel, self._hold_yaw, xy_sp=xy_sp, vz_sp=vz_sp, v_ff_xy=v_ff)
         self._cmd_q, self._cmd_thrust = q, thrust
         self._cmd_yaw_rate = None
 

@@ -19,6 +19,7 @@ class Behaviour(str, Enum):
     GUIDED = "guided"          # ArduPilot GUIDED: hold; attitude targets accepted
     GUIDED_NOGPS = "guided_nogps"  # ArduPilot: attitude targets; none -> level, climb rate 0
     RTL = "rtl"                # fly to home at the current altitude, then land
+    PRECLAND = "precland"      # PX4 AUTO.PRECLAND: navigator/precland.cpp (sitl/autopilot/precland.py)
     UNSUPPORTED = "unsupported"  # a real mode number this simulator does not fly
 
 
@@ -70,9 +71,9 @@ PX4_MODES: tuple[ModeDef, ...] = (
     ModeDef("AUTO.MISSION", px4_custom_mode(4, 4), Behaviour.UNSUPPORTED),
     ModeDef("AUTO.RTL", px4_custom_mode(4, 5), Behaviour.RTL),
     ModeDef("AUTO.LAND", px4_custom_mode(4, 6), Behaviour.LAND),
-    # No landing-target input in this simulator, so PRECLAND descends as LAND does
-    # (PX4's own fallback when it never sees a target).
-    ModeDef("AUTO.PRECLAND", px4_custom_mode(4, 9), Behaviour.LAND),
+    # precland.cpp's state machine on LANDING_TARGET (sitl/autopilot/precland.py); without a
+    # target it searches, then falls back to a normal landing, as PX4 does.
+    ModeDef("AUTO.PRECLAND", px4_custom_mode(4, 9), Behaviour.PRECLAND),
     ModeDef("ACRO", px4_custom_mode(5), Behaviour.UNSUPPORTED),
     ModeDef("OFFBOARD", px4_custom_mode(6), Behaviour.OFFBOARD),
     ModeDef("STABILIZED", px4_custom_mode(7), Behaviour.UNSUPPORTED),

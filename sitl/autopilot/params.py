@@ -12,6 +12,8 @@ from typing import Literal
 
 from config.loader import load_config, param, resolve
 
+from .precland_params import PlndParams, Px4PrecLandParams
+
 Flavour = Literal["px4", "ardupilot"]
 
 
@@ -154,6 +156,8 @@ class AutopilotParams:
     takeoff: TakeoffParams = field(default_factory=TakeoffParams)
     nav: NavParams = field(default_factory=NavParams)
     streams: StreamRates = field(default_factory=StreamRates)
+    precland: Px4PrecLandParams = field(default_factory=Px4PrecLandParams)  # PX4 PLD_* / LTEST_*
+    plnd: PlndParams = field(default_factory=PlndParams)                     # ArduPilot PLND_*
 
 
 def load_autopilot_params(name_or_path: str | Path) -> AutopilotParams:
