@@ -10,11 +10,12 @@ The harness also plays the GCS / pilot, as a user of the autopilot's precision l
 
 1. approach: the hold point follows the target vehicle's broadcast GPS (a GCS "go here",
    PX4 MAV_CMD_DO_REPOSITION / ArduPilot GUIDED goto, :meth:`Autopilot.reposition`) at the
-   vehicle's altitude, until the camera sees the pad (``SEEN_FRACTION`` of the frames in the
-   last second) or ``APPROACH_TIMEOUT_S`` passes;
+   vehicle's altitude, until the camera sees the pad steadily (``SEEN_FRACTION`` of the frames
+   in the last ``SEEN_WINDOW_S``: what a pilot watching the video waits for) or
+   ``APPROACH_TIMEOUT_S`` passes;
 2. then it starts the autopilot's own precision landing: PX4 ``MAV_CMD_NAV_LAND`` with
    param2 = 2 (precision required -> AUTO.PRECLAND); ArduPilot ``LAND`` (PLND_ENABLED = 1,
-   PLND_TYPE = 1, every other PLND_* at its stock value).
+   PLND_TYPE = 1, PLND_OPTIONS = 1 moving target, every other PLND_* at its stock value).
 
 Which LANDING_TARGET form: PX4 ``position_valid`` + MAV_FRAME_LOCAL_NED (the vehicle's own
 LOCAL_POSITION_NED at the capture time plus the offset; ``time_usec`` = capture time, the
@@ -36,7 +37,8 @@ from companion.frames import enu_to_ned
 
 MODES = ("pilot", "px4_precland", "ardupilot_plnd")
 FLAVOUR_OF_MODE = {"px4_precland": "px4", "ardupilot_plnd": "ardupilot"}
-SEEN_FRACTION = 0.25
+SEEN_FRACTION = 0.75
+SEEN_WINDOW_S = 2.0
 APPROACH_TIMEOUT_S = 90.0
 
 
@@ -114,9 +116,9 @@ class AutopilotLedLanding:
     def tick(self, t: float) -> None:
         if self.t_started is not None:
             return
-        while self._seen and self._seen[0] < t - 1.0:
+        while self._seen and self._seen[0] < t - SEEN_WINDOW_S:
             self._seen.popleft()
-        seen = len(self._seen) >= max(2, SEEN_FRACTION * self.cam_rate_hz)
+        seen = t > SEEN_WINDOW_S and len(self._seen) >= max(2.0, SEEN_FRACTION * SEEN_WINDOW_S * self.cam_rate_hz)
         if seen or t > APPROACH_TIMEOUT_S:
             self.t_started = t
             self.start_reason = "pad in view" if seen else f"approach timeout ({APPROACH_TIMEOUT_S:.0f} s)"

@@ -81,11 +81,14 @@ class RunSpec:
     #: The companion's landing-core config (a name under config/ or a path): by default the 50 Hz
     #: gains the daemon presets fly, so a campaign measures what a user would fly.
     lander: str = DEFAULT_LANDER
+    #: pilot (precland flies) or an autopilot-led landing: px4_precland / ardupilot_plnd (issue 15).
+    mode: str = "pilot"
 
     @property
     def key(self) -> str:
         cap = "" if self.max_sim_s is None else f"|max{self.max_sim_s:g}"
-        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander}{cap}"
+        mode = "" if self.mode == "pilot" else f"|{self.mode}"  # pilot keys as before: old runs.jsonl resume
+        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander}{cap}{mode}"
 
 
 def campaign_scenarios() -> list[str]:
@@ -193,13 +196,15 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
     t0 = time.perf_counter()
     base = {"key": spec.key, **asdict(spec), "worker": f"{os.uname().nodename}:{os.getpid()}",
             "code_version": code_version()}
+    if spec.mode == "pilot":
+        base.pop("mode")  # pilot rows stay as they were before modes existed
     try:
         from harness.fly import fly
 
         pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
         res = fly(spec.scenario, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
                   flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
-                  lander_cfg=_lander_config(spec.lander))
+                  lander_cfg=_lander_config(spec.lander), mode=spec.mode)  # type: ignore[arg-type]
         row = res.to_dict()
         row.update(base)
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently
@@ -479,3 +484,56 @@ def write_tables(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
         w.writerow(flat_cols)
         for s in summary:
             w.writerow([s.get(c) for c in flat_cols])
+
+
+# --------------------------------------------------------------------------- modes (issue 15)
+
+#: Keys of each row of ``<out>/summary.json`` in a ``--modes`` campaign (scripted against: keep).
+MODE_SUMMARY_KEYS = ("scenario", "mode", "runs", "success_rate", "touchdown_error_p50_m", "touchdown_error_p95_m")
+
+
+def summarise_modes(rows: Sequence[dict[str, Any]], scenarios: Sequence[str], modes: Sequence[str]) -> list[dict[str, Any]]:
+    """One row per (scenario, mode), scenario-major in the given orders: MODE_SUMMARY_KEYS first, then
+    the touchdown maximum, time to land, outcomes and failure reasons of :func:`summarise`."""
+    out = []
+    for sc in scenarios:
+        for mode in modes:
+            g = [r for r in rows if r.get("scenario") == sc and r.get("mode", "pilot") == mode]
+            if not g:
+                continue
+            s = summarise(g)[0]
+            out.append({"scenario": sc, "mode": mode, "runs": s["runs"], "success_rate": s["success_rate"],
+                        "touchdown_error_p50_m": s["touchdown_error_p50_m"],
+                        "touchdown_error_p95_m": s["touchdown_error_p95_m"],
+                        "touchdown_error_max_m": s["touchdown_error_max_m"],
+                        "time_to_land_p50_s": s["time_to_land_p50_s"],
+                        "outcomes": s["outcomes"], "failure_reasons": s["failure_reasons"]})
+    return out
+
+
+def modes_table_md(summary: Sequence[dict[str, Any]], scenarios: Sequence[str], modes: Sequence[str]) -> str:
+    """Markdown: rows scenarios, columns modes, cells 'success % (p50 / p95 m)'."""
+    by = {(s["scenario"], s["mode"]): s for s in summary}
+
+    def cell(s: dict[str, Any] | None) -> str:
+        if s is None:
+            return "-"
+        f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+        return f"{100 * s['success_rate']:.0f}% ({f(s['touchdown_error_p50_m'])} / {f(s['touchdown_error_p95_m'])} m)"
+
+    lines = ["| scenario | " + " | ".join(modes) + " |", "|---|" + "---|" * len(modes)]
+    for sc in scenarios:
+        runs = max((by[(sc, m)]["runs"] for m in modes if (sc, m) in by), default=0)
+        lines.append(f"| {sc} (n={runs}) | " + " | ".join(cell(by.get((sc, m))) for m in modes) + " |")
+    return "\n".join(lines)
+
+
+def write_modes_tables(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], out_dir: str | Path,
+                       table_md: str) -> None:
+    """runs.json (comparable rows, sorted), summary.json (list of MODE rows), summary.md (the table)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ordered = sorted(rows, key=lambda r: (str(r.get("scenario")), str(r.get("mode", "pilot")), int(r.get("seed", 0))))
+    (out / "runs.json").write_text(json.dumps([comparable(r) for r in ordered], indent=1, sort_keys=True) + "\n")
+    (out / "summary.json").write_text(json.dumps(list(summary), indent=1) + "\n")
+    (out / "summary.md").write_text(table_md + "\n")

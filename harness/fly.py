@@ -192,8 +192,12 @@ def fly(
         flavour = FLAVOUR_OF_MODE[mode]  # type: ignore[assignment]
     world = World(sc, seed)
     ap_params = default_params(flavour)
-    if mode == "ardupilot_plnd":  # the two PLND_* a user must set; all others stay stock
-        ap_params = dataclasses.replace(ap_params, plnd=dataclasses.replace(ap_params.plnd, plnd_enabled=1, plnd_type=1))
+    if mode == "ardupilot_plnd":
+        # what a user landing on a moving pad sets: PLND_ENABLED = 1, PLND_TYPE = 1 (companion) and
+        # PLND_OPTIONS bit 0 (moving target: the KF's target velocity feeds the position controller);
+        # every other PLND_* stays stock (harness/autopilot_led.py)
+        ap_params = dataclasses.replace(ap_params, plnd=dataclasses.replace(ap_params.plnd, plnd_enabled=1, plnd_type=1,
+                                                                            plnd_options=ap_params.plnd.plnd_options | 1))
     if flavour == "ardupilot" and ardupilot_thrust == "thrust":
         ap_params = dataclasses.replace(ap_params, guided=dataclasses.replace(ap_params.guided, options=ap_params.guided.options | 8))
     ap = Autopilot(world, flavour, ap_params)

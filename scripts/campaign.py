@@ -5,10 +5,18 @@
     python scripts/campaign.py --scenarios thesis,ship --seeds 1-10 --out /tmp/c --workers 2
     python scripts/campaign.py ... --scheduler tcp://10.0.0.5:8786      # on a Dask cluster
     python scripts/campaign.py --out docs/campaign --report-only         # redraw from runs.jsonl
+    python scripts/campaign.py --scenarios stationary,thesis --modes pilot,px4_precland,ardupilot_plnd \
+        --seeds 1-10 --out docs/campaign/modes                               # autopilot-led side by side
 
 Writes ``<out>/runs.jsonl`` (append-only, makes the campaign resumable: finished
 runs are never flown again), ``runs.json``/``runs.csv``, ``summary.json``/``summary.csv``,
 ``report.md`` and PNG figures.  Prints the per-scenario table and the wall time.
+
+With ``--modes`` (issue 15) every scenario is flown in each mode (``pilot``: precland flies;
+``px4_precland`` / ``ardupilot_plnd``: precland is the sensor of the autopilot's own precision
+landing; the flavour follows the mode) and ``<out>/summary.json`` is a list of rows with
+``scenario, mode, runs, success_rate, touchdown_error_p50_m, touchdown_error_p95_m`` (+ more),
+``<out>/summary.md`` the scenario x mode table.  Without ``--modes`` nothing changes.
 """
 
 from __future__ import annotations
@@ -85,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="raise the niceness of this process and its local workers (batch work must not starve "
                          "real-time processes on the same machine); 0 = unchanged")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--modes", default=None,
+                    help="comma list of pilot, px4_precland, ardupilot_plnd: fly each scenario in each mode (issue 15)")
     a = ap.parse_args(argv)
 
     if a.nice > 0:
@@ -115,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         from harness.fly import vision_available
 
         vision = "rendered" if vision_available() else "synthetic"
+    if a.modes is not None:
+        return _modes_campaign(a, out, command, scenarios, seeds, vision, control_hz)
     specs = expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz, flavour=a.flavour,
                    max_sim_s=a.max_sim_s, lander=a.lander)
 
@@ -148,6 +160,46 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"{flown} landings; campaign wall time {elapsed:.1f} s on {where}; report {out / 'report.md'}")
     print(json.dumps({"runs": flown, "scenarios": len(summary), "wall_time_s": round(elapsed, 1)}))
+    return 0
+
+
+def _modes_campaign(a: argparse.Namespace, out: Path, command: str, scenarios: list[str], seeds: list[int],
+                    vision: str, control_hz: float | str) -> int:
+    """--modes: the scenario x mode grid; summary.json rows per (scenario, mode)."""
+    import functools
+
+    from harness.autopilot_led import FLAVOUR_OF_MODE, MODES
+    from harness.campaign import ResultStore, modes_table_md, run_one, summarise_modes, write_modes_tables
+
+    modes = [m.strip() for m in a.modes.split(",") if m.strip()]
+    bad = [m for m in modes if m not in MODES]
+    if not modes or bad:
+        print(f"campaign: --modes {a.modes!r}: expected a comma list of {', '.join(MODES)}", file=sys.stderr)
+        return 2
+    specs = []
+    for m in modes:
+        specs += expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz,
+                        flavour=FLAVOUR_OF_MODE.get(m, a.flavour), max_sim_s=a.max_sim_s, lander=a.lander, mode=m)
+    t0 = time.perf_counter()
+    if a.report_only:
+        store = ResultStore(out / "runs.jsonl")
+        rows = [store.rows[s.key] for s in specs if s.key in store]
+    else:
+        runner = functools.partial(run_one, plot_dir=str(out / "plots"), plot_seeds=())
+        rows = run_campaign(specs, out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
+                            runner=runner)
+    elapsed = time.perf_counter() - t0
+    for r in rows:
+        r.setdefault("mode", "pilot")
+    summary = summarise_modes([r for r in rows if r.get("outcome") != "error"], scenarios, modes)
+    table = modes_table_md(summary, scenarios, modes)
+    errors = sum(1 for r in rows if r.get("outcome") == "error")
+    meta = (f"{command}\n\n{len(rows)} landings ({errors} errors), vision {vision}, seeds {seeds[0]}-{seeds[-1]}; "
+            f"cell: success (touchdown error p50 / p95 over the runs that touched down)")
+    write_modes_tables(rows, summary, out, table + "\n\n" + meta)
+    print(table)
+    print(f"{len(rows)} landings ({errors} errors); wall time {elapsed:.1f} s")
+    print(json.dumps({"runs": len(rows), "cells": len(summary), "wall_time_s": round(elapsed, 1)}))
     return 0
 
 

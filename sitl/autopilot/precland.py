@@ -650,10 +650,15 @@ class PrecLandSim:
         return self.plnd
 
     def _range(self) -> float | None:
+        """Height from the rangefinder: its last echo, for 0.5 s (a dropped ping does not make it
+        unhealthy, as Copter's rangefinder_alt_ok / PX4's dist_bottom_valid ride through one)."""
         r = self.ap.latest.get("RangeReading")
-        if r is None or r.distance_m is None or self.ap.t_s - r.t_s > 0.5:
+        if r is not None and r.distance_m is not None:
+            self._last_echo = (float(r.t_s), float(r.distance_m))
+        e = getattr(self, "_last_echo", None)
+        if e is None or self.ap.t_s - e[0] > 0.5:
             return None
-        return float(r.distance_m)
+        return e[1]
 
     def pose(self) -> TargetPose | None:
         """PX4 landing_target_pose: the newest of LTE's and the direct (LOCAL_NED) one."""
