@@ -176,10 +176,10 @@ def _modes_campaign(a: argparse.Namespace, out: Path, command: str, scenarios: l
     if not modes or bad:
         print(f"campaign: --modes {a.modes!r}: expected a comma list of {', '.join(MODES)}", file=sys.stderr)
         return 2
-    specs = []
-    for m in modes:
-        specs += expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz,
-                        flavour=FLAVOUR_OF_MODE.get(m, a.flavour), max_sim_s=a.max_sim_s, lander=a.lander, mode=m)
+    per_mode = [expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz,
+                       flavour=FLAVOUR_OF_MODE.get(m, a.flavour), max_sim_s=a.max_sim_s, lander=a.lander, mode=m)
+                for m in modes]
+    specs = [s for group in zip(*per_mode) for s in group]  # interleaved: a campaign stopped early covers every cell
     t0 = time.perf_counter()
     if a.report_only:
         store = ResultStore(out / "runs.jsonl")
