@@ -15,6 +15,7 @@ from typing import Any, Literal, Optional
 
 from config.loader import ConfigError, from_dict, load_yaml, param, resolve
 
+from .sensor_mode import SensorConfig
 from .transport import parse_url
 
 
@@ -124,6 +125,10 @@ class CompanionConfig:
     links: LinksConfig = field(default_factory=LinksConfig)
     identity: IdentityConfig = field(default_factory=IdentityConfig)
     autopilot: Literal["auto", "px4", "ardupilot"] = param("auto", doc="flavour; auto = from the HEARTBEAT")
+    mode: Literal["pilot", "sensor"] = param(
+        "pilot", doc="pilot: precland flies the landing; sensor: LANDING_TARGET for the autopilot's own precland "
+                     "(no setpoints, no mode changes; companion/sensor_mode.py)")
+    sensor: SensorConfig = field(default_factory=SensorConfig)
     control_hz: float = param(50.0, min=5.0, max=400.0, unit="Hz")
     status_hz: float = param(5.0, min=0.2, max=50.0, unit="Hz", doc="NAMED_VALUE_FLOAT / DEBUG_VECT rate")
     streams: StreamsConfig = field(default_factory=StreamsConfig)

@@ -24,6 +24,7 @@ from typing import Any, Callable
 from .config import CompanionConfig
 from .link import LINK_HANDLERS, MAX_FUTURE_STAMP_S, STREAMS, Counters, RateMeter, StartupError, log
 from .mavlink_codec import mavlink
+from .sensor_mode import SENSOR_HANDLERS, SensorSide, sensor_streams
 from .session import (MAV_CMD_USER_1, MAV_CMD_USER_2, MAV_RESULT_CANCELLED,
                       PRECISION_LAND_REQUIRED, SESSION_HANDLERS, LandingSession, default_core_factory,
                       lean_limit_reason, load_lander_cfg)
@@ -43,10 +44,12 @@ def default_camera_factory(cfg: CompanionConfig, to_local: Callable[[float], flo
     return vision_glue.camera_factory(cfg, to_local)
 
 
-class Daemon(LandingSession):
-    """The link side and the landing session of one companion, run by one asyncio loop."""
+class Daemon(SensorSide, LandingSession):
+    """The link side and the landing session of one companion, run by one asyncio loop
+    (and, with ``mode: sensor``, the LANDING_TARGET sender of companion/sensor_mode.py)."""
 
     _handlers = {**LINK_HANDLERS, **SESSION_HANDLERS}
+    _handlers_sensor = {**_handlers, **SENSOR_HANDLERS}
 
     def __init__(
         self,
@@ -58,8 +61,12 @@ class Daemon(LandingSession):
         notifier: Any = None,
         signing_key: bytes | None = None,
     ) -> None:
+        cfg = sensor_streams(cfg)
         self._init_link(cfg, clock, signing_key)
         self._init_session(core_factory)
+        self._init_sensor()
+        if self.sensor is not None:
+            self._handlers = self._handlers_sensor
         self.camera_factory = camera_factory
         self.camera: Any = None
         self.camera_configured = cfg.camera.source.strip().lower() not in ("", "none")
@@ -90,7 +97,7 @@ class Daemon(LandingSession):
         self._heartbeat()
         if self.ap_seen_s is not None:
             self._check_streams(t)
-            if self.adapter is not None:
+            if self.adapter is not None and self.sensor is None:  # sensor mode changes no autopilot parameter
                 self.adapter.prepare(t)
         st = self.status_line(t)
         log.info("%s", st)
@@ -129,6 +136,8 @@ class Daemon(LandingSession):
             f"late={self.counters.late_ticks}/{self.counters.max_tick_late_ms:.0f}ms",
             f"skip={self.counters.skipped_ticks}",
         ]
+        if self.sensor is not None:
+            parts.insert(4, f"sensor_lt={self.sensor.stats.sent}")
         return "status " + " ".join(parts)
 
     async def run(self, stop: asyncio.Event | None = None) -> None:

@@ -10,8 +10,12 @@ The harness also plays the GCS / pilot, as a user of the autopilot's precision l
 
 1. approach: the hold point follows the target vehicle's broadcast GPS (a GCS "go here",
    PX4 MAV_CMD_DO_REPOSITION / ArduPilot GUIDED goto, :meth:`Autopilot.reposition`) at the
-   vehicle's altitude, until the camera sees the pad steadily (``SEEN_FRACTION`` of the frames
-   in the last ``SEEN_WINDOW_S``: what a pilot watching the video waits for) or
+   vehicle's altitude or ``APPROACH_MIN_ALT_M`` above home if that is higher (with metres of
+   GPS error between the two vehicles the pad must be in a wide view; PX4's own search climbs
+   to the same PLD_SRCH_ALT = 10 m), until the camera sees the pad (``SEEN_FRACTION`` of the frames in the
+   last ``SEEN_WINDOW_S``: what a pilot watching the video waits for), or the vehicle has been
+   within ``NEAR_GPS_M`` of the target's GPS for ``NEAR_GPS_S`` (arrived where the GPS says the
+   pad is: the autopilot's own precland takes it from there, PX4 by searching), or
    ``APPROACH_TIMEOUT_S`` passes;
 2. then it starts the autopilot's own precision landing: PX4 ``MAV_CMD_NAV_LAND`` with
    param2 = 2 (precision required -> AUTO.PRECLAND); ArduPilot ``LAND`` (PLND_ENABLED = 1,
@@ -37,8 +41,11 @@ from companion.frames import enu_to_ned
 
 MODES = ("pilot", "px4_precland", "ardupilot_plnd")
 FLAVOUR_OF_MODE = {"px4_precland": "px4", "ardupilot_plnd": "ardupilot"}
-SEEN_FRACTION = 0.75
-SEEN_WINDOW_S = 2.0
+SEEN_FRACTION = 0.5
+SEEN_WINDOW_S = 1.0
+APPROACH_MIN_ALT_M = 10.0
+NEAR_GPS_M = 2.0
+NEAR_GPS_S = 3.0
 APPROACH_TIMEOUT_S = 90.0
 
 
@@ -61,6 +68,8 @@ class AutopilotLedLanding:
         self.sent = 0
         self.not_sent = 0
         self.start_reason = ""
+        self._near_since: float | None = None
+        self._z_approach: float | None = None
 
     # ---- inputs (the same streams the Lander gets)
     def on_target_gps(self, p_e_m: np.ndarray) -> None:
@@ -119,9 +128,14 @@ class AutopilotLedLanding:
         while self._seen and self._seen[0] < t - SEEN_WINDOW_S:
             self._seen.popleft()
         seen = t > SEEN_WINDOW_S and len(self._seen) >= max(2.0, SEEN_FRACTION * SEEN_WINDOW_S * self.cam_rate_hz)
-        if seen or t > APPROACH_TIMEOUT_S:
+        p = self.ap.nav_est.pos
+        near = self.target_xy is not None and math.hypot(self.target_xy[0] - p[0], self.target_xy[1] - p[1]) < NEAR_GPS_M
+        self._near_since = (self._near_since if self._near_since is not None else t) if near else None
+        arrived = self._near_since is not None and t - self._near_since >= NEAR_GPS_S
+        if seen or arrived or t > APPROACH_TIMEOUT_S:
             self.t_started = t
-            self.start_reason = "pad in view" if seen else f"approach timeout ({APPROACH_TIMEOUT_S:.0f} s)"
+            self.start_reason = ("pad in view" if seen else "at the target's GPS position" if arrived
+                                 else f"approach timeout ({APPROACH_TIMEOUT_S:.0f} s)")
             if self.mode == "px4_precland":
                 self.ap.precland_sim().px4_required = True  # MAV_CMD_NAV_LAND param2 = 2
                 self.ap.request_mode("precland", source="gcs")
@@ -129,7 +143,9 @@ class AutopilotLedLanding:
                 self.ap.request_mode("land", source="gcs")
             return
         if self.target_xy is not None and t >= 1.0:
-            self.ap.reposition(*self.target_xy)
+            z = max(float(p[2]), float(self.ap.home_e_m[2]) + APPROACH_MIN_ALT_M) if self._z_approach is None else self._z_approach
+            self._z_approach = z
+            self.ap.reposition(self.target_xy[0], self.target_xy[1], z)
 
     def summary(self) -> str:
         sim = self.ap._precland_sim

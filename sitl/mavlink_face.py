@@ -94,6 +94,7 @@ class LinkState:
     rx_messages: int = 0
     forwarded_in: int = 0
     unknown: int = 0
+    control_in: int = 0  # setpoints, mode / arming / land / takeoff commands received on this link (for the status line)
 
 
 @dataclass(frozen=True)
@@ -267,6 +268,8 @@ class MavlinkFace:
             return
         if src[0] == self.sysid and src[1] == self.compid:
             return  # our own echo
+        if mtype.startswith("SET_POSITION_TARGET") or mtype == "SET_ACTUATOR_CONTROL_TARGET":
+            ls.control_in += 1  # not flown by this simulator, but a setpoint all the same
         h = self._handlers.get(mtype)
         if h is None:
             if mtype not in _PASSIVE:
@@ -285,6 +288,8 @@ class MavlinkFace:
     def _on_command(self, ls: LinkState, msg: Any) -> None:
         self.commands_handled += 1
         cmd = int(msg.command)
+        if cmd in _CONTROL_COMMANDS:
+            ls.control_in += 1
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
         if msg.get_type() == "COMMAND_INT":
             p += [msg.x, msg.y, msg.z]
@@ -385,6 +390,7 @@ class MavlinkFace:
 
     # --------------------------------------------------------------- other inbound
     def _on_set_mode(self, ls: LinkState, msg: Any) -> None:
+        ls.control_in += 1
         ap = self.ap
         if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             ack = ap.request_mode(int(msg.custom_mode), source=ls.name)
@@ -396,6 +402,7 @@ class MavlinkFace:
             mavlink.MAVLINK_MSG_ID_SET_MODE, int(res), 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _on_attitude_target(self, ls: LinkState, msg: Any) -> None:
+        ls.control_in += 1
         self.setpoint_msgs += 1
         ap = self.ap
         q = [float(c) for c in msg.q]
@@ -703,7 +710,8 @@ class MavlinkFace:
         return (f"t={ap.t_s:7.1f}s {ap.flavour} mode={ap.mode.name} {'ARMED' if ap.armed else 'disarmed'} "
                 f"{'landed' if ap.landed else 'air'} alt={float(n.p_e_m[2] - ap.home_e_m[2]):6.2f}m "
                 f"sp={ap.setpoint_rate_hz():4.1f}Hz rx={c['rx_datagrams']} bad(frames={c['bad_frames']} sp={c['bad_setpoints']} "
-                f"unknown={c['unknown_msgs']}) peers={peers}")
+                f"unknown={c['unknown_msgs']}) peers={peers} landing_target={self.landing_targets} "
+                f"control_in=" + ",".join(f"{ls.name}:{ls.control_in}" for ls in self.links.values()))
 
     def console_command(self, line: str) -> str:
         """The sitl console: ``mode NAME`` (a pilot switch), ``arm``, ``disarm [force]``, ``land``,
@@ -735,6 +743,10 @@ class MavlinkFace:
             return " ".join(m.name for m in modes_of(ap.flavour) if m.behaviour != Behaviour.UNSUPPORTED)
         return f"unknown console command {words[0]!r} (mode NAME | arm | disarm [force] | takeoff [ALT] | status | modes)"
 
+
+# Commands that fly the vehicle (counted per link in LinkState.control_in).
+_CONTROL_COMMANDS = {mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_NAV_TAKEOFF,
+                     mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_REPOSITION}
 
 # Messages we receive and route but do not act on (not counted as unknown).
 _PASSIVE = {"HEARTBEAT", "STATUSTEXT", "NAMED_VALUE_FLOAT", "DEBUG_VECT", "COMMAND_ACK", "PARAM_VALUE",

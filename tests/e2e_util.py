@@ -16,7 +16,8 @@ LAND_TIMEOUT_S = 90.0
 
 @contextmanager
 def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool = True, sitl_stdin: bool = False,
-          scenario: str = SCENARIO, sitl_extra: list[str] | None = None) -> Iterator[tuple[procs.Ports, procs.Proc, procs.Proc]]:
+          scenario: str = SCENARIO, sitl_extra: list[str] | None = None,
+          config: str | None = None) -> Iterator[tuple[procs.Ports, procs.Proc, procs.Proc]]:
     ports = procs.Ports()
     rec = tmp_path / "records"
     with ExitStack() as st:
@@ -24,7 +25,7 @@ def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool =
                                                                            extra=sitl_extra),
                                            stdin=sitl_stdin, nice=procs.REALTIME_NICE))
         comp = st.enter_context(procs.Proc("companion", procs.companion_argv(
-            f"config/sitl-{flavour}.yaml", ports, record_dir=str(rec), camera=None if camera else "none"),
+            config or f"config/sitl-{flavour}.yaml", ports, record_dir=str(rec), camera=None if camera else "none"),
                                            nice=procs.REALTIME_NICE))
         try:
             yield ports, sitl, comp

@@ -354,13 +354,15 @@ class Autopilot:
         ``t_stamp_s``: its time_usec mapped to our clock (PX4 sync_stamp), None = unknown."""
         self.precland_sim().on_landing_target(lt, self.t_s if t_rx_s is None else t_rx_s, t_stamp_s)
 
-    def reposition(self, x_e_m: float, y_e_m: float) -> Ack:
+    def reposition(self, x_e_m: float, y_e_m: float, z_e_m: float | None = None) -> Ack:
         """A GCS "go here" in a hold mode (PX4 MAV_CMD_DO_REPOSITION, ArduPilot GUIDED goto): the hold point moves."""
         if self.behaviour not in (Behaviour.HOLD, Behaviour.GUIDED) or self._guided_angle or not self.armed:
             return Ack(MavResult.DENIED, f"reposition: not in a hold mode ({self.mode.name})")
         if not (math.isfinite(x_e_m) and math.isfinite(y_e_m)):
             return Ack(MavResult.DENIED, "reposition: bad position")
         self._hold_xy = np.array([float(x_e_m), float(y_e_m)])
+        if z_e_m is not None and math.isfinite(z_e_m):
+            self._hold_z = float(z_e_m)
         return Ack(MavResult.ACCEPTED, "reposition")
 
     def _precland_flies(self, b: Behaviour) -> bool:
