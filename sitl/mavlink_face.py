@@ -436,9 +436,9 @@ class MavlinkFace:
             self._timesync_offset_s[key] = off if old is None or abs(off - old) > 1.0 else old + 0.3 * (off - old)
 
     def _on_landing_target(self, ls: LinkState, msg: Any) -> None:
-        from companion.landing_target import from_message
+        from sitl.autopilot.precland import decode_landing_target
 
-        lt = from_message(msg)
+        lt = decode_landing_target(msg)
         if lt is None:
             ls.codec.stats.count_bad("landing_target")
             return

@@ -52,9 +52,49 @@ from typing import Any
 import numpy as np
 
 from companion.frames import ned_to_enu
-from companion.landing_target import MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_NED, LandingTarget, px4_sensor_rotation
+from companion.mavlink_codec import MAVLinkMessage, mavlink
 
 from .nav import _rot_body_to_e
+
+MAV_FRAME_LOCAL_NED = int(mavlink.MAV_FRAME_LOCAL_NED)
+MAV_FRAME_BODY_FRD = int(mavlink.MAV_FRAME_BODY_FRD)
+
+
+@dataclass(frozen=True)
+class LandingTarget:
+    """LANDING_TARGET as the autopilot decodes it (the sitl's own copy: sitl does not use the
+    companion's encoder; any object with these attributes is accepted, e.g. the harness's)."""
+
+    time_usec: int
+    frame: int
+    angle_x_rad: float
+    angle_y_rad: float
+    distance_m: float
+    x_m: float = 0.0
+    y_m: float = 0.0
+    z_m: float = 0.0
+    position_valid: bool = False
+
+    @property
+    def xyz_m(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m, self.z_m])
+
+
+def decode_landing_target(msg: MAVLinkMessage) -> LandingTarget | None:
+    """pymavlink LANDING_TARGET -> LandingTarget; None with non-finite fields (dropped, counted)."""
+    vals = [float(msg.angle_x), float(msg.angle_y), float(msg.distance)]
+    pv = bool(getattr(msg, "position_valid", 0))
+    xyz = [float(getattr(msg, k, 0.0)) for k in ("x", "y", "z")]
+    if not all(math.isfinite(v) for v in vals) or (pv and not all(math.isfinite(v) for v in xyz)):
+        return None
+    return LandingTarget(int(msg.time_usec), int(msg.frame), vals[0], vals[1], vals[2], xyz[0], xyz[1], xyz[2], pv)
+
+
+def px4_sensor_rotation(sens_rot: int) -> np.ndarray:
+    """LTEST_SENS_ROT (0..7: yaw k * 45 deg) as the matrix sensor -> body."""
+    a = math.radians(45.0 * int(sens_rot))
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 LTE_TIMEOUT_S = 2.0          # landing_target_estimator_TIMEOUT_US
 CHI2_GATE_5PCT = 3.84        # PX4 KalmanFilter::update outlier gate (beta > 3.84 rejects)
@@ -406,7 +446,7 @@ class ApPrecLand:
         self.retry_pos: np.ndarray | None = None
 
     # ---- backend (AC_PrecLand_Companion::handle_msg)
-    def on_landing_target(self, t: float, lt: LandingTarget) -> None:
+    def on_landing_target(self, t: float, lt: Any) -> None:
         if lt.position_valid:
             if lt.frame != MAV_FRAME_BODY_FRD:
                 self.wrong_frame += 1  # "Plnd: Frame not supported"
@@ -617,7 +657,7 @@ class PrecLandSim:
         self._hold_xy: tuple[float, float] | None = None
 
     # ---- intake
-    def on_landing_target(self, lt: LandingTarget, t_rx_s: float, t_stamp_s: float | None) -> None:
+    def on_landing_target(self, lt: Any, t_rx_s: float, t_stamp_s: float | None) -> None:
         ap = self.ap
         self.received += 1
         if ap.flavour == "px4":
