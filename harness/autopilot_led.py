@@ -13,7 +13,8 @@ The harness also plays the GCS / pilot, as a user of the autopilot's precision l
    vehicle's altitude or ``APPROACH_MIN_ALT_M`` above home if that is higher (with metres of
    GPS error between the two vehicles the pad must be in a wide view; PX4's own search climbs
    to the same PLD_SRCH_ALT = 10 m), until the camera sees the pad (``SEEN_FRACTION`` of the frames in the
-   last ``SEEN_WINDOW_S``: what a pilot watching the video waits for), or the vehicle has been
+   last ``SEEN_WINDOW_S``: steadily, what a pilot watching the video waits for; ArduPilot's
+   estimator, which runs in every mode, has then acquired the target), or the vehicle has been
    within ``NEAR_GPS_M`` of the target's GPS for ``NEAR_GPS_S`` (arrived where the GPS says the
    pad is: the autopilot's own precland takes it from there, PX4 by searching), or
    ``APPROACH_TIMEOUT_S`` passes;
@@ -41,8 +42,8 @@ from companion.frames import enu_to_ned
 
 MODES = ("pilot", "px4_precland", "ardupilot_plnd")
 FLAVOUR_OF_MODE = {"px4_precland": "px4", "ardupilot_plnd": "ardupilot"}
-SEEN_FRACTION = 0.5
-SEEN_WINDOW_S = 1.0
+SEEN_FRACTION = 0.75
+SEEN_WINDOW_S = 2.0
 APPROACH_MIN_ALT_M = 10.0
 NEAR_GPS_M = 2.0
 NEAR_GPS_S = 3.0
