@@ -655,6 +655,7 @@ class PrecLandSim:
         self.refused = 0
         self._nav_accum = 0.0
         self._hold_xy: tuple[float, float] | None = None
+        self._echoes: deque[tuple[float, float]] = deque(maxlen=3)
 
     # ---- intake
     def on_landing_target(self, lt: Any, t_rx_s: float, t_stamp_s: float | None) -> None:
@@ -690,15 +691,18 @@ class PrecLandSim:
         return self.plnd
 
     def _range(self) -> float | None:
-        """Height from the rangefinder: its last echo, for 0.5 s (a dropped ping does not make it
-        unhealthy, as Copter's rangefinder_alt_ok / PX4's dist_bottom_valid ride through one)."""
+        """Height from the rangefinder: the median of its last 3 echoes, for 0.5 s after the last.
+
+        A dropped ping does not make it unhealthy and one false short echo does not move it, as
+        Copter's rangefinder glitch protection (3 samples) and PX4's terrain estimate ride
+        through them; a raw echo would flip PLND's "sensor in range" check and restart its
+        failsafe timer (AC_PrecLand_StateMachine) at every glitch."""
         r = self.ap.latest.get("RangeReading")
-        if r is not None and r.distance_m is not None:
-            self._last_echo = (float(r.t_s), float(r.distance_m))
-        e = getattr(self, "_last_echo", None)
-        if e is None or self.ap.t_s - e[0] > 0.5:
+        if r is not None and r.distance_m is not None and (not self._echoes or r.t_s > self._echoes[-1][0]):
+            self._echoes.append((float(r.t_s), float(r.distance_m)))
+        if not self._echoes or self.ap.t_s - self._echoes[-1][0] > 0.5:
             return None
-        return e[1]
+        return float(np.median([d for _, d in self._echoes]))
 
     def pose(self) -> TargetPose | None:
         """PX4 landing_target_pose: the newest of LTE's and the direct (LOCAL_NED) one."""
