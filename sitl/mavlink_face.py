@@ -711,7 +711,8 @@ class MavlinkFace:
                 f"{'landed' if ap.landed else 'air'} alt={float(n.p_e_m[2] - ap.home_e_m[2]):6.2f}m "
                 f"sp={ap.setpoint_rate_hz():4.1f}Hz rx={c['rx_datagrams']} bad(frames={c['bad_frames']} sp={c['bad_setpoints']} "
                 f"unknown={c['unknown_msgs']}) peers={peers} landing_target={self.landing_targets} "
-                f"control_in=" + ",".join(f"{ls.name}:{ls.control_in}" for ls in self.links.values()))
+                + (f"precland={ap._precland_sim.state_name()} " if ap._precland_sim is not None else "") +
+                "control_in=" + ",".join(f"{ls.name}:{ls.control_in}" for ls in self.links.values()))
 
     def console_command(self, line: str) -> str:
         """The sitl console: ``mode NAME`` (a pilot switch), ``arm``, ``disarm [force]``, ``land``,

@@ -736,6 +736,14 @@ class PrecLandSim:
             pl.reset_state_machine()
         self._hold_xy = None
 
+    def state_name(self) -> str:
+        """For the status line: PX4 precland's state, or ArduPilot PLND's target state."""
+        if self.px4 is not None:
+            return self.px4.state
+        if self.plnd is not None:
+            return f"{self.plnd.target_state}/{self.plnd.status}"
+        return "-"
+
     def applies_to_land(self) -> bool:
         return self._plnd() is not None
 
