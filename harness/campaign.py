@@ -512,19 +512,19 @@ def summarise_modes(rows: Sequence[dict[str, Any]], scenarios: Sequence[str], mo
 
 
 def modes_table_md(summary: Sequence[dict[str, Any]], scenarios: Sequence[str], modes: Sequence[str]) -> str:
-    """Markdown: rows scenarios, columns modes, cells 'success % (p50 / p95 m)'."""
+    """Markdown: rows scenarios, columns modes, cells 'success % of runs (p50 / p95 m)'."""
     by = {(s["scenario"], s["mode"]): s for s in summary}
 
     def cell(s: dict[str, Any] | None) -> str:
         if s is None:
             return "-"
         f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
-        return f"{100 * s['success_rate']:.0f}% ({f(s['touchdown_error_p50_m'])} / {f(s['touchdown_error_p95_m'])} m)"
+        return (f"{100 * s['success_rate']:.0f}% of {s['runs']} ({f(s['touchdown_error_p50_m'])} / "
+                f"{f(s['touchdown_error_p95_m'])} m)")
 
     lines = ["| scenario | " + " | ".join(modes) + " |", "|---|" + "---|" * len(modes)]
     for sc in scenarios:
-        runs = max((by[(sc, m)]["runs"] for m in modes if (sc, m) in by), default=0)
-        lines.append(f"| {sc} (n={runs}) | " + " | ".join(cell(by.get((sc, m))) for m in modes) + " |")
+        lines.append(f"| {sc} | " + " | ".join(cell(by.get((sc, m))) for m in modes) + " |")
     return "\n".join(lines)
 
 

@@ -33,7 +33,7 @@ def test_summarise_modes_one_row_per_scenario_and_mode() -> None:
     assert out[0]["success_rate"] == 1.0 and out[1]["success_rate"] == 0.0
     assert out[1]["touchdown_error_p50_m"] == 9.0
     md = modes_table_md(out, ["a"], ["pilot", "px4_precland", "ardupilot_plnd"])
-    assert "| a (n=2) | 100% (0.20 / 0.29 m) | 0% (9.00 / 9.00 m) | - |" in md
+    assert "| a | 100% of 2 (0.20 / 0.29 m) | 0% of 1 (9.00 / 9.00 m) | - |" in md
 
 
 @pytest.mark.timeout(900)
@@ -49,7 +49,7 @@ def test_cli_modes_writes_the_summary_rows(tmp_path: Path) -> None:
     for x in rows:
         assert set(MODE_SUMMARY_KEYS) <= set(x) and x["runs"] == 1
         assert x["success_rate"] == 1.0, x  # a stationary pad: every mode lands on it
-    assert "| stationary (n=1) |" in (out / "summary.md").read_text()
+    assert "| stationary | 100% of 1 (" in (out / "summary.md").read_text()
     runs = [json.loads(ln) for ln in (out / "runs.jsonl").read_text().splitlines()]
     assert {x.get("mode", "pilot") for x in runs} == {"pilot", "px4_precland", "ardupilot_plnd"}
     assert "LANDING_TARGET" in next(x["reason"] for x in runs if x.get("mode") == "ardupilot_plnd")
