@@ -92,5 +92,5 @@ def test_presets_find_each_other_with_no_flags(flavour: str) -> None:
             r = subprocess.run([sys.executable, "scripts/gcs", "status", "--duration", "3"], cwd=procs.ROOT,
                                capture_output=True, text=True, timeout=30)
             assert r.returncode == 0, r.stdout + r.stderr
-            assert "comp 191: ONBOARD_CONTROLLER" in r.stdout
+            assert "heartbeat 1:191 companion ONBOARD_CONTROLLER" in r.stdout  # scripts/gcs names what it hears
             return
