@@ -69,6 +69,12 @@ class HarnessCamera:
         self.dropouts = tuple(scenario.vision_dropouts)
         self.noise_m = 0.03  # thesis 4.3.1: 3 cm
         self.frame_id = 0
+        # Capture-stamp error (scenario camera_stamp_offset_s / _jitter_s): what a wrongly configured
+        # camera delay does to the stamps.  Its own stream, drawn only when the jitter is on, so every
+        # other stream (and a landing without a stamp error) is unchanged.
+        self.stamp_offset_s = float(scenario.camera_stamp_offset_s)
+        self.stamp_jitter_s = float(scenario.camera_stamp_jitter_s)
+        self._stamp_rng = world.rng("camera_stamp")
         # Tag corners in M (4 per tag) for the thesis sim's rule "the four corners of the target in view",
         # applied per tag: a multi-tag pad is seen when any one of its tags is whole in the image.
         pts = []
@@ -103,9 +109,18 @@ class HarnessCamera:
     def in_dropout(self, t: float) -> bool:
         return any(t0 <= t < t0 + d for t0, d in self.dropouts)
 
+    def stamp(self, t_cap: float) -> float:
+        """The capture time the frame is stamped with: exact unless the scenario sets a stamp error."""
+        t = t_cap + self.stamp_offset_s
+        if self.stamp_jitter_s > 0.0:
+            t += self.stamp_jitter_s * float(self._stamp_rng.standard_normal())
+        return t
+
     def capture(self, t_cap: float) -> Any:
-        """Everything the camera records at t_cap (an image, or the synthetic truth snapshot)."""
+        """Everything the camera records at t_cap (an image, or the synthetic truth snapshot), stamped
+        with :meth:`stamp` (the Lander and the tracker only ever see the stamp)."""
         self.frame_id += 1
+        t_stamp = self.stamp(t_cap)
         R_e_c, p_e_c = self.world.camera_pose(self.R_q_c, self.p_q_c, t_cap)
         R_e_m, p_e_m = self.world.pad_pose(t_cap)
         if self.mode == "rendered":
@@ -117,10 +132,22 @@ class HarnessCamera:
                     import vision
 
                     img = vision.BlankImage(self.sim.shape)
-            return ("img", self.frame_id, t_cap, img)
+            return ("img", self.frame_id, t_stamp, img)
         R_e_q, p_cg = self.world.vehicle_pose(t_cap)
         visible = not self.in_dropout(t_cap) and self._pad_in_view(R_e_c, p_e_c, R_e_m, p_e_m)
-        return ("syn", self.frame_id, t_cap, (visible, R_e_q, p_cg, R_e_m, p_e_m))
+        dtheta = None
+        if t_stamp != t_cap:
+            # The real chain measures in the body frame and de-rotates with the attitude at the stamp:
+            # a stamp off by d = t_stamp - t_cap turns the measurement by the tilt the vehicle made in d
+            # (constant body rate over d: the rotation vector d * (w_Q0 - psi_dot z)).
+            tr = self.world.truth()
+            R_tilt = Rotation.from_euler("z", -R_e_q.as_euler("ZYX")[0]) * R_e_q
+            w_q0 = R_tilt.apply(np.asarray(tr.omega_q_radps, dtype=float))
+            from estimation.relative import yaw_rate_from_body_rates
+
+            w_q0[2] -= yaw_rate_from_body_rates(R_e_q.as_matrix(), np.asarray(tr.omega_q_radps, dtype=float))
+            dtheta = (t_stamp - t_cap) * w_q0
+        return ("syn", self.frame_id, t_stamp, (visible, R_e_q, p_cg, R_e_m, p_e_m, dtheta))
 
     def _pad_in_view(self, R_e_c: Rotation, p_e_c: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray) -> bool:
         from sitl.camera import project_points
@@ -143,7 +170,7 @@ class HarnessCamera:
 
             frame = vision.Frame(fid, t_cap, data)
             return self.tracker.process(frame, R_est, lander.predict_p_rel_q0(t_cap))
-        visible, R_e_q, p_cg, R_e_m, p_e_m = data
+        visible, R_e_q, p_cg, R_e_m, p_e_m, dtheta = data
         if not visible or R_est is None:
             return FrameMiss(t_cap, fid)
         # The thesis simulation's measurement (4.3.1, 2.27): the TRUE relative position in the body-planar
@@ -151,7 +178,10 @@ class HarnessCamera:
         # (Rendered frames instead go through the real chain, with the autopilot's attitude error.)
         yaw = R_e_q.as_euler("ZYX")[0]
         R_q0_e = Rotation.from_euler("z", -yaw)
-        p_r = R_q0_e.apply(p_e_m - p_cg) + self.rng.normal(0.0, self.noise_m, 3)
+        p_r = R_q0_e.apply(p_e_m - p_cg)
+        if dtheta is not None:  # the de-rotation at the wrong instant (capture())
+            p_r = Rotation.from_rotvec(dtheta).apply(p_r)
+        p_r = p_r + self.rng.normal(0.0, self.noise_m, 3)
         R_q0_m = R_q0_e * R_e_m
         return PadObservation(t_cap, p_r, np.eye(3) * self.noise_m**2, R_q0_m, len(self.pad.tags), fid)
 

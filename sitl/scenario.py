@@ -94,7 +94,8 @@ class TargetConfig:
     (or the rectangle ``deck_m`` in the pad frame, which need not be centred on the pad).
     """
 
-    motion: Literal["stationary", "straight", "arc", "arc_then_straight", "ship"] = "stationary"
+    motion: Literal["stationary", "straight", "arc", "arc_then_straight", "ship",
+                    "weave", "accel_brake", "stop_and_go", "zigzag", "random"] = "stationary"
     p0_e_m: Vec3 = (0.0, 0.0, 0.0)
     heading_deg: float = param(0.0, min=-360.0, max=360.0, unit="deg")
     speed_mps: float = param(0.0, min=0.0, max=40.0, unit="m/s")
@@ -111,6 +112,20 @@ class TargetConfig:
     roll_period_s: float = param(10.0, min=0.5, max=100.0, unit="s")
     pitch_amp_deg: float = param(0.0, min=0.0, max=30.0, unit="deg")
     pitch_period_s: float = param(7.0, min=0.5, max=100.0, unit="s")
+    # manoeuvres (sitl/manoeuvres.py): what cars and boats do
+    weave_amp_m: float = param(0.0, min=0.0, max=50.0, unit="m", doc="weave: lateral amplitude A (peak accel A (2 pi/T)^2)")
+    weave_period_s: float = param(12.0, min=1.0, max=600.0, unit="s", doc="weave: period T")
+    manoeuvre_t_s: float = param(20.0, min=0.0, max=1e5, unit="s", doc="accel_brake / stop_and_go / zigzag: first change")
+    accel_mps2: float = param(1.0, min=0.01, max=10.0, unit="m/s^2", doc="accel_brake / stop_and_go: |along-track accel|")
+    speed2_mps: float = param(0.0, min=0.0, max=40.0, unit="m/s", doc="accel_brake: the other speed of the cycle")
+    hold_s: float = param(6.0, min=0.0, max=1e4, unit="s", doc="accel_brake / stop_and_go: time at each cruise speed")
+    stop_s: float = param(4.0, min=0.0, max=1e4, unit="s", doc="stop_and_go: time standing")
+    zigzag_deg: float = param(0.0, min=0.0, max=90.0, unit="deg", doc="zigzag: heading step either side of heading_deg")
+    zigzag_period_s: float = param(8.0, min=0.5, max=1e4, unit="s", doc="zigzag: time between heading steps")
+    random_accel_sigma_mps2: float = param(0.3, min=0.0, max=10.0, unit="m/s^2", doc="random: OU acceleration std per axis")
+    random_accel_tau_s: float = param(3.0, min=0.05, max=600.0, unit="s", doc="random: OU correlation time")
+    random_speed_tau_s: float = param(6.0, min=0.5, max=1e4, unit="s", doc="random: pull of the velocity back to nominal")
+    horizon_s: float = param(600.0, min=1.0, max=1e5, unit="s", doc="manoeuvres are tabulated this far, then straight on")
     gps: TargetGpsConfig = field(default_factory=TargetGpsConfig)
 
 
@@ -217,6 +232,11 @@ class Scenario:
     camera_rate_hz: float = param(20.0, min=1.0, max=200.0, unit="Hz")
     camera_delay_s: float = param(0.05, min=0.0, max=2.0, unit="s")
     camera_delay_jitter_s: float = param(0.005, min=0.0, max=1.0, unit="s")
+    # Capture-stamp error: a frame exposed at t is stamped t + offset + jitter * N(0, 1) (what a
+    # badly known camera delay does; "-0.02" = every stamp 20 ms early).  Applied where the camera
+    # stamps frames: the harness's lockstep camera and sitl's real-time camera stream.
+    camera_stamp_offset_s: float = param(0.0, min=-0.5, max=0.5, unit="s")
+    camera_stamp_jitter_s: float = param(0.0, min=0.0, max=0.2, unit="s")
     target_sysid: int = param(2, min=1, max=255)
     origin_lat_deg: float = param(47.3977, min=-90.0, max=90.0, unit="deg")
     origin_lon_deg: float = param(8.5456, min=-180.0, max=180.0, unit="deg")
@@ -254,6 +274,16 @@ class Scenario:
         dm = self.target.deck_m
         if dm is not None and not (dm[0] <= 0.0 <= dm[1] and dm[2] <= 0.0 <= dm[3]):
             raise ValueError(f"target.deck_m = {list(dm)} must contain the pad centre (x_min <= 0 <= x_max, y_min <= 0 <= y_max)")
+        tg = self.target
+        if tg.motion in ("accel_brake", "stop_and_go"):
+            lo = 0.0 if tg.motion == "stop_and_go" else tg.speed2_mps
+            stand = tg.stop_s if tg.motion == "stop_and_go" else tg.hold_s
+            if abs(tg.speed_mps - lo) < 1e-9 and tg.hold_s + stand <= 0.0:
+                raise ValueError(f"target.motion {tg.motion}: the cycle has zero length (speeds equal and no hold)")
+            if tg.hold_s + stand <= 0.0 and abs(tg.speed_mps - lo) / tg.accel_mps2 < 0.05:
+                raise ValueError(f"target.motion {tg.motion}: cycle shorter than 0.1 s (hold_s / stop_s / speeds)")
+        if tg.motion == "zigzag" and (tg.zigzag_deg > 0.0) and abs(tg.turn_rate_dps) < 1e-6:
+            raise ValueError("target.motion zigzag: turn_rate_dps must be non-zero when zigzag_deg > 0")
         for i, d in enumerate(self.vision_dropouts):
             if d[0] < 0 or d[1] < 0:
                 raise ValueError(f"vision_dropouts[{i}] = {list(d)}: expected [t_start_s >= 0, duration_s >= 0]")

@@ -7,9 +7,12 @@ Motions (TargetConfig.motion):
 * ``arc``: constant speed and turn rate (the thesis simulation, 4.3.1);
 * ``arc_then_straight``: arc for ``arc_duration_s`` then straight on along the
   final heading (the thesis's indoor UGV test, 4.3.3);
-* ``ship``: straight, plus heave, roll and pitch sinusoids of the deck.
+* ``ship``: straight, plus heave, roll and pitch sinusoids of the deck;
+* ``weave``, ``accel_brake``, ``stop_and_go``, ``zigzag``, ``random``: what cars
+  and boats do (``sitl/manoeuvres.py``); ``random`` is tabulated from a seeded
+  generator, exactly reproducible for a seed.
 
-Because every motion is a closed-form function of time, the pad pose at any
+Because every motion is a closed-form (or tabulated, piecewise closed-form) function of time, the pad pose at any
 past instant is exact (the camera renderer asks for capture times in the past).
 The pad frame M is the deck frame: x forward (along heading), y left, z up; the
 pad centre is ``deck_height_m`` above the target's reference point along M's z,
@@ -17,7 +20,7 @@ so the deck rolls and pitches about the reference point (a ship's waterline).
 
 API::
 
-    TargetMotion(cfg).state(t) -> TargetState(p_ref_e_m, v_e_mps, yaw_rad, roll_rad, pitch_rad,
+    TargetMotion(cfg, rng=None).state(t) -> TargetState(p_ref_e_m, v_e_mps, yaw_rad, roll_rad, pitch_rad,
                                               pad_p_e_m, pad_v_e_mps, R_e_m (3x3 ndarray))
 """
 
@@ -29,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.manoeuvres import planar_path
 from sitl.scenario import TargetConfig
 
 
@@ -78,8 +82,10 @@ def _rot_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
 class TargetMotion:
     """Closed-form pose of the target and its pad at any time t >= 0 (t < 0 is held at t = 0)."""
 
-    def __init__(self, cfg: TargetConfig) -> None:
+    def __init__(self, cfg: TargetConfig, rng: np.random.Generator | None = None) -> None:
+        """``rng``: the seeded generator of the ``random`` manoeuvre (unused by the other motions)."""
         self.cfg = cfg
+        self._path = planar_path(cfg, rng)
         self._p0 = np.array(cfg.p0_e_m, dtype=float)
         # the same numbers as plain floats: numpy scalar arithmetic is several times slower
         self._x0, self._y0, self._z0 = (float(c) for c in self._p0)
@@ -99,6 +105,8 @@ class TargetMotion:
         psi0, v, w = self._psi0, self._v, self._w
         if c.motion == "stationary":
             return x0, y0, psi0, 0.0, 0.0
+        if self._path is not None:
+            return self._path(t)
         if c.motion in ("straight", "ship") or abs(w) < 1e-9:
             return x0 + v * t * math.cos(psi0), y0 + v * t * math.sin(psi0), psi0, v * math.cos(psi0), v * math.sin(psi0)
         t_arc = t if c.motion == "arc" else min(t, c.arc_duration_s)
@@ -110,6 +118,19 @@ class TargetMotion:
             x += v * dt * math.cos(psi)
             y += v * dt * math.sin(psi)
         return x, y, psi, v * math.cos(psi), v * math.sin(psi)
+
+    def planar_accel(self, t: float) -> tuple[float, float]:
+        """Horizontal acceleration of the reference point in E (exact; for tests and scoring)."""
+        t = max(t, 0.0)
+        c = self.cfg
+        if self._path is not None:
+            return self._path.accel(t)
+        if c.motion in ("stationary", "straight", "ship") or abs(self._w) < 1e-9:
+            return 0.0, 0.0
+        if c.motion == "arc_then_straight" and t > c.arc_duration_s:
+            return 0.0, 0.0
+        _, _, _, vx, vy = self._planar(t)
+        return -self._w * vy, self._w * vx
 
     def _deck(self, t: float) -> tuple[float, float, float, float, float, float]:
         """heave, roll, pitch and their rates (ship only)."""

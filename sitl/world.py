@@ -128,7 +128,7 @@ class World:
         self.wind = WindField(sc.wind, self._rate, self.rng("wind"))
         self._shear = sc.wind.shear_z0_m is not None
         self._wind_now = self.wind.at(0)
-        self.target = TargetMotion(sc.target)
+        self.target = TargetMotion(sc.target, self.rng("target_motion"))
         tc = sc.target
         self._deck = deck_rect(tc.deck_m if tc.deck_m is not None else 0.5 * tc.deck_size_m)
         reach = max(abs(c) for c in self._deck) * math.sqrt(2.0)

@@ -6,7 +6,8 @@ instant, a worker thread renders the frame (rendering must not stall the
 simulation loop), and the frame is published when its delivery time
 (capture + fixed delay + jitter, from the scenario) has come in simulated
 time.  The header carries the capture time in autopilot boot microseconds
-(``World.t_s`` is time since boot); no pose.
+(``World.t_s`` is time since boot), plus the scenario's capture-stamp error
+(``camera_stamp_offset_s`` / ``_jitter_s``) when it sets one; no pose.
 """
 
 from __future__ import annotations
@@ -44,6 +45,12 @@ class CameraStreamer:
         self.p_q_c_m = np.asarray(self.cam.cam.t_q_c_m, float)
         self.server = FrameServer(host, port)
         self._next_capture = float(world.t_s)
+        # Capture-stamp error of the scenario (camera_stamp_offset_s / _jitter_s): the header carries
+        # t + offset + jitter * N(0, 1) instead of the exposure instant; own stream, drawn only with jitter.
+        sc = getattr(world, "scenario", None)
+        self._stamp_offset_s = float(getattr(sc, "camera_stamp_offset_s", 0.0) or 0.0)
+        self._stamp_jitter_s = float(getattr(sc, "camera_stamp_jitter_s", 0.0) or 0.0)
+        self._stamp_rng = world.rng("camera_stamp") if hasattr(world, "rng") else np.random.default_rng(1)
         self._fid = 0
         self._jobs: queue.Queue = queue.Queue(maxsize=8)
         self._ready: list[tuple[float, int, float, np.ndarray]] = []
@@ -71,29 +78,32 @@ class CameraStreamer:
             tr = w.truth()
             motion = CameraMotion.from_body(tr.R_e_q, tr.omega_q_radps,
                                             tr.v_e_mps, self.R_q_c)
-            job = (t + self.cam.sample_delay_s(), self._fid, t, (R_e_c, p_e_c, R_e_m, p_e_m), motion)
+            t_stamp = t + self._stamp_offset_s
+            if self._stamp_jitter_s > 0.0:
+                t_stamp += self._stamp_jitter_s * float(self._stamp_rng.standard_normal())
+            job = (t + self.cam.sample_delay_s(), self._fid, t, t_stamp, (R_e_c, p_e_c, R_e_m, p_e_m), motion)
             try:
                 self._jobs.put_nowait(job)
             except queue.Full:
                 self.skipped += 1
         with self._lock:
             while self._ready and self._ready[0][0] <= t:
-                _, fid, t_cap, img = heapq.heappop(self._ready)
-                self.server.publish(fid, int(round(t_cap * 1e6)), img)
+                _, fid, t_stamp, img = heapq.heappop(self._ready)
+                self.server.publish(fid, int(round(t_stamp * 1e6)), img)
 
     def _render_loop(self) -> None:
         while True:
             job = self._jobs.get()
             if job is None:
                 return
-            t_del, fid, t_cap, poses, motion = job
+            t_del, fid, t_cap, t_stamp, poses, motion = job
             try:
                 img = self.cam.render(*poses, t_s=t_cap, motion=motion)
             except Exception:  # noqa: BLE001 - a bad frame must not kill the simulator; counted
                 self.render_errors += 1
                 continue
             with self._lock:
-                heapq.heappush(self._ready, (t_del, fid, t_cap, img))
+                heapq.heappush(self._ready, (t_del, fid, t_stamp, img))
 
     def close(self) -> None:
         try:
