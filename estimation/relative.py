@@ -68,6 +68,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -117,10 +118,40 @@ class RelativeEstimatorConfig:
     min_meas_sigma_m: float = param(
         0.005, min=0.0, max=1.0, unit="m", doc="floor on measurement sigma (guards a too-confident detector)"
     )
+    # -- issue 11: manoeuvring targets and camera timing (defaults = the filter before it) ----------
+    target_model: Literal["cv", "singer"] = param(
+        "cv", doc="'cv': constant-velocity target, the bias b a random walk (q_bias); 'singer': b is the "
+                  "target's manoeuvre acceleration, a first-order Markov (Singer) process (singer_*)")
+    singer_sigma_mps2: float = param(
+        1.0, min=1e-3, max=20.0, unit="m/s^2", doc="Singer: std of the target's manoeuvre acceleration, per axis")
+    singer_tau_s: float = param(2.0, min=0.05, max=600.0, unit="s", doc="Singer: correlation time of a manoeuvre")
+    estimate_time_offset: bool = param(
+        False, doc="estimate the camera-to-IMU time offset tau (t_capture = stamp + tau) as a filter state")
+    time_offset_init_s: float = param(
+        0.0, min=-0.5, max=0.5, unit="s", doc="tau at start: 0 = the configured camera delay is right")
+    time_offset_sigma_s: float = param(0.03, min=1e-4, max=0.5, unit="s", doc="prior std of tau")
+    q_time_offset: float = param(1e-7, min=0.0, max=1e-2, unit="s^2/s", doc="random-walk density of tau (clock drift)")
+    time_offset_max_s: float = param(0.2, min=0.0, max=0.5, unit="s", doc="|tau| clipped here (a sanity bound)")
+    stamp_jitter_s: float = param(
+        0.005, min=0.0, max=0.2, unit="s", doc="white stamp jitter: R += jitter^2 H_tau H_tau^T (timing x rate)")
+
+    @property
+    def n_vec(self) -> int:
+        """Entries of the state that are 3-vectors in Q0 (rotate with the frame): P_r, V_r (, b)."""
+        return 9 if (self.estimate_accel_bias or self.target_model == "singer") else 6
+
+    @property
+    def has_accel(self) -> bool:
+        return self.n_vec == 9
 
     @property
     def n_states(self) -> int:
-        return 9 if self.estimate_accel_bias else 6
+        return self.n_vec + (1 if self.estimate_time_offset else 0)
+
+    @property
+    def i_tau(self) -> int | None:
+        """Index of the time-offset state tau, None when it is not estimated."""
+        return self.n_vec if self.estimate_time_offset else None
 
 
 # --------------------------------------------------------------------------- helpers
@@ -203,9 +234,35 @@ def relative_velocity_init_q0(yaw_rad: float, v_target_e_mps: np.ndarray, v_vehi
 # --------------------------------------------------------------------------- pure filter
 
 
+def _singer_axis(dt: float, q_white: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(F, Q) of one axis [p, v, a] of p' = v, v' = a + w1, a' = -a / tau_m + w2 (Singer), by Van Loan.
+
+    w1: the white relative acceleration (q_white); w2: density 2 sigma_m^2 / tau_m, so the
+    manoeuvre acceleration has the stationary std sigma_m.
+    """
+    tau = cfg.singer_tau_s
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau]])
+    G = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    Qc = np.diag([q_white, 2.0 * cfg.singer_sigma_mps2**2 / tau])
+    return kalman.van_loan(A, G, Qc, dt)
+
+
 def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
     q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
+    if cfg.target_model == "singer":
+        Q = np.zeros((cfg.n_states, cfg.n_states))
+        for i in range(3):
+            idx = [i, 3 + i, 6 + i]
+            Q[np.ix_(idx, idx)] = _singer_axis(dt, float(q[i]), cfg)[1]
+        if cfg.i_tau is not None:
+            Q[cfg.i_tau, cfg.i_tau] = cfg.q_time_offset * dt
+        return Q
     Qcv = kalman.cv_process_noise(dt, q, 3)
+    if cfg.estimate_time_offset:
+        Qfull = np.zeros((cfg.n_states, cfg.n_states))
+        Qfull[: cfg.n_vec, : cfg.n_vec] = _process_noise(dt, _legacy_part(cfg))
+        Qfull[cfg.i_tau, cfg.i_tau] = cfg.q_time_offset * dt
+        return Qfull
     if not cfg.estimate_accel_bias:
         return Qcv
     n = 9
@@ -226,8 +283,29 @@ def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
     return Q
 
 
+def _legacy_part(cfg: RelativeEstimatorConfig) -> RelativeEstimatorConfig:
+    """The same config without the time-offset state (its vector part is the filter before issue 11)."""
+    import dataclasses
+
+    return dataclasses.replace(cfg, estimate_time_offset=False)
+
+
 def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
     """(F, B) for the translation part; B maps the relative-acceleration input."""
+    n = cfg.n_states
+    if cfg.target_model == "singer" or cfg.estimate_time_offset:
+        F, B = np.eye(n), np.zeros((n, 3))
+        if cfg.target_model == "singer":
+            Fa = _singer_axis(dt, 1.0, cfg)[0]
+            for i in range(3):
+                idx = [i, 3 + i, 6 + i]
+                F[np.ix_(idx, idx)] = Fa
+            B[:6] = kalman.cv_input(dt, 3)
+        else:
+            F6, B6 = _transition(dt, _legacy_part(cfg))
+            F[: cfg.n_vec, : cfg.n_vec] = F6
+            B[: cfg.n_vec] = B6
+        return F, B  # tau (when estimated) is constant: F = 1
     F6 = kalman.cv_transition(dt, 3)
     B6 = kalman.cv_input(dt, 3)
     if not cfg.estimate_accel_bias:
@@ -263,17 +341,30 @@ def relative_step(
     x, P = kalman.predict(x, P, F, Q, B, -np.asarray(a_vehicle_q0_mps2, dtype=float))
     dpsi = float(yaw_rate_radps) * dt
     if dpsi != 0.0:
-        x, P = rotate_state_blocks(x, P, _Rz(-dpsi))
+        x, P = rotate_state_blocks(x, P, _Rz(-dpsi), cfg.n_vec)
     return x, P
 
 
-def rotate_state_blocks(x: np.ndarray, P: np.ndarray, Rm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x <- T x, P <- T P T^T for T = blockdiag(Rm, Rm, ...): every 3-vector of the state rotated by Rm.
+def rotate_state_blocks(x: np.ndarray, P: np.ndarray, Rm: np.ndarray, n_vec: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """x <- T x, P <- T P T^T for T = blockdiag(Rm, Rm, ..., I): every 3-vector of the state rotated by Rm.
 
-    Done on the (blocks x 3) views instead of building the n x n T: the same products, a few
-    numpy calls fewer at IMU rate.
+    ``n_vec``: the leading entries that are 3-vectors (the rest, the time offset, are scalars that do
+    not turn with the frame); None = all.  Done on the (blocks x 3) views instead of building the
+    n x n T: the same products, a few numpy calls fewer at IMU rate.
     """
-    nb = x.shape[0] // 3
+    n = x.shape[0]
+    if n_vec is not None and n_vec < n:
+        xv, Pv = rotate_state_blocks(x[:n_vec], P[:n_vec, :n_vec], Rm)
+        nb = n_vec // 3
+        cross = (Rm @ P[:n_vec, n_vec:].reshape(nb, 3, -1)).reshape(n_vec, -1)  # T_v P_vs
+        x2 = x.copy()
+        x2[:n_vec] = xv
+        P2 = P.copy()
+        P2[:n_vec, :n_vec] = Pv
+        P2[:n_vec, n_vec:] = cross
+        P2[n_vec:, :n_vec] = cross.T
+        return x2, P2
+    nb = n // 3
     x2 = (x.reshape(nb, 3) @ Rm.T).reshape(-1)
     # P as nb x nb blocks of 3x3: block (i, j) -> Rm P_ij Rm^T
     B = P.reshape(nb, 3, nb, 3).transpose(0, 2, 1, 3)
@@ -290,6 +381,41 @@ def relative_update(
     return kalman.update(x, P, z_q0_m, H, R_q0_m2, gate)
 
 
+def time_offset_jacobian(x: np.ndarray, omega_q0_radps: np.ndarray | None) -> np.ndarray:
+    """H_tau = d z / d tau = V_r - omega x P_r: how a measurement moves when its true capture time does.
+
+    A frame stamped t_s was exposed at t_s + tau.  Fused at t_f = t_s + tau_hat and de-rotated with
+    the attitude at t_f, it reads z = P_r(t_f) + (tau - tau_hat) (dP_r/dt - omega_t x P_r): the apparent
+    motion of P_r in Q0 (V_r - psi_dot z x P_r, the frame turning) plus the tilt the camera made in
+    the error (omega_t = omega - psi_dot z, the de-rotation at the wrong instant): together
+    V_r - omega x P_r with omega the body rate resolved in Q0.
+    """
+    w = np.zeros(3) if omega_q0_radps is None else np.asarray(omega_q0_radps, dtype=float)
+    return x[3:6] - np.cross(w, x[:3])
+
+
+def relative_update_timed(
+    x: np.ndarray, P: np.ndarray, z_q0_m: np.ndarray, R_q0_m2: np.ndarray, gate: float | None,
+    cfg: RelativeEstimatorConfig, tau_used_s: float, omega_q0_radps: np.ndarray | None,
+) -> kalman.UpdateResult:
+    """Vision update with the time-offset state: z = P_r + (tau - tau_used) H_tau (linearised, see
+    :func:`time_offset_jacobian`), R += jitter^2 H_tau H_tau^T.  ``tau_used_s`` is the offset the
+    measurement was fused at (t_f = stamp + tau_used)."""
+    it = cfg.i_tau
+    H = np.zeros((3, x.shape[0]))
+    H[:, :3] = np.eye(3)
+    h_tau = time_offset_jacobian(x, omega_q0_radps)
+    H[:, it] = h_tau
+    R = R_q0_m2 + cfg.stamp_jitter_s**2 * np.outer(h_tau, h_tau)
+    z_lin = np.asarray(z_q0_m, dtype=float) + tau_used_s * h_tau  # y = z - P_r - (tau - tau_used) H_tau
+    res = kalman.update(x, P, z_lin, H, R, gate)
+    if res.accepted and abs(res.x[it]) > cfg.time_offset_max_s:
+        xx = res.x.copy()
+        xx[it] = math.copysign(cfg.time_offset_max_s, xx[it])
+        res = kalman.UpdateResult(xx, res.P, res.y, res.S, res.nis, True)
+    return res
+
+
 def relative_initial_state(
     p_q0_m: np.ndarray, cov_q0_m2: np.ndarray, v_q0_mps: np.ndarray | None, cfg: RelativeEstimatorConfig
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -302,8 +428,11 @@ def relative_initial_state(
     if v_q0_mps is not None:
         x[3:6] = v_q0_mps
     P[3:6, 3:6] = np.eye(3) * cfg.init_vel_sigma_mps**2
-    if cfg.estimate_accel_bias:
-        P[6:9, 6:9] = np.eye(3) * cfg.init_bias_sigma_mps2**2
+    if cfg.has_accel:
+        P[6:9, 6:9] = np.eye(3) * (cfg.init_bias_sigma_mps2 if cfg.target_model == "cv" else cfg.singer_sigma_mps2)**2
+    if cfg.i_tau is not None:
+        x[cfg.i_tau] = cfg.time_offset_init_s
+        P[cfg.i_tau, cfg.i_tau] = cfg.time_offset_sigma_s**2
     return x, P
 
 
@@ -315,8 +444,10 @@ class RelativeState:
     t_s: float
     p_rel_q0_m: np.ndarray
     v_rel_q0_mps: np.ndarray
-    accel_bias_q0_mps2: np.ndarray
+    accel_bias_q0_mps2: np.ndarray  # 'cv': the relative-acceleration bias; 'singer': the target's manoeuvre
     cov: np.ndarray  # full state covariance
+    time_offset_s: float = float("nan")  # tau (t_capture = stamp + tau), nan when not estimated
+    time_offset_sigma_s: float = float("nan")
 
     @property
     def pos_sigma_m(self) -> np.ndarray:
@@ -373,6 +504,12 @@ class RelativeEstimator:
         self.n_reinit = 0
         self._consecutive_rejections = 0
         self.last_nis = float("nan")
+        # Vision lock-out: the longest stretch (capture time) between two accepted measurements
+        # with rejections in between, this landing.
+        self._t_first_reject_s: float | None = None
+        self.longest_rejection_s = 0.0
+        # tau carried across re-initialisations (a diverged position says nothing about the clock)
+        self._tau: tuple[float, float] | None = None
 
     @property
     def initialised(self) -> bool:
@@ -392,8 +529,33 @@ class RelativeEstimator:
             a, r = last if last is not None else (np.zeros(3), 0.0)
         self._df.propagate(t_s, (a, r))
 
-    def on_observation(self, obs: PadObservation, v_rel_init_q0_mps: np.ndarray | None = None) -> FusionOutcome:
-        """Fuse one pad measurement at its capture time (replaying if late)."""
+    @property
+    def time_offset_s(self) -> float:
+        """Current tau estimate (t_capture = stamp + tau); the configured start before a fix."""
+        it = self.cfg.i_tau
+        if it is None:
+            return 0.0
+        if self._df.x is not None:
+            return float(self._df.x[it])
+        return self._tau[0] if self._tau is not None else self.cfg.time_offset_init_s
+
+    @property
+    def time_offset_sigma_s(self) -> float:
+        it = self.cfg.i_tau
+        if it is None:
+            return float("nan")
+        if self._df.P is not None:
+            return math.sqrt(max(float(self._df.P[it, it]), 0.0))
+        return math.sqrt(self._tau[1]) if self._tau is not None else self.cfg.time_offset_sigma_s
+
+    def on_observation(self, obs: PadObservation, v_rel_init_q0_mps: np.ndarray | None = None,
+                       omega_q0_radps: np.ndarray | None = None, tau_used_s: float | None = None) -> FusionOutcome:
+        """Fuse one pad measurement at its capture time (replaying if late).
+
+        With the time-offset state, ``obs.t_capture_s`` is the time it is fused at (the stamp +
+        ``tau_used_s``; the Lander re-stamps and re-de-rotates it), and ``omega_q0_radps`` the body
+        rate in Q0 there (see :func:`time_offset_jacobian`).
+        """
         clean = _clean_measurement(obs, self.cfg)
         if clean is None:
             self.n_invalid += 1
@@ -402,17 +564,31 @@ class RelativeEstimator:
         v0 = None if v_rel_init_q0_mps is None else np.asarray(v_rel_init_q0_mps, dtype=float).reshape(3)
         cfg = self.cfg
         reinit = self._consecutive_rejections + 1 >= cfg.reinit_after_rejections
+        it = cfg.i_tau
+        tau_used = self.time_offset_s if tau_used_s is None else float(tau_used_s)
+
+        def init(v: np.ndarray | None, x_old: np.ndarray | None, P_old: np.ndarray | None):
+            x0, P0 = relative_initial_state(z, R, v, cfg)
+            if it is not None:
+                if x_old is not None:
+                    x0[it], P0[it, it] = x_old[it], P_old[it, it]
+                elif self._tau is not None:
+                    x0[it], P0[it, it] = self._tau
+            return x0, P0
 
         def upd(x, P):
             if x is None:
-                x0, P0 = relative_initial_state(z, R, v0, cfg)
+                x0, P0 = init(v0, None, None)
                 return x0, P0, True, ("initialised", float("nan"))
-            res = relative_update(x, P, z, R, cfg.nis_gate)
+            if it is None:
+                res = relative_update(x, P, z, R, cfg.nis_gate)
+            else:
+                res = relative_update_timed(x, P, z, R, cfg.nis_gate, cfg, tau_used, omega_q0_radps)
             if res.accepted:
                 return res.x, res.P, True, ("accepted", res.nis)
             if reinit:
                 # Keep the velocity estimate (best we have) but restart position and bias.
-                x0, P0 = relative_initial_state(z, R, x[3:6] if v0 is None else v0, cfg)
+                x0, P0 = init(x[3:6] if v0 is None else v0, x, P)
                 return x0, P0, True, ("reinitialised", res.nis)
             return x, P, False, ("rejected", res.nis)
 
@@ -425,13 +601,21 @@ class RelativeEstimator:
             return FusionOutcome("too_new")
         status, value = fs.info
         self.last_nis = value
+        tc = float(obs.t_capture_s)
         if fs.accepted:
+            if self._t_first_reject_s is not None and self.t_last_accept_s is not None:
+                self.longest_rejection_s = max(self.longest_rejection_s, tc - self.t_last_accept_s)
+            self._t_first_reject_s = None
             self._consecutive_rejections = 0
             self.n_accepted += 1
             if status == "reinitialised":
                 self.n_reinit += 1
-            self.t_last_accept_s = max(self.t_last_accept_s or -np.inf, float(obs.t_capture_s))
+            self.t_last_accept_s = max(self.t_last_accept_s or -np.inf, tc)
+            if it is not None and self._df.x is not None:
+                self._tau = (float(self._df.x[it]), float(self._df.P[it, it]))
         else:
+            if self._t_first_reject_s is None:
+                self._t_first_reject_s = tc
             self._consecutive_rejections += 1
             self.n_rejected += 1
         return FusionOutcome(status, value, fs.replayed_steps)
@@ -439,8 +623,12 @@ class RelativeEstimator:
     def _state(self, t: float | None, x: np.ndarray | None, P: np.ndarray | None) -> RelativeState | None:
         if x is None or t is None:
             return None
-        b = x[6:9].copy() if self.cfg.estimate_accel_bias else np.zeros(3)
-        return RelativeState(t, x[:3].copy(), x[3:6].copy(), b, P.copy())
+        b = x[6:9].copy() if self.cfg.has_accel else np.zeros(3)
+        it = self.cfg.i_tau
+        if it is None:
+            return RelativeState(t, x[:3].copy(), x[3:6].copy(), b, P.copy())
+        return RelativeState(t, x[:3].copy(), x[3:6].copy(), b, P.copy(), float(x[it]),
+                             math.sqrt(max(float(P[it, it]), 0.0)))
 
     @property
     def state(self) -> RelativeState | None:

@@ -21,7 +21,10 @@ holds, then hands back (``Setpoint.active`` False).
 
 from __future__ import annotations
 
+import bisect
+import dataclasses
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -101,7 +104,10 @@ class Lander:
         self._baro: BaroSample | None = None
         self._range: RangeSample | None = None
         self._last_imu: ImuSample | None = None
+        #: (t_s, body rate resolved in Q0) per IMU sample, for the time-offset state's H_tau
+        self._omega_q0: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
         self.rel = RelativeEstimator(self.cfg.relative)
+        self._tau_on = self.cfg.relative.estimate_time_offset
         self.target_filter = TargetCvFilter(self.cfg.target_filter)  # 4.3.1: CV filter on the target's GPS
         self.height = HeightEstimator(self.cfg.height_filter)  # (3.20)-(3.25), seeded by the first pad fix
         self._sm = StateMachine()
@@ -147,6 +153,8 @@ class Lander:
         a_q0 = vehicle_accel_q0_from_imu(R, acc)
         psi_dot = yaw_rate_from_body_rates(R, gyr)
         self.rel.propagate(s.t_s, a_q0, psi_dot)
+        if self._tau_on:
+            self._omega_q0.append((float(s.t_s), _tilt(R) @ gyr))
         # a_q0[2] is vertical_accel_from_imu(R, acc) to the bit (same (R f)_z - g; Q0 only turns about z).
         self.height.propagate(s.t_s, float(a_q0[2]))
         if self._veh.t_s is not None:
@@ -206,11 +214,45 @@ class Lander:
             v0 = relative_velocity_init_q0(yaw_of(R), vt, vq)  # 3.4 initialisation
         if self.rel.t_s is None:
             return  # no IMU yet: nothing to propagate with
-        out = self.rel.on_observation(obs, v0)
+        if self._tau_on:
+            tau = self.rel.time_offset_s
+            obs = self._restamp(obs, tau)
+            out = self.rel.on_observation(obs, v0, self._omega_at(obs.t_capture_s), tau)
+        else:
+            out = self.rel.on_observation(obs, v0)
         if out.accepted:
             self.height.on_pad_observation(obs)
             self._detections += 1
             self._last_seen_s = max(self._last_seen_s or -math.inf, float(obs.t_capture_s))
+
+    def _restamp(self, obs: PadObservation, tau_s: float) -> PadObservation:
+        """The frame at its estimated capture time t_s + tau, de-rotated with the attitude there.
+
+        The tracker de-rotated the body-frame measurement with the attitude at the stamp t_s (the
+        only time it knows); undo that and apply the tilt at t_s + tau, so a wrong stamp does not
+        turn every measurement of a rocking vehicle by omega * error (thesis 4.2.3's rocking test).
+        """
+        t_f = float(obs.t_capture_s) + tau_s
+        Ra, Rb = self._att.matrix_at(float(obs.t_capture_s)), self._att.matrix_at(t_f)
+        if Ra is None or Rb is None:
+            return dataclasses.replace(obs, t_capture_s=t_f)
+        M = _tilt(Rb) @ _tilt(Ra).T  # Q0(t_s) tilt undone, Q0(t_f) tilt applied
+        p = M @ np.asarray(obs.p_rel_q0_m, dtype=float)
+        cov = M @ np.asarray(obs.cov_q0_m2, dtype=float) @ M.T
+        R_q0_m = obs.R_q0_m
+        if R_q0_m is not None:
+            R_q0_m = Rotation.from_matrix(M) * R_q0_m
+        return dataclasses.replace(obs, t_capture_s=t_f, p_rel_q0_m=p, cov_q0_m2=cov, R_q0_m=R_q0_m)
+
+    def _omega_at(self, t_s: float) -> np.ndarray | None:
+        """Body rate in Q0 from the IMU sample nearest ``t_s`` (None without one within 0.1 s)."""
+        buf = self._omega_q0
+        if not buf:
+            return None
+        ts = [b[0] for b in buf]
+        i = bisect.bisect_left(ts, t_s)
+        best = min((j for j in (i - 1, i) if 0 <= j < len(ts)), key=lambda j: abs(ts[j] - t_s))
+        return buf[best][1] if abs(ts[best] - t_s) < 0.1 else None
 
     # ------------------------------------------------------------------ queries
     def attitude_at(self, t_s: float) -> Rotation | None:
@@ -346,6 +388,10 @@ class Lander:
                 "rel_accepted": float(self.rel.n_accepted),
                 "rel_rejected": float(self.rel.n_rejected),
                 "rel_too_new": float(self.rel.n_too_new),  # camera stamps ahead of the IMU: a clock fault
+                "rel_reinit": float(self.rel.n_reinit),
+                "rel_longest_rejection_s": float(self.rel.longest_rejection_s),  # vision locked out this long
+                "time_offset_s": float(self.rel.time_offset_s),  # camera stamp -> capture, estimated
+                "time_offset_sigma_s": float(self.rel.time_offset_sigma_s),
                 "retries": float(self._retries),
                 "wind_x_mps": float(self._wind.wind_e[0]),
                 "wind_y_mps": float(self._wind.wind_e[1]),
@@ -684,6 +730,14 @@ class Lander:
         self._last_cmd_thrust = None
         return Setpoint(t_s=t_s, roll_rad=0.0, pitch_rad=0.0, yaw_rate_radps=0.0, thrust_norm=0.0,
                         phase=self._sm.phase, reason=reason, R_e_q_target=None, active=False)
+
+
+def _tilt(R_e_q: np.ndarray) -> np.ndarray:
+    """R_Q^Q0 = R_z(-psi) R_E^Q as a matrix: the attitude without its heading (roll and pitch)."""
+    M = np.asarray(R_e_q, dtype=float)
+    psi = math.atan2(M[1, 0], M[0, 0])
+    c, sn = math.cos(psi), math.sin(psi)
+    return np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]]) @ M
 
 
 def _finite_time(t: float) -> bool:

@@ -135,19 +135,17 @@ class HarnessCamera:
             return ("img", self.frame_id, t_stamp, img)
         R_e_q, p_cg = self.world.vehicle_pose(t_cap)
         visible = not self.in_dropout(t_cap) and self._pad_in_view(R_e_c, p_e_c, R_e_m, p_e_m)
-        dtheta = None
-        if t_stamp != t_cap:
-            # The real chain measures in the body frame and de-rotates with the attitude at the stamp:
-            # a stamp off by d = t_stamp - t_cap turns the measurement by the tilt the vehicle made in d
-            # (constant body rate over d: the rotation vector d * (w_Q0 - psi_dot z)).
-            tr = self.world.truth()
-            R_tilt = Rotation.from_euler("z", -R_e_q.as_euler("ZYX")[0]) * R_e_q
-            w_q0 = R_tilt.apply(np.asarray(tr.omega_q_radps, dtype=float))
-            from estimation.relative import yaw_rate_from_body_rates
+        return ("syn", self.frame_id, t_stamp, (visible, R_e_q, p_cg, R_e_m, p_e_m, t_cap))
 
-            w_q0[2] -= yaw_rate_from_body_rates(R_e_q.as_matrix(), np.asarray(tr.omega_q_radps, dtype=float))
-            dtheta = (t_stamp - t_cap) * w_q0
-        return ("syn", self.frame_id, t_stamp, (visible, R_e_q, p_cg, R_e_m, p_e_m, dtheta))
+    def _tilt_at_stamp(self, t_stamp: float) -> Rotation:
+        """The TRUE tilt (R_Q^Q0) at the stamp instant, from the world's pose history; a stamp ahead of
+        the world's clock is extrapolated at the current body rate."""
+        t_now = self.world.t_s
+        R, _ = self.world.vehicle_pose(min(t_stamp, t_now))
+        if t_stamp > t_now:
+            w = np.asarray(self.world.truth().omega_q_radps, dtype=float)
+            R = R * Rotation.from_rotvec((t_stamp - t_now) * w)
+        return Rotation.from_euler("z", -R.as_euler("ZYX")[0]) * R
 
     def _pad_in_view(self, R_e_c: Rotation, p_e_c: np.ndarray, R_e_m: Rotation, p_e_m: np.ndarray) -> bool:
         from sitl.camera import project_points
@@ -170,7 +168,7 @@ class HarnessCamera:
 
             frame = vision.Frame(fid, t_cap, data)
             return self.tracker.process(frame, R_est, lander.predict_p_rel_q0(t_cap))
-        visible, R_e_q, p_cg, R_e_m, p_e_m, dtheta = data
+        visible, R_e_q, p_cg, R_e_m, p_e_m, t_true = data
         if not visible or R_est is None:
             return FrameMiss(t_cap, fid)
         # The thesis simulation's measurement (4.3.1, 2.27): the TRUE relative position in the body-planar
@@ -179,8 +177,11 @@ class HarnessCamera:
         yaw = R_e_q.as_euler("ZYX")[0]
         R_q0_e = Rotation.from_euler("z", -yaw)
         p_r = R_q0_e.apply(p_e_m - p_cg)
-        if dtheta is not None:  # the de-rotation at the wrong instant (capture())
-            p_r = Rotation.from_rotvec(dtheta).apply(p_r)
+        if t_cap != t_true:
+            # A stamp error: the real chain measures in the body frame and de-rotates with the attitude
+            # at the stamp, so the measurement turns by the tilt the vehicle made between exposure and stamp.
+            R_tilt_true = R_q0_e * R_e_q
+            p_r = (self._tilt_at_stamp(t_cap) * R_tilt_true.inv()).apply(p_r)
         p_r = p_r + self.rng.normal(0.0, self.noise_m, 3)
         R_q0_m = R_q0_e * R_e_m
         return PadObservation(t_cap, p_r, np.eye(3) * self.noise_m**2, R_q0_m, len(self.pad.tags), fid)

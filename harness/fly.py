@@ -100,6 +100,15 @@ class FlightResult:
     frames: int
     detections: int
     plot_path: str | None = None
+    #: vision measurements the relative filter accepted / NIS-rejected this landing, and the longest
+    #: stretch (s) between two accepted ones with rejections in between (issue 11: no lock-out)
+    rel_accepted: int = 0
+    rel_rejected: int = 0
+    rel_longest_rejection_s: float = 0.0
+    #: the camera time offset estimated at the end of the landing (t_capture = stamp + tau) and its
+    #: std; nan when the filter does not estimate it
+    time_offset_s: float = float("nan")
+    time_offset_sigma_s: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -485,6 +494,10 @@ class _Recorder:
             touchdown_vz_mps=float(td.vz_mps) if td else float("nan"),
             velocity_lag_s=lag, sim_time_s=float(self.world.t_s), wall_time_s=float(wall),
             frames=int(L._frames), detections=int(L._detections),
+            rel_accepted=int(L.rel.n_accepted), rel_rejected=int(L.rel.n_rejected),
+            rel_longest_rejection_s=float(L.rel.longest_rejection_s),
+            time_offset_s=float(L.rel.time_offset_s) if L.cfg.relative.estimate_time_offset else float("nan"),
+            time_offset_sigma_s=float(L.rel.time_offset_sigma_s),
         )
 
     @staticmethod
