@@ -19,5 +19,14 @@ tracking:
   descent_patience_s: 10.0    # a frozen descent relaxes its threshold (+100 % per 10 s frozen)
   view_offset_fraction: 0.8   # sit upwind so the leaning camera keeps the pad in view (guidance/view.py);
   view_offset_free_deg: 10.0  # only the lean beyond 10 deg: the thesis wind is (mostly) left alone
+  # issue 11 (docs/estimation.md): ride with a manoeuvring target and go down only when the error
+  # predicted at contact is small (lander_tuned_legacy.yaml flies the same gains without these)
+  accel_feedforward: 1.0      # the target's estimated acceleration fed forward beside the drag (3.18)
+  descent_gate: contact       # below low_height_m: predicted error at contact < contact_error_m, never relaxed
+  contact_error_m: 0.08
+relative:
+  target_model: singer        # the target's manoeuvre acceleration as a Singer state (sigma 1 m/s^2, tau 2 s)
+  estimate_time_offset: true  # camera stamp -> capture offset estimated online (thesis 4.2.3 done in flight)
+  time_offset_sigma_s: 0.05   # prior: the configured camera delay may be off by ~50 ms
 wind:
   tau_s: 0.5

@@ -65,7 +65,7 @@ from guidance.params import LanderConfig
 from guidance.rendezvous import RendezvousController
 from guidance.state_machine import ACTIVE, StateMachine
 from guidance.switching import rotate_integrator
-from guidance.tracking import DescentRamp, TrackingController
+from guidance.tracking import DescentRamp, TrackingController, predicted_contact_error_m
 from guidance.view import view_offset_q0
 from guidance.wind import WindEstimator
 
@@ -485,14 +485,23 @@ class Lander:
             self._enter_acquisition(t_s, why, climb=True, h_now=h)
             return self._step_acquisition(t_s, dt, psi, p_q, v_q, *self._target_at(t_s))
 
+        # The descent gate's error: the current one, or (descent_gate 'contact') the one predicted at
+        # contact below low_height_m (guidance.tracking.predicted_contact_error_m).
+        gate_err = err
+        if tr.descent_gate == "contact":
+            e_c = predicted_contact_error_m(rel, p_r, h, tr)
+            self._status["contact_err_m"] = e_c
+            if h < tr.low_height_m:
+                gate_err = e_c
         if ph == P.TRACKING and err < tr.descent_error_m:
             self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
             self._ramp.z_cmd_m = self._h_cmd
             ph = P.DESCENT
         if ph == P.DESCENT:
-            self._h_cmd = self._ramp.update(dt, err, height_m=h)
+            self._h_cmd = self._ramp.update(dt, gate_err, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
-            if h < tr.blind_height_m:
+            # 'contact': going blind is the commitment; only while the error predicted at contact is small
+            if h < tr.blind_height_m and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 ph = P.FINAL
         if ph == P.FINAL:
@@ -514,13 +523,15 @@ class Lander:
         if ph == P.TRACKING:
             self._dh_cmd = 0.0
 
-        u_q0 = self._trk.update(dt, p_r, rel.v_rel_q0_mps, v_s, psi, self._wind_e())  # (3.16)-(3.18)
+        u_q0 = self._trk.update(dt, p_r, rel.v_rel_q0_mps, v_s, psi, self._wind_e(),
+                                a_target_q0=rel.accel_bias_q0_mps2 if self.cfg.relative.target_model == "singer" else None)  # (3.16)-(3.18)
         a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh)
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
         reason = self._sm.reason
         if ph == P.DESCENT and self._ramp.frozen:
-            reason = f"descent frozen: horizontal error {err:.2f} m >= {self._ramp.threshold(h):.2f} m"
+            what = "predicted error at contact" if gate_err is not err else "horizontal error"
+            reason = f"descent frozen: {what} {gate_err:.2f} m >= {self._ramp.threshold(h):.2f} m"
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from estimation.relative import RelativeState
+
 import numpy as np
 
 from guidance.inversion import rot2_apply, tilted_drag_feedforward
@@ -30,13 +32,21 @@ class TrackingController:
 
     def update(
         self, dt_s: float, p_rel_q0: np.ndarray, v_rel_q0: np.ndarray, v_s_e: np.ndarray | None, psi_rad: float,
-        wind_e: np.ndarray | None = None,
+        wind_e: np.ndarray | None = None, a_target_q0: np.ndarray | None = None,
     ) -> np.ndarray:
-        """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle)."""
+        """(3.16)-(3.18): desired Q0 acceleration.  ``p_rel_q0`` is P_r (pad minus vehicle).
+
+        ``a_target_q0``: the target's estimated acceleration in Q0; ``accel_feedforward`` of it is
+        added (to ride with a braking / turning target the vehicle needs the same acceleration; the
+        PID would only find it through an error).
+        """
         # Conditional integration (anti-windup): the integrators are there for the wind, not to
         # remember the metres of error at hand-over (which would make the vehicle circle the pad).
         near = math.hypot(float(p_rel_q0[0]), float(p_rel_q0[1])) < self.params.integrate_below_m
         u_fb = self.pid.update(dt_s, p_rel_q0, v_rel_q0, integrate=near)  # (3.16)-(3.17), not rotated
+        k_a = self.params.accel_feedforward
+        if k_a > 0.0 and a_target_q0 is not None:
+            u_fb = np.array([float(u_fb[0]) + k_a * float(a_target_q0[0]), float(u_fb[1]) + k_a * float(a_target_q0[1])])
         if v_s_e is None:
             return u_fb
         ax, ay = float(v_s_e[0]), float(v_s_e[1])
@@ -45,6 +55,25 @@ class TrackingController:
         u_f = tilted_drag_feedforward((ax, ay), self.drag_coeff_e, self.mass_kg)
         fx, fy = rot2_apply(psi_rad, float(u_f[0]), float(u_f[1]))
         return np.array([float(u_fb[0]) + fx, float(u_fb[1]) + fy])  # (3.18)
+
+
+def predicted_contact_error_m(rel: RelativeState, p_ref_q0: np.ndarray, height_m: float, params: TrackingParams) -> float:
+    """The horizontal error the relative state predicts at contact (the 'contact' descent gate).
+
+    e_c = |e + V_r T + a T^2 / 2| + k sigma, with e = P_r - reference (the error the loop regulates),
+    a the filter's acceleration state (the target's manoeuvre; 0 in a CV filter is fine), T the time
+    to contact min((h - h_td) / v_final, contact_horizon_s) and sigma the larger horizontal position
+    std of the estimate.  A vehicle still closing on the pad, or a pad still accelerating away, predicts
+    an error at contact that the current error alone does not show.
+    """
+    p = params
+    T = min(max(height_m - p.touchdown_height_m, 0.0) / p.final_descent_rate_mps, p.contact_horizon_s)
+    e = np.asarray(p_ref_q0, dtype=float)[:2]
+    v = rel.v_rel_q0_mps[:2]
+    a = rel.accel_bias_q0_mps2[:2]
+    pred = e + v * T + 0.5 * a * T * T
+    sig = float(np.max(rel.pos_sigma_m[:2]))
+    return float(math.hypot(float(pred[0]), float(pred[1]))) + p.contact_sigma_k * sig
 
 
 @dataclass
@@ -58,10 +87,15 @@ class DescentRamp:
 
     def threshold(self, height_m: float | None) -> float:
         """Error threshold for descending: tighter near the pad (no touchdown while off-centre),
-        relaxed the longer the descent has been frozen when ``descent_patience_s`` > 0."""
+        relaxed the longer the descent has been frozen when ``descent_patience_s`` > 0 (the 'error'
+        gate only: the 'contact' gate compares the predicted error at contact with contact_error_m
+        below low_height_m and is never relaxed)."""
         p = self.params
         thr = p.descent_error_m
-        if height_m is not None and height_m < p.low_height_m:
+        low = height_m is not None and height_m < p.low_height_m
+        if p.descent_gate == "contact":
+            return min(p.descent_error_m, p.contact_error_m) if low else thr
+        if low:
             thr = min(p.descent_error_m, p.descent_error_low_m)
         if p.descent_patience_s > 0.0:
             thr *= 1.0 + self.frozen_s / p.descent_patience_s

@@ -1,0 +1,142 @@
+"""The core outside its tuning (issue 11): camera time offset, manoeuvring target, the contact gate.
+
+Short lockstep landings with the synthetic camera (its stamp-error model de-rotates with the true
+attitude at the wrong instant, as the real chain does with the estimated one: harness/camera.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from guidance.params import TrackingParams, load_lander_config
+from guidance.tracking import DescentRamp
+from harness.fly import fly
+from sitl.scenario import load_scenario
+
+TUNED = load_lander_config("lander_tuned")
+LEGACY = load_lander_config("lander_tuned_legacy")
+
+
+def _hover_over_braking_target():
+    """Airborne 4 m over a pad at rest that pulls away at 2 m/s^2 to 3 m/s (t = 3 s), rides 3 s and
+    brakes at 2 m/s^2 to a stand: both manoeuvres while the vehicle tracks and descends."""
+    return load_scenario("stationary").with_settings({
+        "name": "brake_2mps2", "start.p_e_m": [0.0, 0.0, 4.0],
+        "target.motion": "accel_brake", "target.p0_e_m": [0.0, 0.0, 0.0], "target.heading_deg": 90.0,
+        "target.speed_mps": 0.0, "target.speed2_mps": 3.0, "target.accel_mps2": 2.0,
+        "target.hold_s": 3.0, "target.manoeuvre_t_s": 3.0,
+    })
+
+
+def test_time_offset_converges_to_a_known_offset_in_a_landing_and_its_sigma_covers_the_error() -> None:
+    sc = load_scenario("stationary").with_settings({"camera_stamp_offset_s": -0.04, "camera_stamp_jitter_s": 0.005})
+    res = fly(sc, 1, vision="synthetic", lander_cfg=TUNED, max_sim_s=40.0)
+    assert res.success, res.reason
+    true_tau = 0.04  # stamps 40 ms early: capture = stamp + 40 ms
+    err = abs(res.time_offset_s - true_tau)
+    assert res.time_offset_sigma_s < 0.005  # learnt: the prior was 50 ms
+    assert err <= 3.0 * res.time_offset_sigma_s, (res.time_offset_s, res.time_offset_sigma_s)
+    assert err < 0.006
+    assert res.rel_longest_rejection_s < 0.5  # the gate never locked vision out
+
+
+def test_legacy_switch_takes_stamps_as_capture_times() -> None:
+    assert not LEGACY.relative.estimate_time_offset and LEGACY.relative.target_model == "cv"
+    assert LEGACY.tracking.descent_gate == "error" and LEGACY.tracking.accel_feedforward == 0.0
+
+
+def test_lander_tuned_legacy_differs_from_lander_tuned_only_in_the_issue11_switches() -> None:
+    from config.loader import to_dict
+
+    a, b = to_dict(TUNED), to_dict(LEGACY)
+    diffs = []
+
+    def walk(x, y, pre=""):
+        for k in x:
+            if isinstance(x[k], dict):
+                walk(x[k], y[k], f"{pre}{k}.")
+            elif x[k] != y[k]:
+                diffs.append(pre + k)
+
+    walk(a, b)
+    switches = {"tracking.accel_feedforward", "tracking.descent_gate", "tracking.contact_error_m",
+                "relative.target_model", "relative.estimate_time_offset", "relative.time_offset_sigma_s"}
+    assert set(diffs) <= switches, set(diffs) - switches
+
+
+def _lag_s(rows, t0: float, t1: float) -> float:
+    """Lag of the estimated relative velocity behind the truth over [t0, t1] (cross-correlation peak)."""
+    t = np.array([r[0] for r in rows])
+    m = (t >= t0) & (t <= t1) & np.array([np.isfinite(r[9][:2]).all() for r in rows])
+    ts = t[m]
+    ev = np.array([r[9][:2] for r in rows])[m]
+    tv_all = np.array([r[7][:2] for r in rows])
+    best, best_c = float("nan"), -np.inf
+    ev0 = ev - ev.mean(axis=0)
+    for lag in np.arange(-0.2, 0.5 + 1e-9, 0.005):
+        tv = np.stack([np.interp(ts - lag, t, tv_all[:, i]) for i in range(2)], axis=1)
+        tv0 = tv - tv.mean(axis=0)
+        c = float(np.sum(ev0 * tv0)) / math.sqrt(float(np.sum(ev0 * ev0)) * float(np.sum(tv0 * tv0)))
+        if c > best_c:
+            best, best_c = float(lag), c
+    return best
+
+
+@pytest.fixture(scope="module")
+def braking_flight():
+    dbg: dict = {}
+    steps: list[tuple[float, str, str, float, float]] = []
+    from guidance.lander import Lander
+
+    orig = Lander.step
+
+    def step(self, t_s):
+        before = self.phase.value
+        sp = orig(self, t_s)
+        st = self.status()
+        steps.append((t_s, before, self.phase.value, st.get("contact_err_m", float("nan")), st.get("height_m", float("nan")),
+                      st.get("descent_frozen", 0.0)))
+        return sp
+
+    Lander.step = step
+    try:
+        res = fly(_hover_over_braking_target(), 1, vision="synthetic", lander_cfg=TUNED, max_sim_s=40.0, _debug=dbg)
+    finally:
+        Lander.step = orig
+    return res, dbg["recorder"].rows, steps
+
+
+def test_target_braking_at_2_mps2_is_tracked_with_relative_velocity_lag_under_50_ms(braking_flight) -> None:
+    res, rows, _ = braking_flight
+    # the brake: 3 s at rest + 1.5 s pulling away + 3 s riding -> braking from t = 7.5 s (+1 s start) to 9 s
+    lag = _lag_s(rows, 6.5, 12.0)
+    assert abs(lag) <= 0.05, lag
+    assert res.success, res.reason
+
+
+def test_descent_never_commits_while_the_predicted_error_at_contact_exceeds_its_threshold(braking_flight) -> None:
+    res, rows, steps = braking_flight
+    thr = TUNED.tracking.contact_error_m
+    low = TUNED.tracking.low_height_m
+    went_blind = [s for s in steps if s[1] == "DESCENT" and s[2] == "FINAL"]
+    assert went_blind, "never went blind"
+    for t, _, _, e_c, h, _ in went_blind:
+        assert e_c < thr, (t, e_c)
+    descending_low = [s for s in steps if s[1] == "DESCENT" and s[2] == "DESCENT" and s[4] < low and s[5] == 0.0]
+    assert descending_low
+    assert all(s[3] < thr for s in descending_low), max(s[3] for s in descending_low)
+
+
+def test_contact_gate_is_never_relaxed_by_waiting_but_the_legacy_gate_is() -> None:
+    base = TrackingParams(descent_error_m=0.5, descent_error_low_m=0.08, low_height_m=1.5, descent_patience_s=10.0)
+    legacy = DescentRamp(base, 1.2)
+    contact = DescentRamp(dataclasses.replace(base, descent_gate="contact", contact_error_m=0.08), 1.2)
+    for _ in range(3000):  # 60 s at 50 Hz with a 9 cm error at 1.2 m
+        legacy.update(0.02, 0.09, height_m=1.2)
+        contact.update(0.02, 0.09, height_m=1.2)
+    assert contact.frozen and contact.z_cmd_m == 1.2
+    assert not legacy.frozen and legacy.z_cmd_m < 1.2  # patience relaxed it: the behaviour issue 11 removes
