@@ -12,7 +12,8 @@ API summary
 - ``RunSpec(scenario, seed, vision="synthetic", control_hz=50.0, flavour="px4", max_sim_s=None,
   lander="lander_tuned")``;
   ``spec.key``.
-- ``campaign_scenarios() -> list[str]`` (the "all" set), ``resolve_scenarios("all" | "a,b")``,
+- ``campaign_scenarios() -> list[str]`` (the "all" set: the issue-6 grid, then the issue-11 rows
+  ``ISSUE11_ROWS`` with the default lander and as ``name@lander_tuned_legacy``; ``split_grid_name``), ``resolve_scenarios("all" | "a,b")``,
   ``parse_seeds("1-50" | "1,3,5-7") -> list[int]``, ``expand(scenarios, seeds, **opts) -> list[RunSpec]``.
 - ``run_one(spec) -> dict``: one flight -> a JSON-able row (errors become rows with
   ``outcome="error"``; a campaign never dies on one bad run).
@@ -61,7 +62,25 @@ CAMPAIGN_SCENARIOS = (
     "campaign_latency",
     "campaign_dropouts",
     "campaign_gps_glitch",
+)  # the issue-11 rows are appended below (ISSUE11_ROWS, in both lander variants)
+
+#: Issue 11: the core outside its tuning.  Capture stamps off by -50..+50 ms (+-5 ms jitter) and
+#: manoeuvring targets at two severities; each flown with the default lander and with
+#: ``lander_tuned_legacy`` (the estimator and descent logic before issue 11) as ``name@lander_tuned_legacy``,
+#: so one report shows before and after.
+ISSUE11_ROWS = (
+    "stamp_early_50", "stamp_early_20", "stamp_late_20", "stamp_late_50",
+    "weave_mild", "weave_hard", "accel_brake_mild", "accel_brake_hard", "stop_and_go_mild", "stop_and_go_hard",
+    "zigzag_mild", "zigzag_hard", "random_mild", "random_hard",
 )
+LEGACY_LANDER = "lander_tuned_legacy"
+CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE11_ROWS + tuple(f"{n}@{LEGACY_LANDER}" for n in ISSUE11_ROWS)
+
+
+def split_grid_name(name: str) -> tuple[str, str | None]:
+    """A grid row "scenario" or "scenario@lander" -> (scenario name or path, lander or None)."""
+    sc, _, lander = str(name).partition("@")
+    return sc, (lander or None)
 
 #: The lander config campaigns fly unless told otherwise (what the daemon's sitl presets use).
 DEFAULT_LANDER = "lander_tuned"
@@ -83,9 +102,19 @@ class RunSpec:
     lander: str = DEFAULT_LANDER
 
     @property
+    def scenario_file(self) -> str:
+        """The scenario to fly (the grid name without an ``@lander`` suffix)."""
+        return split_grid_name(self.scenario)[0]
+
+    @property
+    def lander_config(self) -> str:
+        """The lander config to fly: the grid row's ``@lander`` if it names one, else ``lander``."""
+        return split_grid_name(self.scenario)[1] or self.lander
+
+    @property
     def key(self) -> str:
         cap = "" if self.max_sim_s is None else f"|max{self.max_sim_s:g}"
-        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander}{cap}"
+        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander_config}{cap}"
 
 
 def campaign_scenarios() -> list[str]:
@@ -97,9 +126,15 @@ def resolve_scenarios(arg: str) -> list[str]:
     names = campaign_scenarios() if arg.strip() == "all" else [s.strip() for s in arg.split(",") if s.strip()]
     if not names:
         raise ValueError("no scenarios given")
-    missing = [n for n in names if not (Path(n).exists() or (CONFIG_DIR / "scenarios" / f"{n}.yaml").exists())]
+    def known(n: str) -> bool:
+        sc, lander = split_grid_name(n)
+        ok = Path(sc).exists() or (CONFIG_DIR / "scenarios" / f"{sc}.yaml").exists()
+        return ok and (lander is None or Path(lander).exists() or (CONFIG_DIR / f"{lander}.yaml").exists())
+
+    missing = [n for n in names if not known(n)]
     if missing:
-        raise ValueError(f"unknown scenario(s): {', '.join(missing)} (look in config/scenarios/)")
+        raise ValueError(f"unknown scenario(s): {', '.join(missing)} (look in config/scenarios/; "
+                         "'name@lander' also needs config/<lander>.yaml)")
     return names
 
 
@@ -197,9 +232,9 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
         from harness.fly import fly
 
         pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
-        res = fly(spec.scenario, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
+        res = fly(spec.scenario_file, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
                   flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
-                  lander_cfg=_lander_config(spec.lander))
+                  lander_cfg=_lander_config(spec.lander_config))
         row = res.to_dict()
         row.update(base)
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently

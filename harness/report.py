@@ -53,7 +53,7 @@ def _scenario_facts(name: str) -> dict[str, float]:
     try:
         from sitl.scenario import load_scenario
 
-        sc = load_scenario(name)
+        sc = load_scenario(name.split("@", 1)[0])  # a grid row "scenario@lander" (harness.campaign)
         return {
             "target_speed_mps": float(sc.target.speed_mps),
             "wind_mps": float(np.linalg.norm(sc.wind.base_e_mps[:2])),

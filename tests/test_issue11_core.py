@@ -140,3 +140,18 @@ def test_contact_gate_is_never_relaxed_by_waiting_but_the_legacy_gate_is() -> No
         contact.update(0.02, 0.09, height_m=1.2)
     assert contact.frozen and contact.z_cmd_m == 1.2
     assert not legacy.frozen and legacy.z_cmd_m < 1.2  # patience relaxed it: the behaviour issue 11 removes
+
+
+def test_campaign_grid_flies_every_issue11_row_before_and_after() -> None:
+    from harness.campaign import ISSUE11_ROWS, LEGACY_LANDER, campaign_scenarios, expand, resolve_scenarios
+
+    grid = resolve_scenarios("all")
+    assert grid == campaign_scenarios()
+    for n in ISSUE11_ROWS:
+        assert n in grid and f"{n}@{LEGACY_LANDER}" in grid
+    before, after = expand([f"weave_hard@{LEGACY_LANDER}", "weave_hard"], [3])
+    assert (before.scenario_file, before.lander_config) == ("weave_hard", LEGACY_LANDER)
+    assert (after.scenario_file, after.lander_config) == ("weave_hard", "lander_tuned")
+    assert before.key != after.key
+    with pytest.raises(ValueError):
+        resolve_scenarios("weave_hard@no_such_lander")
