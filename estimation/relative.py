@@ -240,11 +240,36 @@ def _singer_axis(dt: float, q_white: float, cfg: RelativeEstimatorConfig) -> tup
     w1: the white relative acceleration (q_white); w2: density 2 sigma_m^2 / tau_m, so the
     manoeuvre acceleration has the stationary std sigma_m.
     """
-    tau = cfg.singer_tau_s
-    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau]])
-    G = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    Qc = np.diag([q_white, 2.0 * cfg.singer_sigma_mps2**2 / tau])
-    return kalman.van_loan(A, G, Qc, dt)
+    # Closed form, not kalman.van_loan: delayed fusion splits steps at every capture time, so dt
+    # rarely repeats and a matrix exponential per step cost 10x the rest of a landing.
+    alpha = 1.0 / cfg.singer_tau_s
+    q_a = 2.0 * cfg.singer_sigma_mps2**2 * alpha
+    F = np.eye(3)
+    F[0, 1] = dt
+    F[0, 2], F[1, 2], F[2, 2] = _singer_column(np.array([dt]), alpha)[:, 0]
+    # Q = q_a int_0^dt c(s) c(s)^T ds with c the transition's acceleration column (Gauss-Legendre,
+    # exact to round-off for this smooth integrand), plus the white relative acceleration on [p, v].
+    nodes, weights = _GL
+    sq = 0.5 * dt * (nodes + 1.0)
+    c = _singer_column(sq, alpha)
+    Q = q_a * (0.5 * dt) * (c * weights) @ c.T
+    Q[:2, :2] += q_white * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    return F, kalman.symmetrise(Q)
+
+
+_GL = np.polynomial.legendre.leggauss(8)
+
+
+def _singer_column(s: np.ndarray, alpha: float) -> np.ndarray:
+    """Third column of the Singer transition at times s (3 x len(s)): how an acceleration at 0 has
+    moved [p, v, a] by s.  Series for small alpha s, where the closed form cancels."""
+    x = alpha * s
+    e = np.exp(-x)
+    small = x < 1e-3
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c0 = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + np.expm1(-x)) / (alpha * alpha))
+        c1 = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -np.expm1(-x) / alpha)
+    return np.vstack((c0, c1, e))
 
 
 def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
