@@ -23,7 +23,7 @@ tracking:
   # predicted at contact is small (lander_tuned_legacy.yaml flies the same gains without these)
   accel_feedforward: 1.0      # the target's estimated acceleration fed forward beside the drag (3.18)
   descent_gate: contact       # below low_height_m: predicted error at contact < contact_error_m, never relaxed
-  contact_error_m: 0.08
+  contact_error_m: 0.10        # the touchdown p95 goal; predicted 0.5 s ahead (contact_horizon_s)
 relative:
   target_model: singer        # the target's manoeuvre acceleration as a Singer state (sigma 1 m/s^2, tau 2 s)
   estimate_time_offset: true  # camera stamp -> capture offset estimated online (thesis 4.2.3 done in flight)

@@ -109,9 +109,9 @@ class TrackingParams:
     # -- issue 11: manoeuvring targets (defaults = the logic before it) ------------------------------
     accel_feedforward: float = param(0.0, min=0.0, max=2.0, doc="share of the estimated target acceleration (relative filter's acceleration state, Q0) fed forward beside the drag feed-forward (3.18); 0 = thesis")
     descent_gate: Literal["error", "contact"] = param("error", doc="'error': below low_height_m descend while the current error < descent_error_low_m (relaxed by descent_patience_s); 'contact': while the error PREDICTED AT CONTACT < contact_error_m, never relaxed")
-    contact_error_m: float = param(0.08, min=0.005, max=2.0, unit="m", doc="'contact' gate: largest predicted horizontal error at contact to keep descending / to go blind")
-    contact_horizon_s: float = param(1.0, min=0.0, max=10.0, unit="s", doc="'contact' gate: the error is predicted min(time to contact, this) ahead with the relative state (P_r + V_r T + a T^2/2)")
-    contact_sigma_k: float = param(1.0, min=0.0, max=5.0, doc="'contact' gate: add this many horizontal position stds of the estimate")
+    contact_error_m: float = param(0.10, min=0.005, max=2.0, unit="m", doc="'contact' gate: largest predicted horizontal error at contact to keep descending / to go blind")
+    contact_horizon_s: float = param(0.5, min=0.0, max=10.0, unit="s", doc="'contact' gate: the error is predicted min(time to contact, this) ahead with the relative state (P_r + V_r T + a T^2/2)")
+    contact_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="'contact' gate: add this many horizontal position stds of the estimate")
     view_offset_fraction: float = param(0.0, min=0.0, max=1.0, doc="hold P_r at this share of h*tan(wind lean) so a body-fixed camera keeps the pad in view (guidance/view.py); 0 = above the pad (thesis)")
     view_offset_max_m: float = param(6.0, min=0.0, max=50.0, unit="m", doc="longest such offset")
     view_offset_free_deg: float = param(6.0, min=0.0, max=60.0, unit="deg", doc="lean left uncompensated by the view offset (the pad stays this far off the optical axis)")
