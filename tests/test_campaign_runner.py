@@ -111,10 +111,11 @@ def test_seed_and_scenario_parsing():
 
 
 def test_every_campaign_scenario_loads():
+    from harness.campaign import split_grid_name
     from sitl.scenario import load_scenario
 
-    for name in resolve_scenarios("all"):
-        assert load_scenario(name).duration_s > 0
+    for name in resolve_scenarios("all"):  # a row may be "scenario@lander" (issue 11's before / after)
+        assert load_scenario(split_grid_name(name)[0]).duration_s > 0
 
 
 def test_run_one_turns_an_exception_into_an_error_row():
