@@ -3,7 +3,7 @@
 
 One command (the default, ``--mode bench``)::
 
-    python scripts/bench_latency.py --baseline bench-baseline-s4 --json
+    python scripts/bench_latency.py --baseline f1b5f2e --json     # f1b5f2e: the tree before issue 13
 
 runs, each in a fresh process, ``--rounds`` interleaved rounds of: the ``pipeline`` measurement
 on a quiet machine, then the same with a CPU hog on every core (``CpuHog``: one busy process per
