@@ -588,7 +588,7 @@ def sample_pid_cpu(pid: int, duration_s: float) -> float:
 
 
 # ------------------------------------------------------------------ output
-def table(s: Samples, cpu_pct: float | None, *, control_hz: float = 50.0, live: bool = True) -> str:
+def table(s: Samples, cpu_pct: float | None, *, live: bool = True) -> str:
     """The printed table. ``live`` = measured now on this machine (the load average describes the
     measurement); False for ``--mode record`` (today's load says nothing about the recorded flight)."""
     rows = [("detect", s.detect_ms), ("deliver", s.deliver_ms), ("setpoint", s.setpoint_ms)]
@@ -924,7 +924,7 @@ def main(argv: list[str] | None = None) -> int:
         s = from_record(args.record)
         cpu_pct = sample_pid_cpu(args.pid, args.duration) if args.pid else None
         info["record"] = args.record
-    print(table(s, cpu_pct, control_hz=args.control_hz, live=args.mode != "record"))
+    print(table(s, cpu_pct, live=args.mode != "record"))
     if args.samples_out:
         raw = {"setpoint_ms": s.setpoint_ms, "detect_ms": s.detect_ms, "deliver_ms": s.deliver_ms,
                **{f"stage_{k}_ms": v for k, v in s.stage_ms.items()}}
