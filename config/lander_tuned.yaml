@@ -24,6 +24,10 @@ tracking:
   accel_feedforward: 1.0      # the target's estimated acceleration fed forward beside the drag (3.18)
   descent_gate: contact       # below low_height_m: predicted error at contact < contact_error_m, never relaxed
   contact_error_m: 0.10        # the touchdown p95 goal; predicted 0.5 s ahead (contact_horizon_s)
+  # the last metre (docs/landing-core.md): go around rather than land off the deck, and motors off
+  # only on contact evidence (a stall, the rangefinder at its minimum), never on the prediction alone
+  go_around_error_m: 0.20      # in FINAL: climb back when max(error, predicted error at contact) > 0.2 m
+  touchdown_confirm: contact
 relative:
   target_model: singer        # the target's manoeuvre acceleration as a Singer state (sigma 1 m/s^2, tau 2 s)
   estimate_time_offset: true  # camera stamp -> capture offset estimated online (thesis 4.2.3 done in flight)

@@ -27,6 +27,8 @@ tracking:
   view_offset_free_deg: 10.0  # only the lean beyond 10 deg: the thesis wind is (mostly) left alone
   accel_feedforward: 0.0      # issue 11 switches, as before it:
   descent_gate: error
+  go_around_error_m: 0.0      # the last metre as before: blind final always continues,
+  touchdown_confirm: predicted # motors off at the predicted touchdown height
 wind:
   tau_s: 0.5
 relative:

@@ -103,6 +103,7 @@ class Lander:
         self._tgt = _Inertial()
         self._baro: BaroSample | None = None
         self._range: RangeSample | None = None
+        self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
         self._last_imu: ImuSample | None = None
         #: (t_s, body rate resolved in Q0) per IMU sample, for the time-offset state's H_tau
         self._omega_q0: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
@@ -193,6 +194,11 @@ class Lander:
 
     def on_range(self, s: RangeSample) -> None:
         if _finite_time(s.t_s):
+            # consecutive readings at the sensor's minimum: one can be a false short echo (2.25), three
+            # in a row at the landing's end are the deck within the blind zone (contact evidence)
+            d = s.distance_m
+            at_min = d is not None and math.isfinite(d) and d <= s.min_m + 0.02
+            self._range_low_n = self._range_low_n + 1 if at_min else 0
             self._range = s
             if self.height.initialised:
                 self.height.on_range(s, self._att.matrix_at(s.t_s))
@@ -471,6 +477,8 @@ class Lander:
             p_r[:2] -= self._view_reference_q0(h, v_s, psi)
         err = float(np.hypot(p_r[0], p_r[1]))
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
+        if lost and ph == P.DESCENT and t_s < self._go_around_grace_until_s:
+            lost = False  # climbing back from a go-around below the blind height: the pad returns on the way up
         if lost and ph in (P.TRACKING, P.DESCENT):
             # Lost: back to acquisition.  Below the re-acquisition height climb there first (the
             # footprint is too small to find the pad again from low); a loss below
@@ -496,7 +504,9 @@ class Lander:
             e_c = predicted_contact_error_m(rel, p_r, h, tr)
             self._status["contact_err_m"] = e_c
             if h < tr.low_height_m:
-                gate_err = e_c
+                # the error now AND the one predicted at contact: a (noisy) acceleration state must
+                # not predict a return that lets the vehicle commit while off-centre
+                gate_err = max(err, e_c)
         if ph == P.TRACKING and err < tr.descent_error_m:
             self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
             self._ramp.z_cmd_m = self._h_cmd
@@ -504,8 +514,10 @@ class Lander:
         if ph == P.DESCENT:
             self._h_cmd = self._ramp.update(dt, gate_err, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
-            # 'contact': going blind is the commitment; only while the error predicted at contact is small
-            if h < tr.blind_height_m and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
+            # 'contact': going blind is the commitment; only while the error predicted at contact is small,
+            # and after a go-around only on a fix taken since (not on the prediction that drifted)
+            fresh = self._go_around_s is None or (self._last_seen_s is not None and self._last_seen_s > self._go_around_s)
+            if h < tr.blind_height_m and fresh and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 ph = P.FINAL
         if ph == P.FINAL:
@@ -514,9 +526,13 @@ class Lander:
             # loop sag into the deck.
             self._h_cmd -= tr.final_descent_rate_mps * dt
             self._dh_cmd = -tr.final_descent_rate_mps
-            if self._touched_down(t_s, h, dh):
-                self._sm.go(t_s, P.LANDED, f"touched down (predicted height {h:.2f} m)")
+            evidence = self._touched_down(t_s, h, dh)
+            if evidence:
+                self._sm.go(t_s, P.LANDED, f"touched down ({evidence})")
                 return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
+            why_ga = self._go_around_reason(rel, p_r, err, h)
+            if why_ga:
+                return self._go_around(t_s, dt, psi, p_q, v_q, v_s, rel, h, why_ga)
             if self._sm.time_in_phase(t_s) > tr.final_timeout_s:
                 self._retries += 1
                 if self._retries > tr.max_retries:
@@ -538,6 +554,47 @@ class Lander:
             reason = f"descent frozen: {what} {gate_err:.2f} m >= {self._ramp.threshold(h):.2f} m"
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
+
+    def _go_around_reason(self, rel: RelativeState, p_r: np.ndarray, err: float, h: float) -> str:
+        """Why the blind final descent must not continue ('' = it may): the deck is not where it will land.
+
+        - ``go_around_error_m``: max(|e|, e_c) + k sigma above it, with e_c the error predicted at contact
+          (guidance.tracking.predicted_contact_error_m) and sigma the estimate's own horizontal std, which
+          grows while blind: the vehicle is drifting off the deck (a target that brakes or turns under it);
+        - ``touchdown_confirm: contact``: the predicted height is ``touchdown_miss_m`` below the deck with
+          no contact: the deck is not under the vehicle.
+        Only before any contact evidence (a stall in progress is a landing, not a drift).
+        """
+        tr = self.cfg.tracking
+        if self._touch_s is not None:
+            return ""
+        if tr.go_around_error_m > 0.0:
+            e = max(err, predicted_contact_error_m(rel, p_r, h, tr))
+            e += tr.go_around_sigma_k * float(np.max(rel.pos_sigma_m[:2]))
+            if e > tr.go_around_error_m:
+                return f"predicted error at contact {e:.2f} m > {tr.go_around_error_m:.2f} m at {h:.2f} m"
+        if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
+            return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
+        return ""
+
+    def _go_around(self, t_s, dt, psi, p_q, v_q, v_s, rel, h: float, why: str) -> Setpoint:
+        """FINAL -> DESCENT, climbing to max(h, blind height) + go_around_climb_m to re-align with the pad
+        in view; counts against the retry limit like a low loss."""
+        tr = self.cfg.tracking
+        self._retries += 1
+        if self._retries > tr.max_retries:
+            self._enter_abort(t_s, f"go-around: {why} ({self._retries} retries, limit {tr.max_retries})")
+            return self._step_abort(t_s, dt, psi, p_q, v_q)
+        h_to = max(h, tr.blind_height_m) + tr.go_around_climb_m
+        self._go_around_s = t_s
+        # while climbing back the pad may still be out of view: no "lost" until it had time to return
+        self._go_around_grace_until_s = t_s + (h_to - h) / tr.descent_rate_mps + tr.loss_timeout_s
+        self._h_cmd = h_to
+        self._dh_cmd = 0.0
+        self._ramp = DescentRamp(tr, h_to)
+        self._touch_s = None
+        self._sm.go(t_s, P.DESCENT, f"go-around: {why}; climbing to {h_to:.1f} m (retry {self._retries}/{tr.max_retries})")
+        return self._step_relative(t_s, dt, psi, p_q, v_q, v_s, rel)
 
     def _step_abort(self, t_s, dt, psi, p_q, v_q) -> Setpoint:
         ab = self.cfg.abort
@@ -619,6 +676,8 @@ class Lander:
         self._abort_p_e = np.zeros(3)
         self._abort_reached_s: float | None = None
         self._touch_s: float | None = None
+        self._go_around_s: float | None = None
+        self._go_around_grace_until_s = -math.inf
 
     def _target_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Target position / velocity: the CV filter (4.3.1) when it has a state, else the last report."""
@@ -680,22 +739,41 @@ class Lander:
         return (self.rel.initialised and self._last_seen_s is not None
                 and t_s - self._last_seen_s <= self.cfg.tracking.loss_timeout_s)
 
-    def _touched_down(self, t_s: float, h: float, dh: float) -> bool:
+    def _touched_down(self, t_s: float, h: float, dh: float) -> str:
+        """The touchdown evidence in FINAL ('' = none yet).
+
+        - the rangefinder (fresh, < 0.3 s): a reading below touchdown_height_m + 0.05 m, or, for a sensor
+          whose minimum is at most ``rangefinder_contact_max_m``, three readings in a row at that minimum
+          while the predicted height is within 5 cm of touchdown_height_m: two independent sources agree
+          (a 0.2 m sonar never reads the 0.12 m of a landed CG, and its minimum alone is ~10 cm of gear
+          clearance: cutting the motors there drops the vehicle at ~1 m/s);
+        - a stall: commanded down, below 0.5 m, yet not descending (inertial climb rate > -0.05 m/s, or the
+          height above the pad not shrinking: a heaving deck carries the landed vehicle) for
+          ``touchdown_stall_s``; not while the descent is frozen (hovering low on purpose);
+        - ``touchdown_confirm: predicted`` only (the thesis): the predicted height at touchdown_height_m.
+          With 'contact' the prediction alone never cuts the motors: a vehicle that drifted past the
+          deck's edge would fall the rest of the way (issue 12).
+        """
         tr = self.cfg.tracking
         rng = self._range
-        rng_low = (rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3
-                   and rng.distance_m < tr.touchdown_height_m + 0.05)
-        if h <= tr.touchdown_height_m or rng_low:
-            return True
-        # Contact: descending was commanded but the vehicle has stopped moving down for 0.5 s.
-        # (Not while the descent is frozen: hovering low on purpose is not a touchdown.)
+        if rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3:
+            d = float(rng.distance_m)
+            if d < tr.touchdown_height_m + 0.05:
+                return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"
+            if (tr.touchdown_confirm == "contact" and rng.min_m <= tr.rangefinder_contact_max_m
+                    and self._range_low_n >= 3 and h <= tr.touchdown_height_m + 0.05):
+                return f"rangefinder at its minimum {rng.min_m:.2f} m, predicted height {h:.2f} m"
+        if tr.touchdown_confirm == "predicted" and h <= tr.touchdown_height_m:
+            return f"predicted height {h:.2f} m"
         _, v_q = self._veh.at(t_s)
-        if h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0:
+        if h < 0.5 and (v_q[2] > -0.05 or dh > -0.05) and self._dh_cmd < 0.0:
             if self._touch_s is None:
                 self._touch_s = t_s
-            return t_s - self._touch_s > 0.5
+            if t_s - self._touch_s > tr.touchdown_stall_s:
+                return f"stopped descending for {tr.touchdown_stall_s:.1f} s, predicted height {h:.2f} m"
+            return ""
         self._touch_s = None
-        return False
+        return ""
 
     def _stale_reason(self, t_s: float) -> str:
         st = self.cfg.start

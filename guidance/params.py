@@ -112,9 +112,29 @@ class TrackingParams:
     contact_error_m: float = param(0.10, min=0.005, max=2.0, unit="m", doc="'contact' gate: largest predicted horizontal error at contact to keep descending / to go blind")
     contact_horizon_s: float = param(0.5, min=0.0, max=10.0, unit="s", doc="'contact' gate: the error is predicted min(time to contact, this) ahead with the relative state (P_r + V_r T + a T^2/2)")
     contact_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="'contact' gate: add this many horizontal position stds of the estimate")
+    # -- the last metre (issues 11 and 12): go around instead of landing off the deck; touchdown on
+    # contact evidence, never on the predicted height alone (defaults = the thesis's logic) -------------
+    go_around_error_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL: climb back (go around) when max(horizontal error, error predicted at contact) + go_around_sigma_k sigma exceeds this; 0 = never (thesis: the blind descent always continues)")
+    go_around_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="go-around test: add this many horizontal position stds of the estimate (its own predicted drift while blind)")
+    go_around_climb_m: float = param(1.0, min=0.1, max=20.0, unit="m", doc="a go-around climbs to max(height, blind_height_m) + this and re-aligns there, the pad back in view")
+    touchdown_confirm: Literal["predicted", "contact"] = param("predicted", doc="'predicted': touched down at the predicted height touchdown_height_m (thesis); 'contact': only on contact evidence (the vehicle stops descending while commanded down, or the rangefinder at its minimum), never motors off on the prediction alone")
+    touchdown_stall_s: float = param(0.5, min=0.05, max=5.0, unit="s", doc="contact evidence: commanded down but not descending (|climb| < 0.05 m/s inertial or relative) for this long, below 0.5 m")
+    touchdown_miss_m: float = param(0.25, min=0.05, max=5.0, unit="m", doc="'contact': predicted height this far below touchdown_height_m without contact = no deck where predicted: go around")
+    rangefinder_contact_max_m: float = param(0.3, min=0.0, max=2.0, unit="m", doc="a rangefinder whose minimum reading is at most this counts as contact evidence when it reads its minimum (3 readings in a row, with the predicted height within 5 cm of touchdown_height_m); a sensor with a higher minimum cannot tell contact")
     view_offset_fraction: float = param(0.0, min=0.0, max=1.0, doc="hold P_r at this share of h*tan(wind lean) so a body-fixed camera keeps the pad in view (guidance/view.py); 0 = above the pad (thesis)")
     view_offset_max_m: float = param(6.0, min=0.0, max=50.0, unit="m", doc="longest such offset")
     view_offset_free_deg: float = param(6.0, min=0.0, max=60.0, unit="deg", doc="lean left uncompensated by the view offset (the pad stays this far off the optical axis)")
+
+    def __post_init__(self) -> None:
+        # A go-around below the error the vehicle may go blind with would climb back, re-align to
+        # the same error, go blind, and go around again until the retry limit aborts the landing.
+        if self.go_around_error_m > 0.0:
+            blind_ok = (self.contact_error_m if self.descent_gate == "contact"
+                        else min(self.descent_error_m, self.descent_error_low_m))
+            if self.go_around_error_m <= blind_ok:
+                raise ValueError(f"go_around_error_m {self.go_around_error_m:g} m must exceed the error the blind final "
+                                 f"may start with ({blind_ok:g} m, descent_gate {self.descent_gate!r}): it would go around "
+                                 "at once, again and again")
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 Stages (thesis Fig. 3.1): RENDEZVOUS -> ACQUISITION -> TRACKING (align over
 the pad) -> DESCENT (height ramp, frozen while the error is large) -> FINAL
 (blind, on prediction, below the height where the pad leaves the view) ->
-LANDED.  ABORT holds at a safe height and then hands back (-> IDLE).
+LANDED; a go-around climbs from FINAL back to DESCENT.  ABORT holds at a safe height and then hands back (-> IDLE).
 A transition not in :data:`TRANSITIONS` raises :class:`IllegalTransition`.
 """
 
@@ -36,6 +36,7 @@ TRANSITIONS: dict[tuple[Phase, Phase], str] = {
     (P.DESCENT, P.ABORT): "abort",
     (P.FINAL, P.LANDED): "touched down",
     (P.FINAL, P.ACQUISITION): "final descent did not touch down / pad lost",
+    (P.FINAL, P.DESCENT): "go-around: drifting off the deck, climb back and re-align",
     (P.FINAL, P.ABORT): "abort",
     (P.ABORT, P.IDLE): "handed back",
     (P.LANDED, P.IDLE): "handed back after landing",

@@ -97,7 +97,8 @@ def test_lander_tuned_legacy_differs_from_lander_tuned_only_in_the_issue11_switc
 
     walk(a, b)
     switches = {"tracking.accel_feedforward", "tracking.descent_gate", "tracking.contact_error_m",
-                "relative.target_model", "relative.estimate_time_offset", "relative.time_offset_sigma_s"}
+                "relative.target_model", "relative.estimate_time_offset", "relative.time_offset_sigma_s",
+                "tracking.go_around_error_m", "tracking.touchdown_confirm"}  # the last metre (test_last_metre.py)
     assert set(diffs) <= switches, set(diffs) - switches
 
 
@@ -123,8 +124,11 @@ def test_target_braking_at_2_mps2_is_tracked_with_relative_velocity_lag_under_50
     # Only the tracking is scored: this landing, descending while the target pulls away and brakes
     # at 2 m/s^2, loses the pad low and does not land (a failure issue 11 leaves open).
     res, rows, _ = _recorded_flight(_hover_over_braking_target(), 13.0)
-    # pull-away 3.0-4.5 s, ride 4.5-7.5 s, brake 7.5-9.0 s (scenario time): both 2 m/s^2 manoeuvres
-    lag = _lag_s(rows, 2.5, 12.0)
+    # pull-away 3.0-4.5 s, ride 4.5-7.5 s, brake 7.5-9.0 s (scenario time): both 2 m/s^2 manoeuvres,
+    # scored while the pad is tracked (up to a loss, if any: a blind stretch is prediction, not tracking)
+    t_lost = next((p[0] for p in res.phases if p[2] == "ACQUISITION"), 12.0)
+    assert t_lost > 9.2, res.phases  # both manoeuvres are inside the window
+    lag = _lag_s(rows, 2.5, min(12.0, t_lost))
     assert abs(lag) <= 0.05, lag
 
 

@@ -1,0 +1,268 @@
+"""The last metre (issues 11 and 12): go around instead of landing off the deck; touchdown only on
+contact evidence, never motors off on the predicted height alone; the rangefinder's contact branch.
+
+Flown closed-loop in the point-mass world of the Lander's unit tests, given here a deck of finite
+size with the ground below it, landing gear, and a rangefinder that clips at its minimum as real
+sonars do (sitl's Rangefinder, 2.25), so a run can end on the deck, past its edge, or not at all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from _lander_pointmass import G, PointMassWorld
+from estimation.measurements import ImuSample, Phase, RangeSample, VehicleNavSample
+from guidance.lander import Lander
+from guidance.params import LanderConfig, load_lander_config
+
+GEAR_M = 0.12  # CG above the feet, as sitl's Pelican
+
+
+class DeckWorld(PointMassWorld):
+    """PointMassWorld + a square deck (half-size ``deck_half_m`` around the pad) at the pad's height,
+    the ground at z = 0, gear, contact that holds the vehicle on what it touched, and a rangefinder."""
+
+    def __init__(self, *a, deck_half_m: float = 0.5, range_min_m: float = 0.2, vision_z_bias_m: float = 0.0,
+                 on_final=None, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.deck_half_m = deck_half_m
+        self.range_min_m = range_min_m
+        self.vision_z_bias_m = vision_z_bias_m
+        self.on_final = on_final  # called once with the world when the Lander first enters FINAL
+        self.contact: str | None = None  # "deck" / "ground" after the first contact
+        self.contact_t: float | None = None
+        self.contact_err_m = math.nan
+        self.contact_vz_mps = math.nan
+        self._final_seen = False
+        self.target_brake_mps2 = 0.0  # the target decelerates at this to a stop (set by on_final)
+
+    def _surface(self) -> tuple[float, bool]:
+        d = self.p[:2] - self.pt[:2]
+        on = abs(d[0]) <= self.deck_half_m and abs(d[1]) <= self.deck_half_m
+        return (float(self.pt[2]) if on else 0.0), on
+
+    def _capture(self, t: float) -> None:
+        n = len(self._pending)
+        super()._capture(t)
+        if self.vision_z_bias_m and len(self._pending) > n:  # the pad seems closer (z up = +bias on P_r z)
+            t_d, obs = self._pending[-1]
+            z = obs.p_rel_q0_m.copy()
+            z[2] += self.vision_z_bias_m
+            self._pending[-1] = (t_d, dataclasses.replace(obs, p_rel_q0_m=z))
+
+    def fly_until_landed(self, lander: Lander, t_end: float, dt: float = 0.002) -> None:
+        k = 0
+        started = False
+        sp = None
+        while self.t < t_end:
+            t = self.t
+            if k % 10 == 0:
+                lander.on_attitude(_att(t, self.R()))
+                lander.on_nav(VehicleNavSample(t, self.p + self.gps_bias, self.v.copy()))
+            if k % 50 == 0:
+                from estimation.measurements import TargetGpsSample
+                lander.on_target_gps(TargetGpsSample(t, self.pt + self.tgt_bias, self.vt.copy()))
+            if k % 4 == 0:
+                if self.contact:  # at rest: the accelerometer feels the normal force only
+                    f_b = np.array([0.0, 0.0, G])
+                else:
+                    f = self.thrust * G / self.hover
+                    va = self.wind - self.v
+                    f_b = np.array([0, 0, f]) + self.R().inv().apply(np.sign(va) * self.mu * va * va / self.mass)
+                lander.on_imu(ImuSample(t, f_b, np.zeros(3)))
+            if k % 25 == 0:
+                surf, _ = self._surface()
+                d = self.p[2] - surf
+                lander.on_range(RangeSample(t, float(min(max(d, self.range_min_m), 7.0)), min_m=self.range_min_m))
+            if k % 25 == 0 and self.camera_ok:
+                self._capture(t)
+            while self._pending and self._pending[0][0] <= t:
+                lander.on_frame_detections(self._pending.pop(0)[1])
+            if k % 20 == 0:
+                if not started and t >= 0.5:
+                    started, _ = lander.start(t)
+                sp = lander.step(t)
+                if lander.phase == Phase.FINAL and not self._final_seen:
+                    self._final_seen = True
+                    if self.on_final is not None:
+                        self.on_final(self)
+                if started and sp.phase in (Phase.LANDED, Phase.IDLE, Phase.ABORT) and self.contact:
+                    return
+                if started and sp.phase in (Phase.IDLE, Phase.ABORT):
+                    return
+            if self.contact:
+                # on what it touched: carried by the deck (or resting on the ground) until motors off
+                self.v = self.vt.copy() if self.contact == "deck" else np.zeros(3)
+                self.p = self.p + self.v * dt
+                self.pt = self.pt + self.vt * dt
+                self.t += dt
+                if lander.phase == Phase.LANDED:
+                    return
+            else:
+                spd = float(np.hypot(*self.vt[:2]))
+                if self.target_brake_mps2 > 0 and spd > 0:
+                    self.vt[:2] *= max(0.0, spd - self.target_brake_mps2 * dt) / spd
+                self._dynamics(sp, dt)
+                surf, on_deck = self._surface()
+                if self.p[2] - GEAR_M <= surf and self.t > 1.0:
+                    self.contact = "deck" if on_deck else "ground"
+                    self.contact_t = self.t
+                    self.contact_err_m = float(np.hypot(*(self.p - self.pt)[:2]))
+                    self.contact_vz_mps = float(self.v[2])
+                    self.p[2] = surf + GEAR_M
+                    self.roll = self.pitch = 0.0
+            k += 1
+
+
+def _att(t: float, R: Rotation):
+    from estimation.measurements import AttitudeSample
+    return AttitudeSample(t, R, np.zeros(3))
+
+
+def _cfg(**tracking) -> LanderConfig:
+    c = LanderConfig()
+    return dataclasses.replace(c, tracking=dataclasses.replace(c.tracking, **tracking))
+
+
+def _landed_reason(L: Lander) -> str:
+    return next((tr[3] for tr in L.transitions if tr[2] == Phase.LANDED), "")
+
+
+def _t_landed(L: Lander) -> float:
+    return next(tr[0] for tr in L.transitions if tr[2] == Phase.LANDED)
+
+
+def test_touchdown_is_not_declared_on_the_prediction_while_still_descending_above_the_deck() -> None:
+    # Vision says the pad is 0.2 m closer than it is: the predicted height reaches touchdown_height_m
+    # 0.2 m above the deck.  'predicted' (the thesis) cuts the motors there; 'contact' keeps descending
+    # under thrust until the feet are on the deck and the vehicle has stopped.
+    runs = {}
+    for mode in ("predicted", "contact"):
+        w = DeckWorld(seed=2, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.5, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                      vision_z_bias_m=0.2, range_min_m=0.3)
+        # a 0.3 m sonar with rangefinder_contact_max_m 0.1: the sonar is no evidence, only the stall is
+        cfg = _cfg(touchdown_confirm=mode, rangefinder_contact_max_m=0.1)
+        L = Lander(cfg)
+        w.fly_until_landed(L, t_end=90.0)
+        runs[mode] = (w, L)
+    w, L = runs["predicted"]
+    assert L.phase == Phase.LANDED and _t_landed(L) < w.contact_t, \
+        "the thesis rule should declare touchdown before contact here (else this test proves nothing)"
+    assert w.contact_vz_mps < -1.0, w.contact_vz_mps  # ... and the vehicle falls the last 0.2 m
+    w, L = runs["contact"]
+    assert L.phase == Phase.LANDED, L.transitions[-3:]
+    assert w.contact == "deck", (w.contact, w.contact_err_m)
+    assert _t_landed(L) >= w.contact_t, (_t_landed(L), w.contact_t)  # never before the feet touched
+    assert "stopped descending" in _landed_reason(L), _landed_reason(L)
+    assert w.contact_vz_mps > -0.8, w.contact_vz_mps  # a powered descent onto the deck, not a fall
+
+
+def test_the_rangefinder_branch_fires_with_a_sensor_that_reads_its_minimum_when_close() -> None:
+    # A 0.2 m sonar never reads the 0.12 m of a CG over landed feet; at its minimum (three readings in a
+    # row, the prediction near the deck) it is contact evidence.  The default rule (a reading below
+    # touchdown_height_m + 0.05 = 0.13 m) could never fire with it.
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  range_min_m=0.2)
+    L = Lander(_cfg(touchdown_confirm="contact"))
+    heights = []
+    orig = L.on_range
+
+    def on_range(s):
+        heights.append((s.t_s, float(w.p[2] - GEAR_M - w._surface()[0])))
+        orig(s)
+
+    L.on_range = on_range
+    w.fly_until_landed(L, t_end=90.0)
+    assert L.phase == Phase.LANDED, L.transitions[-3:]
+    why = _landed_reason(L)
+    assert "rangefinder at its minimum 0.20 m" in why, why
+    feet = np.interp(_t_landed(L), [h[0] for h in heights], [h[1] for h in heights])
+    assert feet < 0.15, feet  # close: the motors go off within a few centimetres of the deck
+
+
+def test_a_single_false_short_reading_at_the_minimum_is_not_a_touchdown() -> None:
+    L = Lander(_cfg(touchdown_confirm="contact"))
+    L.on_range(RangeSample(1.0, 0.2, min_m=0.2))
+    L.on_range(RangeSample(1.05, 1.5, min_m=0.2))
+    L.on_range(RangeSample(1.10, 0.2, min_m=0.2))
+    assert L._range_low_n == 1  # not three in a row
+    for i in range(2):
+        L.on_range(RangeSample(1.2 + 0.05 * i, 0.2, min_m=0.2))
+    assert L._range_low_n == 3  # three in a row now
+    L.on_range(RangeSample(1.35, None, min_m=0.2))  # no echo breaks the run
+    assert L._range_low_n == 0
+
+
+def _tuned(**tracking) -> LanderConfig:
+    """Thesis gains with lander_tuned's last-metre rules (the contact gate, a go-around at 0.2 m)."""
+    kw = dict(descent_gate="contact", contact_error_m=0.10, go_around_error_m=0.2, touchdown_confirm="contact")
+    kw.update(tracking)
+    return _cfg(**kw)
+
+
+def _target_brakes_to_a_stop_when_final_starts(w: DeckWorld) -> None:
+    # the car under the vehicle brakes hard (3 m/s^2) to a stop just as the blind descent begins
+    w.target_brake_mps2 = 3.0
+
+
+def test_a_target_that_stops_under_the_blind_final_makes_the_vehicle_go_around_not_land_off_the_deck() -> None:
+    outcomes = {}
+    for ga in (0.0, 0.2):
+        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                      deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+        L = Lander(_tuned(go_around_error_m=ga, touchdown_confirm="contact" if ga else "predicted"))
+        w.fly_until_landed(L, t_end=150.0)
+        outcomes[ga] = (w, L)
+    w, L = outcomes[0.0]
+    assert w.contact == "ground" or w.contact_err_m > 0.2, \
+        f"without the go-around this stop should put it off the deck ({w.contact}, {w.contact_err_m:.2f} m)"
+    w, L = outcomes[0.2]
+    reasons = [tr[3] for tr in L.transitions]
+    assert any(r.startswith("go-around: predicted error at contact") for r in reasons), reasons
+    assert L.phase == Phase.LANDED and w.contact == "deck", (w.contact, w.contact_err_m, reasons[-3:])
+    assert w.contact_err_m < 0.2, w.contact_err_m
+
+
+def test_after_a_go_around_the_vehicle_goes_blind_again_only_on_a_fresh_fix() -> None:
+    w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+    L = Lander(_tuned())
+    seen: list[float] = []
+    orig = L.on_frame_detections
+
+    def on_frame(obs):
+        if hasattr(obs, "p_rel_q0_m"):
+            seen.append(float(obs.t_capture_s))
+        orig(obs)
+
+    L.on_frame_detections = on_frame
+    w.fly_until_landed(L, t_end=150.0)
+    trs = L.transitions
+    i_ga = next(i for i, tr in enumerate(trs) if tr[3].startswith("go-around"))
+    t_ga = trs[i_ga][0]
+    t_final = next(tr[0] for tr in trs[i_ga + 1:] if tr[2] == Phase.FINAL)
+    assert any(t_ga < s <= t_final for s in seen), "went blind again on the stale prediction"
+
+
+def test_lander_tuned_flies_the_last_metre_rules_and_the_legacy_config_the_old_ones() -> None:
+    tuned, legacy = load_lander_config("lander_tuned"), load_lander_config("lander_tuned_legacy")
+    assert tuned.tracking.touchdown_confirm == "contact" and tuned.tracking.go_around_error_m > 0
+    assert legacy.tracking.touchdown_confirm == "predicted" and legacy.tracking.go_around_error_m == 0
+    thesis = LanderConfig()
+    assert thesis.tracking.touchdown_confirm == "predicted" and thesis.tracking.go_around_error_m == 0
+
+
+def test_a_go_around_threshold_inside_the_blind_entry_error_is_refused_with_the_reason() -> None:
+    import pytest
+
+    from config.loader import ConfigError, from_dict
+    from guidance.params import TrackingParams
+
+    with pytest.raises(ConfigError, match="go_around_error_m 0.1 m must exceed the error the blind final may start with"):
+        from_dict(TrackingParams, {"go_around_error_m": 0.1, "descent_gate": "contact", "contact_error_m": 0.1},
+                  source="t.yaml", prefix="tracking")
+    from_dict(TrackingParams, {"go_around_error_m": 0.2, "descent_gate": "contact", "contact_error_m": 0.1})
