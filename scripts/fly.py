@@ -3,6 +3,7 @@
 
     python scripts/fly.py --scenario thesis --seeds 1-50 [--plot DIR] [--control-hz 50|thesis]
                           [--vision rendered|synthetic] [--flavour px4|ardupilot] [--lander NAME|PATH]
+                          [--mode pilot|px4_precland|ardupilot_plnd]
                                     [--pad NAME] [--jobs N] [--verbose] --json
     python scripts/fly.py --thesis --seeds 1-50 --json      # the thesis replication
 
@@ -56,14 +57,14 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def _one(args: tuple) -> dict:
-    scenario, seed, hz, vision, plot, flavour, lander, pad = args
+    scenario, seed, hz, vision, plot, flavour, lander, pad, mode = args
     from harness.fly import fly
     from guidance.params import load_lander_config
 
     try:
         cfg = load_lander_config(lander) if lander else None
         return fly(scenario, seed, control_hz=hz, vision=vision, plot_dir=plot, flavour=flavour, lander_cfg=cfg,
-                   pad=pad).to_dict()
+                   pad=pad, mode=mode).to_dict()
     except Exception as err:  # noqa: BLE001 - one broken run must not lose the other 49; it is counted
         return {"seed": seed, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
                 "touchdown_error_m": None, "touchdown_vh_rel_mps": None, "velocity_lag_s": None, "rms": {},
@@ -154,7 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--vision", default=None, choices=["rendered", "synthetic"],
                     help="rendered (default): sitl's camera renderer + the AprilTag tracker; synthetic: the thesis's "
                          "measurement model (2.27), faster")
-    ap.add_argument("--flavour", default="px4", choices=["px4", "ardupilot"])
+    ap.add_argument("--flavour", default=None, choices=["px4", "ardupilot"], help="autopilot flavour (default px4; "
+                    "an autopilot-led --mode sets its own)")
+    ap.add_argument("--mode", default="pilot", choices=["pilot", "px4_precland", "ardupilot_plnd"],
+                    help="pilot (default): precland flies the landing; px4_precland / ardupilot_plnd: precland is "
+                         "only the sensor (LANDING_TARGET) and the simulated autopilot's own precision landing "
+                         "flies it (docs/sensor-mode.md)")
     ap.add_argument("--lander", default=None,
                     help=f"lander config name (config/) or path (default {DEFAULT_LANDER}: the gains the daemon presets "
                          "fly; 'lander' = the thesis's Table 4.1)")
@@ -194,7 +200,14 @@ def main(argv: list[str] | None = None) -> int:
         if not vision_available():
             print("vision package has no PadTracker: use --vision synthetic", file=sys.stderr)
             return 2
-    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander, a.pad) for s in seeds]
+    if a.mode != "pilot":
+        from harness.autopilot_led import FLAVOUR_OF_MODE
+
+        if a.flavour is not None and a.flavour != FLAVOUR_OF_MODE[a.mode]:
+            ap.error(f"--mode {a.mode} flies the {FLAVOUR_OF_MODE[a.mode]} autopilot: drop --flavour {a.flavour}")
+        a.flavour = FLAVOUR_OF_MODE[a.mode]
+    a.flavour = a.flavour or "px4"
+    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander, a.pad, a.mode) for s in seeds]
     results: list[dict] = []
     if a.jobs > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=a.jobs) as ex:
@@ -209,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             if a.verbose:
                 _line(r)
     summary = summarize(results, a.vision)
-    print(f"scenario {a.scenario}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
+    print(f"scenario {a.scenario}, mode {a.mode}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
           f"vision {a.vision}, lander {a.lander}{' (thesis Table 4.1)' if a.lander == 'lander' else ''}, seeds {a.seeds}")
     print_table(results, summary)
     if a.json:

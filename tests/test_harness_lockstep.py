@@ -103,6 +103,20 @@ def test_sitl_scenario_default_is_the_documented_thesis():
     assert out.returncode == 0 and "(default thesis)" in " ".join(out.stdout.split())
 
 
+def test_fly_script_flies_an_autopilot_led_mode_and_refuses_a_contradicting_flavour():
+    """Issue 15: scripts/fly.py --mode flies the autopilot's own precland with precland as the sensor."""
+    cmd = [sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "stationary", "--seeds", "1",
+           "--vision", "synthetic", "--mode", "px4_precland", "--jobs", "1", "--verbose", "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=400, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "mode px4_precland" in out.stdout and "flavour px4" in out.stdout
+    assert "[px4_precland: started" in out.stdout  # the run's reason names the autopilot-led landing
+    assert json.loads(out.stdout.strip().splitlines()[-1])["success_rate"] == 1.0
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--mode", "px4_precland", "--flavour", "ardupilot"],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert bad.returncode == 2 and "flies the px4 autopilot" in bad.stderr
+
+
 def test_fly_script_bad_scenario_is_a_config_error():
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--scenario", "nope"],
                          capture_output=True, text=True, timeout=60, cwd=ROOT)
