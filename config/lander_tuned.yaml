@@ -26,7 +26,7 @@ tracking:
   contact_error_m: 0.10        # the touchdown p95 goal; predicted 0.5 s ahead (contact_horizon_s)
   # the last metre (docs/landing-core.md): go around rather than land off the deck, and motors off
   # only on contact evidence (a stall, the rangefinder at its minimum), never on the prediction alone
-  go_around_error_m: 0.30      # in FINAL: climb back when max(error, predicted error at contact) > 0.3 m (a 1 m deck: 0.2 m of margin)
+  go_around_error_m: 0.30      # in FINAL: climb back when the estimated error > 0.3 m (a 1 m deck: 0.2 m of margin)
   touchdown_confirm: contact
 relative:
   target_model: singer        # the target's manoeuvre acceleration as a Singer state (sigma 1 m/s^2, tau 2 s)

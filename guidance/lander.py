@@ -558,9 +558,11 @@ class Lander:
     def _go_around_reason(self, rel: RelativeState, p_r: np.ndarray, err: float, h: float) -> str:
         """Why the blind final descent must not continue ('' = it may): the deck is not where it will land.
 
-        - ``go_around_error_m``: max(|e|, e_c) + k sigma above it, with e_c the error predicted at contact
-          (guidance.tracking.predicted_contact_error_m) and sigma the estimate's own horizontal std, which
-          grows while blind: the vehicle is drifting off the deck (a target that brakes or turns under it);
+        - ``go_around_error_m``: |e| + k sigma above it, with e the estimated horizontal error now and
+          sigma the estimate's own horizontal std, which grows while blind: the vehicle is drifting off
+          the deck (a target that brakes or turns under it).  The error *now*, not the one predicted at
+          contact: near the deck the velocity and acceleration states are noisy (3 cm of vision noise at
+          0.5 m), and the prediction went around landings that were 5 cm off (synthetic stop_and_go_mild);
         - ``touchdown_confirm: contact``: the predicted height is ``touchdown_miss_m`` below the deck with
           no contact: the deck is not under the vehicle.
         Only before any contact evidence (a stall in progress is a landing, not a drift).
@@ -569,10 +571,9 @@ class Lander:
         if self._touch_s is not None:
             return ""
         if tr.go_around_error_m > 0.0:
-            e = max(err, predicted_contact_error_m(rel, p_r, h, tr))
-            e += tr.go_around_sigma_k * float(np.max(rel.pos_sigma_m[:2]))
+            e = err + tr.go_around_sigma_k * float(np.max(rel.pos_sigma_m[:2]))
             if e > tr.go_around_error_m:
-                return f"predicted error at contact {e:.2f} m > {tr.go_around_error_m:.2f} m at {h:.2f} m"
+                return f"horizontal error {e:.2f} m > {tr.go_around_error_m:.2f} m at {h:.2f} m"
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
             return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
         return ""

@@ -114,7 +114,7 @@ class TrackingParams:
     contact_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="'contact' gate: add this many horizontal position stds of the estimate")
     # -- the last metre (issues 11 and 12): go around instead of landing off the deck; touchdown on
     # contact evidence, never on the predicted height alone (defaults = the thesis's logic) -------------
-    go_around_error_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL: climb back (go around) when max(horizontal error, error predicted at contact) + go_around_sigma_k sigma exceeds this; 0 = never (thesis: the blind descent always continues)")
+    go_around_error_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL: climb back (go around) when the estimated horizontal error + go_around_sigma_k sigma exceeds this; 0 = never (thesis: the blind descent always continues)")
     go_around_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="go-around test: add this many horizontal position stds of the estimate (its own predicted drift while blind)")
     go_around_climb_m: float = param(1.0, min=0.1, max=20.0, unit="m", doc="a go-around climbs to max(height, blind_height_m) + this and re-aligns there, the pad back in view")
     touchdown_confirm: Literal["predicted", "contact"] = param("predicted", doc="'predicted': touched down at the predicted height touchdown_height_m (thesis); 'contact': only on contact evidence (the vehicle stops descending while commanded down, or the rangefinder at its minimum), never motors off on the prediction alone")

@@ -222,7 +222,7 @@ def test_a_target_that_stops_under_the_blind_final_makes_the_vehicle_go_around_n
         f"without the go-around this stop should put it off the deck ({w.contact}, {w.contact_err_m:.2f} m)"
     w, L = outcomes[0.2]
     reasons = [tr[3] for tr in L.transitions]
-    assert any(r.startswith("go-around: predicted error at contact") for r in reasons), reasons
+    assert any(r.startswith("go-around: horizontal error") for r in reasons), reasons
     assert L.phase == Phase.LANDED and w.contact == "deck", (w.contact, w.contact_err_m, reasons[-3:])
     assert w.contact_err_m < 0.2, w.contact_err_m
 
