@@ -511,12 +511,17 @@ class Lander:
             self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
             self._ramp.z_cmd_m = self._h_cmd
             ph = P.DESCENT
+        fix_age = math.inf if self._last_seen_s is None else t_s - self._last_seen_s
+        stale_fix = tr.descent_fix_max_age_s > 0.0 and fix_age > tr.descent_fix_max_age_s
         if ph == P.DESCENT:
-            self._h_cmd = self._ramp.update(dt, gate_err, height_m=h)
+            # Without a fresh fix the ramp holds (an infinite error freezes it): a pad that left the view
+            # low is re-found by holding, or counted lost, never chased down on the prediction.
+            self._h_cmd = self._ramp.update(dt, math.inf if stale_fix else gate_err, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
             # 'contact': going blind is the commitment; only while the error predicted at contact is small,
             # and after a go-around only on a fix taken since (not on the prediction that drifted)
-            fresh = self._go_around_s is None or (self._last_seen_s is not None and self._last_seen_s > self._go_around_s)
+            fresh = not stale_fix and (self._go_around_s is None or (self._last_seen_s is not None
+                                                                      and self._last_seen_s > self._go_around_s))
             if h < tr.blind_height_m and fresh and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 ph = P.FINAL
@@ -550,8 +555,11 @@ class Lander:
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
         reason = self._sm.reason
         if ph == P.DESCENT and self._ramp.frozen:
-            what = "predicted error at contact" if gate_err is not err else "horizontal error"
-            reason = f"descent frozen: {what} {gate_err:.2f} m >= {self._ramp.threshold(h):.2f} m"
+            if stale_fix:
+                reason = f"descent frozen: no pad fix for {fix_age:.2f} s (> {tr.descent_fix_max_age_s:.2f} s)"
+            else:
+                what = "predicted error at contact" if gate_err is not err else "horizontal error"
+                reason = f"descent frozen: {what} {gate_err:.2f} m >= {self._ramp.threshold(h):.2f} m"
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
 

@@ -112,6 +112,8 @@ class TrackingParams:
     contact_error_m: float = param(0.10, min=0.005, max=2.0, unit="m", doc="'contact' gate: largest predicted horizontal error at contact to keep descending / to go blind")
     contact_horizon_s: float = param(0.5, min=0.0, max=10.0, unit="s", doc="'contact' gate: the error is predicted min(time to contact, this) ahead with the relative state (P_r + V_r T + a T^2/2)")
     contact_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="'contact' gate: add this many horizontal position stds of the estimate")
+    derivative_lpf_tau_s: float = param(0.0, min=0.0, max=2.0, unit="s", doc="first-order low-pass on the relative velocity of the D term (3.16) and on the fed-forward target acceleration; 0 = the raw estimate (thesis)")
+    descent_fix_max_age_s: float = param(0.0, min=0.0, max=10.0, unit="s", doc="DESCENT ramps down, and FINAL starts, only while the last pad fix is at most this old; 0 = no such rule (thesis: the descent continues blind until the pad counts as lost, loss_timeout_s)")
     # -- the last metre (issues 11 and 12): go around instead of landing off the deck; touchdown on
     # contact evidence, never on the predicted height alone (defaults = the thesis's logic) -------------
     go_around_error_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL: climb back (go around) when the estimated horizontal error + go_around_sigma_k sigma exceeds this; 0 = never (thesis: the blind descent always continues)")

@@ -25,10 +25,22 @@ class TrackingController:
     mass_kg: float
     drag_coeff_e: np.ndarray
     pid: Pid2 = field(init=False)
+    #: low-passed relative velocity and target acceleration (``derivative_lpf_tau_s``), None = unseeded
+    _v_f: tuple[float, float] | None = field(init=False, default=None)
+    _a_f: tuple[float, float] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         p = self.params
         self.pid = Pid2(p.k_r_p, p.k_r_i, p.k_r_d, p.integrator_limit_mps2)
+
+    def _lpf(self, prev: tuple[float, float] | None, x: np.ndarray, dt_s: float) -> tuple[float, float]:
+        """First-order low-pass (time constant ``derivative_lpf_tau_s``), seeded by the first sample."""
+        x0, x1 = float(x[0]), float(x[1])
+        tau = self.params.derivative_lpf_tau_s
+        if prev is None or tau <= 0.0 or not (math.isfinite(x0) and math.isfinite(x1)):
+            return (x0, x1)
+        k = dt_s / (tau + dt_s) if dt_s > 0.0 else 0.0
+        return (prev[0] + k * (x0 - prev[0]), prev[1] + k * (x1 - prev[1]))
 
     def update(
         self, dt_s: float, p_rel_q0: np.ndarray, v_rel_q0: np.ndarray, v_s_e: np.ndarray | None, psi_rad: float,
@@ -43,10 +55,14 @@ class TrackingController:
         # Conditional integration (anti-windup): the integrators are there for the wind, not to
         # remember the metres of error at hand-over (which would make the vehicle circle the pad).
         near = math.hypot(float(p_rel_q0[0]), float(p_rel_q0[1])) < self.params.integrate_below_m
-        u_fb = self.pid.update(dt_s, p_rel_q0, v_rel_q0, integrate=near)  # (3.16)-(3.17), not rotated
+        # The derivative acts on a low-passed relative velocity (issue 12): K_r,d 3.2 on the raw estimate
+        # turned its 1-5 Hz noise into 8-16 deg of tilt chatter in DESCENT.
+        self._v_f = self._lpf(self._v_f, v_rel_q0, dt_s)
+        u_fb = self.pid.update(dt_s, p_rel_q0, np.array(self._v_f), integrate=near)  # (3.16)-(3.17), not rotated
         k_a = self.params.accel_feedforward
         if k_a > 0.0 and a_target_q0 is not None:
-            u_fb = np.array([float(u_fb[0]) + k_a * float(a_target_q0[0]), float(u_fb[1]) + k_a * float(a_target_q0[1])])
+            self._a_f = self._lpf(self._a_f, a_target_q0, dt_s)
+            u_fb = np.array([float(u_fb[0]) + k_a * self._a_f[0], float(u_fb[1]) + k_a * self._a_f[1]])
         if v_s_e is None:
             return u_fb
         ax, ay = float(v_s_e[0]), float(v_s_e[1])

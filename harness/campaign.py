@@ -102,6 +102,8 @@ class RunSpec:
     lander: str = DEFAULT_LANDER
     #: pilot (precland flies) or an autopilot-led landing: px4_precland / ardupilot_plnd (issue 15).
     mode: str = "pilot"
+    #: config (the lander config's vehicle model, what a user writes; issue 12) or exact (the simulated airframe's)
+    vehicle_model: str = "config"
 
     @property
     def scenario_file(self) -> str:
@@ -117,7 +119,8 @@ class RunSpec:
     def key(self) -> str:
         cap = "" if self.max_sim_s is None else f"|max{self.max_sim_s:g}"
         mode = "" if self.mode == "pilot" else f"|{self.mode}"  # pilot keys as before: old runs.jsonl resume
-        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander_config}{cap}{mode}"
+        vm = "" if self.vehicle_model == "config" else f"|{self.vehicle_model}"
+        return f"{self.scenario}|{self.seed}|{self.vision}|{self.control_hz}|{self.flavour}|{self.lander_config}{cap}{mode}{vm}"
 
 
 def campaign_scenarios() -> list[str]:
@@ -239,7 +242,8 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
         pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
         res = fly(spec.scenario_file, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
                   flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
-                  lander_cfg=_lander_config(spec.lander_config), mode=spec.mode)  # type: ignore[arg-type]
+                  lander_cfg=_lander_config(spec.lander_config), mode=spec.mode,  # type: ignore[arg-type]
+                  vehicle_model=spec.vehicle_model)  # type: ignore[arg-type]
         row = res.to_dict()
         row.update(base)
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently
@@ -476,6 +480,18 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             "rms_gps_y_m": _rms_pool([_f(m.get("gps_y_m")) for m in rms]),
             "rms_mag_yaw_deg": _rms_pool([_f(m.get("mag_yaw_deg")) for m in rms]),
             "velocity_lag_p50_s": _pct(lag, 50),
+            # the last metre (issue 12): descent speed at contact (negative = down), contacts off the
+            # pad faster than 1 m/s down, the blind stretch before touchdown, the DESCENT tilt chatter
+            "touchdown_descent_speed_p95_mps": _pct([max(0.0, -x) for x in (_f(r.get("touchdown_vz_mps")) for r in g)
+                                                     if math.isfinite(x)], 95),
+            "hard_off_pad_contacts": sum(1 for r in g if r.get("outcome") == "landed_off_pad"
+                                         and _f(r.get("touchdown_vz_mps")) < -1.0),
+            "blind_time_p50_s": _pct([_f(r.get("blind_time_s")) for r in g], 50),
+            "blind_time_max_s": max([x for x in (_f(r.get("blind_time_s")) for r in g) if math.isfinite(x)], default=None),
+            "blind_drift_p50_m": _pct([_f(r.get("blind_drift_m")) for r in g], 50),
+            "blind_drift_max_m": max([x for x in (_f(r.get("blind_drift_m")) for r in g) if math.isfinite(x)], default=None),
+            "tilt_cmd_band_rms_p50_deg": _pct([_f(r.get("tilt_cmd_band_rms_deg")) for r in g], 50),
+            "tilt_cmd_band_rms_p95_deg": _pct([_f(r.get("tilt_cmd_band_rms_deg")) for r in g], 95),
             "outcomes": outcomes,
             "failure_reasons": reasons,
             "wall_time_total_s": float(sum(_f(r.get("wall_time_s")) for r in g if math.isfinite(_f(r.get("wall_time_s"))))),

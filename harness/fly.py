@@ -37,6 +37,7 @@ from typing import Any, Literal, Sequence
 import numpy as np
 
 from harness.camera import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
+from harness.metrics import blind_stretch, tilt_band_rms_deg
 from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
                                      RangeSample, TargetGpsSample, VehicleNavSample)
 from guidance.lander import Lander
@@ -109,6 +110,12 @@ class FlightResult:
     #: std; nan when the filter does not estimate it
     time_offset_s: float = float("nan")
     time_offset_sigma_s: float = float("nan")
+    #: RMS of the tilt command's 1-5 Hz band in DESCENT, deg (issue 12: chatter; harness/metrics.py)
+    tilt_cmd_band_rms_deg: float = float("nan")
+    #: time from the last pad fix to touchdown (s) and the relative estimate's horizontal error grown
+    #: over it (m): the blind final's length and drift (nan without a touchdown)
+    blind_time_s: float = float("nan")
+    blind_drift_m: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -168,6 +175,7 @@ def fly(
     pad: str | None = None,
     render_padless_frames: bool = False,
     mode: Literal["pilot", "px4_precland", "ardupilot_plnd"] = "pilot",
+    vehicle_model: Literal["config", "exact"] = "config",
     _debug: dict | None = None,
     _part_cpu_s: dict[str, float] | None = None,
 ) -> FlightResult:
@@ -181,8 +189,15 @@ def fly(
     ``px4_precland`` / ``ardupilot_plnd`` (the Lander is only the sensor, its observations go to
     the simulated autopilot's own precision landing as LANDING_TARGET; the flavour follows the
     mode): see harness/autopilot_led.py.
+
+    ``vehicle_model``: ``config`` (the default, issue 12) flies the Lander with the vehicle model of its
+    own config, as a user writes it (``lander_cfg.vehicle``: mass, a drag figure, a thrust map), never
+    the simulated airframe's parameters; ``exact`` hands it the simulated airframe's mass, drag and
+    quadratic thrust map (:func:`lander_config_for`), for replicating the thesis.
     """
     wall0 = time.perf_counter()
+    if vehicle_model not in ("config", "exact"):
+        raise ValueError(f"vehicle_model must be 'config' or 'exact', got {vehicle_model!r}")
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if pad is not None:
         sc = sc.with_overrides(pad=pad)
@@ -210,7 +225,7 @@ def fly(
     if flavour == "ardupilot" and ardupilot_thrust == "thrust":
         ap_params = dataclasses.replace(ap_params, guided=dataclasses.replace(ap_params.guided, options=ap_params.guided.options | 8))
     ap = Autopilot(world, flavour, ap_params)
-    cfg = lander_config_for(sc, lander_cfg)
+    cfg = lander_config_for(sc, lander_cfg) if vehicle_model == "exact" else (lander_cfg or load_lander_config())
     if flavour == "ardupilot":
         g = ap_params.guided  # the climb-rate scale the autopilot applies (WPNAV_SPEED_UP / _DN)
         cfg = dataclasses.replace(cfg, height=dataclasses.replace(cfg.height, max_climb_rate_mps=g.speed_up_mps,
@@ -479,7 +494,8 @@ class _Recorder:
         heading = math.radians(st.get("heading_deg", float("nan")))
         self.rows.append((t, sp.phase, tr.p_e_m.copy(), tr.v_e_mps.copy(), tr.pad_p_e_m.copy(), rel_e, rel_q0, vrel_q0,
                           est_p, est_v, gps_rel, heading, st.get("e_cross_track_m", float("nan")),
-                          st.get("v_m_mps", float("nan"))))
+                          st.get("v_m_mps", float("nan")), float(sp.roll_rad), float(sp.pitch_rad),
+                          self.lander._last_seen_s))
 
     def result(self, sc: Scenario, seed: int, flavour: str, control_hz, vision: str, end_reason: str, wall: float) -> FlightResult:
         L = self.lander
@@ -521,6 +537,8 @@ class _Recorder:
         rms_d["mag_yaw_deg"] = math.degrees(rms(self.mag_err)) if self.mag_err else float("nan")
 
         lag = self._velocity_lag(t, ph, rows)
+        tilt_band = tilt_band_rms_deg(t, [r[14] for r in rows], [r[15] for r in rows], sel((Phase.DESCENT,)))
+        blind_s, blind_m = self._blind(t, rows, self.world.touchdown)
         trs = tuple((float(a), b.value, c.value, d) for a, b, c, d in L.transitions)
         durations: dict[str, float] = {}
         t_last = float(t[-1]) if len(t) else 0.0
@@ -555,7 +573,27 @@ class _Recorder:
             rel_longest_rejection_s=float(L.rel.longest_rejection_s),
             time_offset_s=float(L.rel.time_offset_s) if L.cfg.relative.estimate_time_offset else float("nan"),
             time_offset_sigma_s=float(L.rel.time_offset_sigma_s),
+            tilt_cmd_band_rms_deg=tilt_band, blind_time_s=blind_s, blind_drift_m=blind_m,
         )
+
+    @staticmethod
+    def _blind(t: np.ndarray, rows: list, td: Any) -> tuple[float, float]:
+        """(blind time, drift) of the last stretch before touchdown (harness/metrics.blind_stretch)."""
+        if td is None or not len(t):
+            return float("nan"), float("nan")
+        k = int(np.searchsorted(t, float(td.t_s), side="right")) - 1
+        if k < 0:
+            return float("nan"), float("nan")
+        t_fix = rows[k][16]
+        if t_fix is None:
+            return float("nan"), float("nan")
+
+        def est_err(i: int) -> float:
+            d = np.asarray(rows[i][8][:2]) - np.asarray(rows[i][6][:2])
+            return float(np.hypot(d[0], d[1])) if np.isfinite(d).all() else float("nan")
+
+        j = max(0, min(k, int(np.searchsorted(t, float(t_fix), side="left"))))
+        return blind_stretch(float(td.t_s), float(t_fix), est_err(j), est_err(k))
 
     @staticmethod
     def _velocity_lag(t: np.ndarray, ph: list, rows: list) -> float:

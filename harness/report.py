@@ -237,6 +237,21 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
             f"{_fmt(s['rms_tracking_est_err_x_m'])} / {_fmt(s['rms_tracking_est_err_y_m'])} | "
             f"{_fmt(s['velocity_lag_p50_s'], 3)} |"
         )
+    L.append("\n## The last metre (issue 12)\n")
+    L.append("Touchdown vertical speed (p95 of the descent speed at contact, m/s down), contacts off the pad "
+             "faster than 1 m/s down, the blind stretch before touchdown (time since the last pad fix; the "
+             "relative estimate's error grown over it) and the tilt command's 1-5 Hz band in DESCENT "
+             "(harness/metrics.py). Runs without a touchdown have no blind stretch.\n")
+    L.append("| scenario | touchdown v_z p95 [m/s down] | off-pad contacts > 1 m/s | blind time p50 / max [s] "
+             "| blind drift p50 / max [m] | tilt 1-5 Hz RMS p50 / p95 [deg] |")
+    L.append("|---|---|---|---|---|---|")
+    for s in summary:
+        L.append(
+            f"| {s['scenario']} | {_fmt(s.get('touchdown_descent_speed_p95_mps'), 2)} | {s.get('hard_off_pad_contacts', 0)} | "
+            f"{_fmt(s.get('blind_time_p50_s'), 2)} / {_fmt(s.get('blind_time_max_s'), 2)} | "
+            f"{_fmt(s.get('blind_drift_p50_m'))} / {_fmt(s.get('blind_drift_max_m'))} | "
+            f"{_fmt(s.get('tilt_cmd_band_rms_p50_deg'), 2)} / {_fmt(s.get('tilt_cmd_band_rms_p95_deg'), 2)} |"
+        )
     L.append("\nScenario definitions (config/scenarios/):\n")
     for s in summary:
         L.append(f"- **{s['scenario']}**: {facts[s['scenario']].get('description', '')}")

@@ -88,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
                          "gains the daemon presets fly; 'lander' = thesis Table 4.1)")
     ap.add_argument("--max-sim-s", type=float, default=None, help="cap each flight's simulated time")
     ap.add_argument("--plot-seeds", default="1", help="seeds whose flights are plotted into <out>/plots ('' = none)")
+    ap.add_argument("--vehicle-model", default="config", choices=["config", "exact"],
+                    help="config (default): each landing flies the lander config's vehicle model, as a user writes it; "
+                         "exact: the simulated airframe's own mass, drag and thrust map (the thesis replication)")
     ap.add_argument("--report-only", action="store_true", help="no flying: rebuild tables and report from runs.jsonl")
     ap.add_argument("--nice", type=int, default=10,
                     help="raise the niceness of this process and its local workers (batch work must not starve "
@@ -128,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.modes is not None:
         return _modes_campaign(a, out, command, scenarios, seeds, vision, control_hz)
     specs = expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz, flavour=a.flavour,
-                   max_sim_s=a.max_sim_s, lander=a.lander)
+                   max_sim_s=a.max_sim_s, lander=a.lander, vehicle_model=a.vehicle_model)
 
     t0 = time.perf_counter()
     if a.report_only:
@@ -177,7 +180,8 @@ def _modes_campaign(a: argparse.Namespace, out: Path, command: str, scenarios: l
         print(f"campaign: --modes {a.modes!r}: expected a comma list of {', '.join(MODES)}", file=sys.stderr)
         return 2
     per_mode = [expand(scenarios, seeds, seed_major=True, vision=vision, control_hz=control_hz,
-                       flavour=FLAVOUR_OF_MODE.get(m, a.flavour), max_sim_s=a.max_sim_s, lander=a.lander, mode=m)
+                       flavour=FLAVOUR_OF_MODE.get(m, a.flavour), max_sim_s=a.max_sim_s, lander=a.lander, mode=m,
+                       vehicle_model=a.vehicle_model)
                 for m in modes]
     specs = [s for group in zip(*per_mode) for s in group]  # interleaved: a campaign stopped early covers every cell
     t0 = time.perf_counter()

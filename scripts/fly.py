@@ -9,8 +9,10 @@
 
 Defaults are what a vehicle flies and what scripts/campaign.py and the daemon's sitl presets use:
 the rendered camera (sitl's renderer + the AprilTag tracker) and the ``lander_tuned`` gains.
-``--thesis`` is the thesis replication: ``--vision synthetic --lander lander`` (the measurement
-model (2.27) and the thesis's Table 4.1 gains); either option can still be given on its own.
+``--thesis`` is the thesis replication: ``--vision synthetic --lander lander --vehicle-model exact``
+(the measurement model (2.27), the thesis's Table 4.1 gains, the simulated airframe's own model);
+each option can still be given on its own.  By default the Lander flies with the vehicle model its
+config states (``--vehicle-model config``), as on a user's vehicle, not the simulated airframe's.
 
 The last line of output (with --json) is ONE JSON object with at least
 ``runs, success_rate, touchdown_error_p50_m, touchdown_error_p95_m,
@@ -57,14 +59,14 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def _one(args: tuple) -> dict:
-    scenario, seed, hz, vision, plot, flavour, lander, pad, mode = args
+    scenario, seed, hz, vision, plot, flavour, lander, pad, mode, vehicle_model = args
     from harness.fly import fly
     from guidance.params import load_lander_config
 
     try:
         cfg = load_lander_config(lander) if lander else None
         return fly(scenario, seed, control_hz=hz, vision=vision, plot_dir=plot, flavour=flavour, lander_cfg=cfg,
-                   pad=pad, mode=mode).to_dict()
+                   pad=pad, mode=mode, vehicle_model=vehicle_model).to_dict()
     except Exception as err:  # noqa: BLE001 - one broken run must not lose the other 49; it is counted
         return {"seed": seed, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
                 "touchdown_error_m": None, "touchdown_vh_rel_mps": None, "velocity_lag_s": None, "rms": {},
@@ -102,6 +104,11 @@ def summarize(results: list[dict], vision: str) -> dict:
         "rms_descent_x_m": _rms_pool(results, "tracking_aligned_x_m"),
         "rms_descent_y_m": _rms_pool(results, "tracking_aligned_y_m"),
         "velocity_lag_s": float(np.median(lags)) if lags else float("nan"),
+        "touchdown_descent_speed_p95_mps": _pct([max(0.0, -r["touchdown_vz_mps"]) for r in results
+                                                 if r.get("touchdown_vz_mps") is not None], 95),
+        "blind_time_p50_s": _pct([r.get("blind_time_s") for r in results], 50),
+        "blind_time_max_s": _pct([r.get("blind_time_s") for r in results], 100),
+        "tilt_cmd_band_rms_p50_deg": _pct([r.get("tilt_cmd_band_rms_deg") for r in results], 50),
         "vision": vision,
         "outcomes": outcomes,
     }
@@ -133,6 +140,9 @@ def print_table(results: list[dict], summary: dict) -> None:
     print(f"{'runs / success rate':<40}{'':>10}{summary['runs']:>6d} / {summary['success_rate']:.2f}")
     print(f"{'touchdown error p50 / p95 / max (m)':<40}{'':>10}{summary['touchdown_error_p50_m']:>10.3f} / "
           f"{summary['touchdown_error_p95_m']:.3f} / {summary['touchdown_error_max_m']:.3f}")
+    print(f"{'touchdown descent speed p95 (m/s)':<40}{'':>10}{summary['touchdown_descent_speed_p95_mps']:>10.2f}")
+    print(f"{'blind before touchdown p50 / max (s)':<40}{'':>10}{summary['blind_time_p50_s']:>10.2f} / {summary['blind_time_max_s']:.2f}")
+    print(f"{'DESCENT tilt 1-5 Hz RMS p50 (deg)':<40}{'':>10}{summary['tilt_cmd_band_rms_p50_deg']:>10.2f}")
     print(f"outcomes: {summary['outcomes']}")
 
 
@@ -142,6 +152,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     a = ap.parse_args(argv)
     a.vision = a.vision or ("synthetic" if a.thesis else "rendered")
     a.lander = a.lander or ("lander" if a.thesis else DEFAULT_LANDER)
+    a.vehicle_model = a.vehicle_model or ("exact" if a.thesis else "config")
     a.parser = ap
     return a
 
@@ -165,7 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"lander config name (config/) or path (default {DEFAULT_LANDER}: the gains the daemon presets "
                          "fly; 'lander' = the thesis's Table 4.1)")
     ap.add_argument("--thesis", action="store_true",
-                    help="the thesis replication: --vision synthetic --lander lander (unless given)")
+                    help="the thesis replication: --vision synthetic --lander lander --vehicle-model exact (unless given)")
+    ap.add_argument("--vehicle-model", default=None, choices=["config", "exact"],
+                    help="config (default): the Lander flies with its config's vehicle model, as a user writes it; "
+                         "exact: the simulated airframe's own mass, drag and thrust map (the thesis replication)")
     ap.add_argument("--pad", default=None, help="override the scenario's pad (config/pads), e.g. single020 = the thesis's 0.20 m tag")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
     ap.add_argument("--json", action="store_true", help="end with one JSON summary line")
@@ -207,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--mode {a.mode} flies the {FLAVOUR_OF_MODE[a.mode]} autopilot: drop --flavour {a.flavour}")
         a.flavour = FLAVOUR_OF_MODE[a.mode]
     a.flavour = a.flavour or "px4"
-    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander, a.pad, a.mode) for s in seeds]
+    jobs = [(a.scenario, s, hz, a.vision, a.plot, a.flavour, a.lander, a.pad, a.mode, a.vehicle_model) for s in seeds]
     results: list[dict] = []
     if a.jobs > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=a.jobs) as ex:
@@ -222,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
             if a.verbose:
                 _line(r)
     summary = summarize(results, a.vision)
-    print(f"scenario {a.scenario}, mode {a.mode}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
+    print(f"scenario {a.scenario}, mode {a.mode}, vehicle model {a.vehicle_model}, pad {a.pad or 'scenario default'}, flavour {a.flavour}, control {hz} Hz, "
           f"vision {a.vision}, lander {a.lander}{' (thesis Table 4.1)' if a.lander == 'lander' else ''}, seeds {a.seeds}")
     print_table(results, summary)
     if a.json:

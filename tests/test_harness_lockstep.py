@@ -88,8 +88,9 @@ def test_fly_script_defaults_are_what_a_vehicle_flies_and_thesis_is_named():
     spec.loader.exec_module(mod)
     a = mod.parse_args([])
     assert (a.vision, a.lander) == ("rendered", DEFAULT_LANDER) == ("rendered", "lander_tuned")
+    assert a.vehicle_model == "config"
     a = mod.parse_args(["--thesis"])
-    assert (a.vision, a.lander) == ("synthetic", "lander")
+    assert (a.vision, a.lander, a.vehicle_model) == ("synthetic", "lander", "exact")
     a = mod.parse_args(["--thesis", "--vision", "rendered"])
     assert (a.vision, a.lander) == ("rendered", "lander")
     import yaml
@@ -115,6 +116,23 @@ def test_fly_script_flies_an_autopilot_led_mode_and_refuses_a_contradicting_flav
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--mode", "px4_precland", "--flavour", "ardupilot"],
                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert bad.returncode == 2 and "flies the px4 autopilot" in bad.stderr
+
+
+def test_the_lander_flies_its_own_config_vehicle_model_unless_the_exact_one_is_asked_for():
+    """Issue 12: by default the harness never hands the Lander the simulated airframe's parameters."""
+    from guidance.params import load_lander_config
+
+    cfg = load_lander_config("lander_tuned")
+    assert cfg.vehicle.thrust_map == "linear"  # what the shipped config says (a user's linear thrust map)
+    dbg: dict = {}
+    fly("stationary", 1, vision="synthetic", lander_cfg=cfg, max_sim_s=1.0, _debug=dbg)
+    assert dbg["lander"].cfg.vehicle == cfg.vehicle
+    dbg = {}
+    fly("stationary", 1, vision="synthetic", lander_cfg=cfg, max_sim_s=1.0, vehicle_model="exact", _debug=dbg)
+    v = dbg["lander"].cfg.vehicle
+    assert v.thrust_map == "quadratic" and v.thrust_map_a == pytest.approx(23.133)  # config/vehicles/pelican.yaml
+    with pytest.raises(ValueError, match="vehicle_model"):
+        fly("stationary", 1, vision="synthetic", vehicle_model="guess")
 
 
 def test_fly_script_bad_scenario_is_a_config_error():
