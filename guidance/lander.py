@@ -197,8 +197,9 @@ class Lander:
             # consecutive readings at the sensor's minimum: one can be a false short echo (2.25), three
             # in a row at the landing's end are the deck within the blind zone (contact evidence)
             d = s.distance_m
-            at_min = d is not None and math.isfinite(d) and d <= s.min_m + 0.02
-            self._range_low_n = self._range_low_n + 1 if at_min else 0
+            low = d is not None and math.isfinite(d) and (
+                d <= s.min_m + 0.02 or d < self.cfg.tracking.touchdown_height_m + 0.05)
+            self._range_low_n = self._range_low_n + 1 if low else 0
             self._range = s
             if self.height.initialised:
                 self.height.on_range(s, self._att.matrix_at(s.t_s))
@@ -513,17 +514,21 @@ class Lander:
             ph = P.DESCENT
         fix_age = math.inf if self._last_seen_s is None else t_s - self._last_seen_s
         stale_fix = tr.descent_fix_max_age_s > 0.0 and fix_age > tr.descent_fix_max_age_s
+        # after a go-around nothing descends again before a fix taken since (not on the prediction that drifted)
+        fix_since_ga = self._go_around_s is None or (self._last_seen_s is not None and self._last_seen_s > self._go_around_s)
         if ph == P.DESCENT:
             # Without a fresh fix the ramp holds (an infinite error freezes it): a pad that left the view
             # low is re-found by holding, or counted lost, never chased down on the prediction.
-            self._h_cmd = self._ramp.update(dt, math.inf if stale_fix else gate_err, height_m=h)
+            hold = stale_fix or not fix_since_ga
+            self._h_cmd = self._ramp.update(dt, math.inf if hold else gate_err, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
             # 'contact': going blind is the commitment; only while the error predicted at contact is small,
-            # and after a go-around only on a fix taken since (not on the prediction that drifted)
-            fresh = not stale_fix and (self._go_around_s is None or (self._last_seen_s is not None
-                                                                      and self._last_seen_s > self._go_around_s))
+            # on a fresh fix, and with the height command down at the vehicle (after a go-around's climb
+            # the ramp must have come back down first: FINAL lowers the command from where it is)
+            fresh = not hold and self._h_cmd <= h + 0.1
             if h < tr.blind_height_m and fresh and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
+                self._touch_s = None  # a stall timer from an earlier FINAL must not carry over
                 ph = P.FINAL
         if ph == P.FINAL:
             # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
@@ -579,7 +584,10 @@ class Lander:
         if self._touch_s is not None:
             return ""
         if tr.go_around_error_m > 0.0:
-            e = err + tr.go_around_sigma_k * float(np.max(rel.pos_sigma_m[:2]))
+            e = err
+            sig = float(np.max(rel.pos_sigma_m[:2]))
+            if tr.go_around_sigma_k > 0.0:
+                e += tr.go_around_sigma_k * sig if math.isfinite(sig) else math.inf  # no sigma: assume the worst
             if e > tr.go_around_error_m:
                 return f"horizontal error {e:.2f} m > {tr.go_around_error_m:.2f} m at {h:.2f} m"
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
@@ -597,7 +605,7 @@ class Lander:
         h_to = max(h, tr.blind_height_m) + tr.go_around_climb_m
         self._go_around_s = t_s
         # while climbing back the pad may still be out of view: no "lost" until it had time to return
-        self._go_around_grace_until_s = t_s + (h_to - h) / tr.descent_rate_mps + tr.loss_timeout_s
+        self._go_around_grace_until_s = t_s + min(10.0, (h_to - h) / tr.descent_rate_mps + tr.loss_timeout_s)
         self._h_cmd = h_to
         self._dh_cmd = 0.0
         self._ramp = DescentRamp(tr, h_to)
@@ -624,6 +632,7 @@ class Lander:
         psi = yaw_of(self._last_att.R_e_q)
         acc_e = self._inertial_integral_effort()
         self._trk.pid.set_integral(rotate_integrator(acc_e, psi, True) / max(self._trk.pid.k_i, 1e-9))
+        self._trk.reset_filters()
         self._sm.go(t_s, P.TRACKING, why)
         st = self._rel_at(t_s)
         self._h_cmd = -float(st.p_rel_q0_m[2]) if st is not None else self.cfg.tracking.tracking_height_m
@@ -751,31 +760,45 @@ class Lander:
     def _touched_down(self, t_s: float, h: float, dh: float) -> str:
         """The touchdown evidence in FINAL ('' = none yet).
 
-        - the rangefinder (fresh, < 0.3 s): a reading below touchdown_height_m + 0.05 m, or, for a sensor
-          whose minimum is at most ``rangefinder_contact_max_m``, three readings in a row at that minimum
-          while the predicted height is within 5 cm of touchdown_height_m: two independent sources agree
-          (a 0.2 m sonar never reads the 0.12 m of a landed CG, and its minimum alone is ~10 cm of gear
-          clearance: cutting the motors there drops the vehicle at ~1 m/s);
-        - a stall: commanded down, below 0.5 m, yet not descending (inertial climb rate > -0.05 m/s, or the
-          height above the pad not shrinking: a heaving deck carries the landed vehicle) for
-          ``touchdown_stall_s``; not while the descent is frozen (hovering low on purpose);
-        - ``touchdown_confirm: predicted`` only (the thesis): the predicted height at touchdown_height_m.
-          With 'contact' the prediction alone never cuts the motors: a vehicle that drifted past the
-          deck's edge would fall the rest of the way (issue 12).
+        ``touchdown_confirm: predicted`` (the thesis, and lander_tuned_legacy), as before: the predicted
+        height at touchdown_height_m, one fresh rangefinder reading below touchdown_height_m + 0.05 m, or
+        commanded down below 0.5 m with the inertial climb rate above -0.05 m/s for touchdown_stall_s.
+
+        ``contact``: the prediction alone never cuts the motors (a vehicle that drifted past the deck's edge
+        would fall the rest of the way, issue 12); two independent sources must agree:
+
+        - the rangefinder: three fresh readings in a row that are low (at most touchdown_height_m + 0.05 m,
+          or at the sensor's minimum if that minimum is at most ``rangefinder_contact_max_m``) while the
+          prediction is within 5 cm of touchdown_height_m (a 0.2 m sonar never reads the 0.12 m of a
+          landed CG; its minimum alone is ~10 cm of gear clearance, and cutting the motors there dropped
+          the vehicle at ~1 m/s; one reading can be a false short echo, 2.25);
+        - a stall: commanded down (FINAL; it starts only with the height command down at the vehicle,
+          so never while still climbing back from a go-around) yet the vehicle not moving
+          vertically (two-sided, climbing is not a stall: the autopilot's climb rate |v_z| < 0.05 m/s,
+          or the height above the pad not changing, |dh| < 0.05 m/s) for ``touchdown_stall_s``, below
+          0.5 m.  Both: the inertial rate sees the stop at once (the height filter's velocity only once
+          the sonar or baro correct it), the relative one is right on a heaving deck.  Open: over a
+          deck that rises at ~the final descent rate the inertial rate is ~0 while still closing.
         """
         tr = self.cfg.tracking
         rng = self._range
-        if rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3:
-            d = float(rng.distance_m)
-            if d < tr.touchdown_height_m + 0.05:
-                return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"
-            if (tr.touchdown_confirm == "contact" and rng.min_m <= tr.rangefinder_contact_max_m
-                    and self._range_low_n >= 3 and h <= tr.touchdown_height_m + 0.05):
-                return f"rangefinder at its minimum {rng.min_m:.2f} m, predicted height {h:.2f} m"
-        if tr.touchdown_confirm == "predicted" and h <= tr.touchdown_height_m:
-            return f"predicted height {h:.2f} m"
-        _, v_q = self._veh.at(t_s)
-        if h < 0.5 and (v_q[2] > -0.05 or dh > -0.05) and self._dh_cmd < 0.0:
+        fresh_rng = rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3
+        if tr.touchdown_confirm == "predicted":
+            if fresh_rng and float(rng.distance_m) < tr.touchdown_height_m + 0.05:
+                return f"rangefinder {float(rng.distance_m):.2f} m, predicted height {h:.2f} m"
+            if h <= tr.touchdown_height_m:
+                return f"predicted height {h:.2f} m"
+            _, v_q = self._veh.at(t_s)
+            stalled = h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0
+        else:
+            if fresh_rng and self._range_low_n >= 3 and h <= tr.touchdown_height_m + 0.05:
+                d = float(rng.distance_m)
+                if d < tr.touchdown_height_m + 0.05 or rng.min_m <= tr.rangefinder_contact_max_m:
+                    what = f"at its minimum {rng.min_m:.2f} m" if d <= rng.min_m + 0.02 else f"{d:.2f} m"
+                    return f"rangefinder {what}, predicted height {h:.2f} m"
+            _, v_q = self._veh.at(t_s)
+            stalled = h < 0.5 and self._dh_cmd < 0.0 and (abs(float(v_q[2])) < 0.05 or abs(dh) < 0.05)
+        if stalled:
             if self._touch_s is None:
                 self._touch_s = t_s
             if t_s - self._touch_s > tr.touchdown_stall_s:

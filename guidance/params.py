@@ -120,9 +120,9 @@ class TrackingParams:
     go_around_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="go-around test: add this many horizontal position stds of the estimate (its own predicted drift while blind)")
     go_around_climb_m: float = param(1.0, min=0.1, max=20.0, unit="m", doc="a go-around climbs to max(height, blind_height_m) + this and re-aligns there, the pad back in view")
     touchdown_confirm: Literal["predicted", "contact"] = param("predicted", doc="'predicted': touched down at the predicted height touchdown_height_m (thesis); 'contact': only on contact evidence (the vehicle stops descending while commanded down, or the rangefinder at its minimum), never motors off on the prediction alone")
-    touchdown_stall_s: float = param(0.5, min=0.05, max=5.0, unit="s", doc="contact evidence: commanded down but not descending (|climb| < 0.05 m/s inertial or relative) for this long, below 0.5 m")
+    touchdown_stall_s: float = param(0.5, min=0.05, max=5.0, unit="s", doc="'contact': the height command below the vehicle yet the height above the pad not changing (|dh| < 0.05 m/s) for this long, below 0.5 m, is contact")
     touchdown_miss_m: float = param(0.25, min=0.05, max=5.0, unit="m", doc="'contact': predicted height this far below touchdown_height_m without contact = no deck where predicted: go around")
-    rangefinder_contact_max_m: float = param(0.3, min=0.0, max=2.0, unit="m", doc="a rangefinder whose minimum reading is at most this counts as contact evidence when it reads its minimum (3 readings in a row, with the predicted height within 5 cm of touchdown_height_m); a sensor with a higher minimum cannot tell contact")
+    rangefinder_contact_max_m: float = param(0.3, min=0.0, max=2.0, unit="m", doc="'contact': a rangefinder whose minimum reading is at most this counts as contact evidence when it reads its minimum (3 readings in a row, with the predicted height within 5 cm of touchdown_height_m); a sensor with a higher minimum cannot tell contact")
     view_offset_fraction: float = param(0.0, min=0.0, max=1.0, doc="hold P_r at this share of h*tan(wind lean) so a body-fixed camera keeps the pad in view (guidance/view.py); 0 = above the pad (thesis)")
     view_offset_max_m: float = param(6.0, min=0.0, max=50.0, unit="m", doc="longest such offset")
     view_offset_free_deg: float = param(6.0, min=0.0, max=60.0, unit="deg", doc="lean left uncompensated by the view offset (the pad stays this far off the optical axis)")
@@ -131,8 +131,11 @@ class TrackingParams:
         # A go-around below the error the vehicle may go blind with would climb back, re-align to
         # the same error, go blind, and go around again until the retry limit aborts the landing.
         if self.go_around_error_m > 0.0:
-            blind_ok = (self.contact_error_m if self.descent_gate == "contact"
-                        else min(self.descent_error_m, self.descent_error_low_m))
+            if self.descent_gate != "contact":
+                raise ValueError("go_around_error_m needs descent_gate 'contact': with the 'error' gate the blind "
+                                 "final starts whatever the error (and patience relaxes it), so a go-around would "
+                                 "repeat until the retry limit aborts")
+            blind_ok = self.contact_error_m
             if self.go_around_error_m <= blind_ok:
                 raise ValueError(f"go_around_error_m {self.go_around_error_m:g} m must exceed the error the blind final "
                                  f"may start with ({blind_ok:g} m, descent_gate {self.descent_gate!r}): it would go around "

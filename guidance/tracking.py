@@ -33,11 +33,17 @@ class TrackingController:
         p = self.params
         self.pid = Pid2(p.k_r_p, p.k_r_i, p.k_r_d, p.integrator_limit_mps2)
 
+    def reset_filters(self) -> None:
+        """Forget the low-passed velocity / acceleration (a new relative stretch starts from its own)."""
+        self._v_f = self._a_f = None
+
     def _lpf(self, prev: tuple[float, float] | None, x: np.ndarray, dt_s: float) -> tuple[float, float]:
         """First-order low-pass (time constant ``derivative_lpf_tau_s``), seeded by the first sample."""
         x0, x1 = float(x[0]), float(x[1])
         tau = self.params.derivative_lpf_tau_s
-        if prev is None or tau <= 0.0 or not (math.isfinite(x0) and math.isfinite(x1)):
+        if not (math.isfinite(x0) and math.isfinite(x1)):
+            return prev if prev is not None else (x0, x1)  # a bad sample is not stored (the PID drops it)
+        if prev is None or tau <= 0.0 or not (math.isfinite(prev[0]) and math.isfinite(prev[1])):
             return (x0, x1)
         k = dt_s / (tau + dt_s) if dt_s > 0.0 else 0.0
         return (prev[0] + k * (x0 - prev[0]), prev[1] + k * (x1 - prev[1]))

@@ -588,11 +588,11 @@ class _Recorder:
         if t_fix is None:
             return float("nan"), float("nan")
 
-        def est_err(i: int) -> float:
-            d = np.asarray(rows[i][8][:2]) - np.asarray(rows[i][6][:2])
-            return float(np.hypot(d[0], d[1])) if np.isfinite(d).all() else float("nan")
+        def est_err(i: int) -> np.ndarray:
+            return np.asarray(rows[i][8][:2], dtype=float) - np.asarray(rows[i][6][:2], dtype=float)
 
-        j = max(0, min(k, int(np.searchsorted(t, float(t_fix), side="left"))))
+        # the first control step that had fused that last fix (its capture time is earlier than its fusion)
+        j = next((i for i in range(k + 1) if rows[i][16] is not None and rows[i][16] >= t_fix), k)
         return blind_stretch(float(td.t_s), float(t_fix), est_err(j), est_err(k))
 
     @staticmethod

@@ -58,14 +58,17 @@ def tilt_band_rms_deg(t_s: Sequence[float], roll_rad: Sequence[float], pitch_rad
     return math.degrees(math.sqrt(sq / n)) if n else float("nan")
 
 
-def blind_stretch(t_touch_s: float | None, t_last_fix_s: float | None, est_err_at_fix_m: float,
-                  est_err_at_touch_m: float) -> tuple[float, float]:
-    """(blind time s, drift m): time from the last pad fix to touchdown, and the growth of the relative
-    estimate's horizontal error over it (nan, nan without a touchdown or a fix)."""
+def blind_stretch(t_touch_s: float | None, t_last_fix_s: float | None, est_err_at_fix_m: Sequence[float],
+                  est_err_at_touch_m: Sequence[float]) -> tuple[float, float]:
+    """(blind time s, drift m): time from the last pad fix to touchdown, and how far the relative
+    estimate's horizontal error vector (estimate minus truth) moved over it; (nan, nan) without a
+    touchdown or a fix.  The vector, not its length: an error swinging from +5 cm to -5 cm drifted 10 cm."""
     if t_touch_s is None or t_last_fix_s is None or not (math.isfinite(t_touch_s) and math.isfinite(t_last_fix_s)):
         return float("nan"), float("nan")
-    drift = est_err_at_touch_m - est_err_at_fix_m if math.isfinite(est_err_at_fix_m) else est_err_at_touch_m
-    return max(0.0, float(t_touch_s - t_last_fix_s)), float(max(0.0, drift)) if math.isfinite(drift) else float("nan")
+    a = np.asarray(est_err_at_fix_m, dtype=float)[:2]
+    b = np.asarray(est_err_at_touch_m, dtype=float)[:2]
+    drift = float(np.hypot(*(b - a))) if np.isfinite(a).all() and np.isfinite(b).all() else float("nan")
+    return max(0.0, float(t_touch_s - t_last_fix_s)), drift
 
 
 __all__ = ["tilt_band_rms_deg", "blind_stretch"]

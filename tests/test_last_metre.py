@@ -225,27 +225,35 @@ def test_a_target_that_stops_under_the_blind_final_makes_the_vehicle_go_around_n
     assert any(r.startswith("go-around: horizontal error") for r in reasons), reasons
     assert L.phase == Phase.LANDED and w.contact == "deck", (w.contact, w.contact_err_m, reasons[-3:])
     assert w.contact_err_m < 0.2, w.contact_err_m
+    assert _t_landed(L) >= w.contact_t  # after the go-arounds too: motors off only once on the deck
 
 
-def test_after_a_go_around_the_vehicle_goes_blind_again_only_on_a_fresh_fix() -> None:
+def test_after_a_go_around_nothing_descends_again_before_a_fresh_fix() -> None:
+    # The camera goes dark for 4 s at the first go-around: the vehicle must climb and hold (no descent,
+    # no FINAL) on the prediction that just drifted, and descend again only once it sees the pad.
     w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
                   deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
-    L = Lander(_tuned())
-    seen: list[float] = []
-    orig = L.on_frame_detections
+    L = Lander(_tuned(descent_fix_max_age_s=0.0))  # the go-around's own rule, not the stale-fix one
+    dark: list[float] = []
+    orig_cap = w._capture
+    w._capture = lambda t: None if dark and dark[0] <= t < dark[0] + 4.0 else orig_cap(t)
+    h_cmd: list[tuple[float, str, float]] = []
+    orig_step = L.step
 
-    def on_frame(obs):
-        if hasattr(obs, "p_rel_q0_m"):
-            seen.append(float(obs.t_capture_s))
-        orig(obs)
+    def step(t):
+        sp = orig_step(t)
+        if not dark and any(tr[3].startswith("go-around") for tr in L.transitions):
+            dark.append(t)
+        h_cmd.append((t, L.phase.value, float(L._h_cmd)))
+        return sp
 
-    L.on_frame_detections = on_frame
+    L.step = step
     w.fly_until_landed(L, t_end=150.0)
-    trs = L.transitions
-    i_ga = next(i for i, tr in enumerate(trs) if tr[3].startswith("go-around"))
-    t_ga = trs[i_ga][0]
-    t_final = next(tr[0] for tr in trs[i_ga + 1:] if tr[2] == Phase.FINAL)
-    assert any(t_ga < s <= t_final for s in seen), "went blind again on the stale prediction"
+    assert dark, "no go-around happened (the test needs one)"
+    t0 = dark[0]
+    in_dark = [x for x in h_cmd if t0 + 0.1 < x[0] < t0 + 4.0]
+    assert in_dark and all(x[1] == "DESCENT" for x in in_dark), {x[1] for x in in_dark}
+    assert max(x[2] for x in in_dark) - in_dark[-1][2] < 1e-6, "the height command came down in the dark"
 
 
 def test_lander_tuned_flies_the_last_metre_rules_and_the_legacy_config_the_old_ones() -> None:
@@ -266,3 +274,13 @@ def test_a_go_around_threshold_inside_the_blind_entry_error_is_refused_with_the_
         from_dict(TrackingParams, {"go_around_error_m": 0.1, "descent_gate": "contact", "contact_error_m": 0.1},
                   source="t.yaml", prefix="tracking")
     from_dict(TrackingParams, {"go_around_error_m": 0.2, "descent_gate": "contact", "contact_error_m": 0.1})
+
+
+def test_a_go_around_with_the_error_gate_is_refused() -> None:
+    import pytest
+
+    from config.loader import ConfigError, from_dict
+    from guidance.params import TrackingParams
+
+    with pytest.raises(ConfigError, match="go_around_error_m needs descent_gate 'contact'"):
+        from_dict(TrackingParams, {"go_around_error_m": 0.5, "descent_gate": "error"}, source="t.yaml", prefix="tracking")

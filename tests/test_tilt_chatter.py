@@ -40,9 +40,10 @@ def test_the_band_metric_keeps_1_to_5_hz_and_drops_slow_manoeuvres_and_short_str
 
 
 def test_blind_stretch_is_the_time_since_the_last_fix_and_the_estimate_error_grown_over_it() -> None:
-    assert blind_stretch(12.0, 10.5, 0.02, 0.10) == pytest.approx((1.5, 0.08))
-    assert all(math.isnan(x) for x in blind_stretch(None, 10.5, 0.02, 0.1))
-    assert blind_stretch(12.0, 12.3, 0.05, 0.01) == (0.0, 0.0)  # a fix after contact: not blind
+    assert blind_stretch(12.0, 10.5, (0.02, 0.0), (0.10, 0.0)) == pytest.approx((1.5, 0.08))
+    assert blind_stretch(12.0, 10.5, (0.05, 0.0), (-0.05, 0.0)) == pytest.approx((1.5, 0.10))  # a swing is drift
+    assert all(math.isnan(x) for x in blind_stretch(None, 10.5, (0.02, 0.0), (0.1, 0.0)))
+    assert blind_stretch(12.0, 12.3, (0.05, 0.0), (0.05, 0.0)) == (0.0, 0.0)  # a fix after contact: not blind
 
 
 def _tuned(**tracking):
