@@ -56,6 +56,16 @@ class IdentityConfig:
     component_id: int = param(191, min=1, max=255, doc="MAV_COMP_ID_ONBOARD_COMPUTER = 191")
     autopilot_system_id: int = param(1, min=1, max=255)
     autopilot_component_id: int = param(1, min=1, max=255)
+    gcs_system_ids: tuple[int, ...] = param(
+        (255,), doc="system ids whose commands (land, abort) we obey; a command from any other system is "
+                    "refused (COMMAND_ACK DENIED) and counted.  255 = QGroundControl / MAVProxy / Mission Planner "
+                    "(ArduPilot's SYSID_MYGCS default); components of our own system are always obeyed")
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.gcs_system_ids if not (isinstance(s, int) and 1 <= s <= 255)]
+        if bad or not self.gcs_system_ids:
+            raise ConfigError("", "identity.gcs_system_ids",
+                              f"expected a non-empty list of system ids 1..255, got {list(self.gcs_system_ids)}")
 
 
 @dataclass(frozen=True)

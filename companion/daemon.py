@@ -165,6 +165,8 @@ class Daemon(SensorSide, LandingSession):
             f"late={self.counters.late_ticks}/{self.counters.max_tick_late_ms:.0f}ms",
             f"skip={self.counters.skipped_ticks}",
         ]
+        if self.counters.foreign_commands:
+            parts.append(f"foreign={self.counters.foreign_commands}")
         if self.sensor is not None:
             parts.insert(4, f"sensor_lt={self.sensor.stats.sent}")
         return "status " + " ".join(parts)

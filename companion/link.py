@@ -64,6 +64,7 @@ class Counters:
     max_tick_late_ms: float = 0.0
     commands: int = 0
     denied: int = 0
+    foreign_commands: int = 0  # from a system that is neither a configured GCS nor ours: refused
 
     def sample(self, name: str) -> None:
         self.samples[name] = self.samples.get(name, 0) + 1

@@ -69,6 +69,7 @@ class ReplayReport:
     first_mismatch_t: float | None = None
     skipped: int = 0
     wire_compared: int = 0
+    wire_beyond_end: int = 0  # a cut-short record: wire setpoints after its events' last line, not compared
     wire_max_diff: dict[str, float] = field(default_factory=lambda: {"roll_rad": 0.0, "pitch_rad": 0.0, "thrust": 0.0})
     notes: list[str] = field(default_factory=list)
 
@@ -207,14 +208,22 @@ def replay(record: str | Path, *, lander_factory: Callable[[dict[str, Any]], Any
                 rep.first_mismatch_t = float(ev["arg_t"])
         # state / event / footer lines are for people and plots, not inputs
 
+    # A record without its footer was cut short (the daemon killed, the disk full): its two files were
+    # flushed at different moments, so the tlog may hold setpoints whose steps the events file lost.
+    # Those are not compared (they would be paired with an older step); everything before is.
+    t_end = None
+    if events[-1].get("kind") != "footer":
+        t_end = max((float(ev["t"]) for ev in events if isinstance(ev.get("t"), (int, float))), default=None)
+        rep.notes.append("record cut short (no footer: the daemon died or the disk filled): replayed up to its last line")
     tlog = record / TLOG_NAME if record.is_dir() else record.with_name(TLOG_NAME)
     if tlog.exists() and replayed:
-        _compare_wire(rep, header, tlog, replayed, modes)
+        _compare_wire(rep, header, tlog, replayed, modes, t_end)
     return rep
 
 
 def _compare_wire(
-    rep: ReplayReport, header: dict[str, Any], tlog: Path, replayed: list[tuple[float, Any]], modes: list[tuple[float, str]]
+    rep: ReplayReport, header: dict[str, Any], tlog: Path, replayed: list[tuple[float, Any]], modes: list[tuple[float, str]],
+    t_end: float | None = None,
 ) -> None:
     from companion.frames import mavlink_quat_to_R_e_q
 
@@ -235,6 +244,9 @@ def _compare_wire(
         if m.get_type() != "SET_ATTITUDE_TARGET" or m.get_srcComponent() != compid:
             continue
         t_mono = t_unix - offset
+        if t_end is not None and t_mono > t_end + 1e-6:
+            rep.wire_beyond_end += 1  # sent after the events file's last line: its step was not recorded
+            continue
         i = bisect_right(times, t_mono + 1e-6) - 1  # tlog stamps are whole microseconds
         if i < 0:
             continue
@@ -268,7 +280,8 @@ def format_report(rep: ReplayReport, tol: float) -> str:
     lines.append(f"{'active mismatches':<18}{rep.active_mismatches:>26d}")
     lines.append(f"{'start mismatches':<18}{rep.start_mismatches:>26d}")
     lines.append("")
-    lines.append(f"wire: {rep.wire_compared} SET_ATTITUDE_TARGET compared (float32 on the wire)")
+    lines.append(f"wire: {rep.wire_compared} SET_ATTITUDE_TARGET compared (float32 on the wire)"
+                 + (f"; {rep.wire_beyond_end} after the record's last line not compared" if rep.wire_beyond_end else ""))
     for k, v in rep.wire_max_diff.items():
         lines.append(f"  {k:<16}{v:>26.3e}")
     for n in rep.notes[:10]:

@@ -44,6 +44,8 @@ MAV_CMD_USER_2 = 31011
 PRECISION_LAND_REQUIRED = 2  # PRECISION_LAND_MODE_REQUIRED, NAV_LAND param2
 MAV_RESULT_CANCELLED = getattr(mavlink, "MAV_RESULT_CANCELLED", 6)  # common.xml; missing from older pymavlink
 
+FOREIGN_WARN_S = 5.0  # a refused foreign system is announced at most this often
+
 _PHASE_PROGRESS = {"IDLE": 0, "RENDEZVOUS": 10, "ACQUISITION": 40, "TRACKING": 60, "DESCENT": 75, "FINAL": 90, "LANDED": 100, "ABORT": 0}
 
 
@@ -108,6 +110,7 @@ class LandingSession(LinkSide):
         self._thrust_mode_recorded: str | None = None
         self.landed_hold_s = 1.0
         self.prune_thread: threading.Thread | None = None  # the last record rotation (tests join it)
+        self._foreign_warned: dict[int, float] = {}  # system id -> when its refusal was last announced
 
     def _ensure_core(self, t_s: float) -> None:
         """Create the landing core (and its flight record) once the flavour is known."""
@@ -171,6 +174,9 @@ class LandingSession(LinkSide):
         self.counters.commands += 1
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         cmd = int(msg.command)
+        if src[0] not in self.cfg.identity.gcs_system_ids and src[0] != self.sysid:
+            self._refuse_foreign(t, src, cmd)
+            return
         if self.recorder is not None:
             self.recorder.event(t, "gcs_command", command=cmd, src=list(src), param2=float(msg.param2))
         if not all(math.isfinite(float(getattr(msg, f"param{i}", 0.0))) for i in (1, 2)):
@@ -188,6 +194,23 @@ class LandingSession(LinkSide):
             self._heartbeat()
         else:
             self._ack(src, cmd, mavlink.MAV_RESULT_UNSUPPORTED)
+
+    def _refuse_foreign(self, t: float, src: tuple[int, int], cmd: int) -> None:
+        """A command from a system that is not a configured GCS (identity.gcs_system_ids): DENIED and
+        counted.  The warning (log, STATUSTEXT, record) goes out at most every FOREIGN_WARN_S per
+        system, so a flood of them costs one ACK each and never the control loop its period."""
+        self.counters.foreign_commands += 1
+        self._ack(src, cmd, mavlink.MAV_RESULT_DENIED)
+        last = self._foreign_warned.get(src[0])
+        if last is not None and t - last < FOREIGN_WARN_S:
+            return
+        self._foreign_warned[src[0]] = t
+        text = (f"precland denied: command {cmd} from system {src[0]}, not a GCS "
+                f"({self.counters.foreign_commands} refused so far)")
+        log.warning("%s", text)
+        if self.recorder is not None:
+            self.recorder.event(t, "foreign_command", command=cmd, src=list(src), refused=self.counters.foreign_commands)
+        self.statustext(text, mavlink.MAV_SEVERITY_WARNING)
 
     def _ack(self, dst: tuple[int, int], command: int, result: int, progress: int = 0) -> None:
         # On every link: the command may have come over the direct GCS link or via the autopilot's router;

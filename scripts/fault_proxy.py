@@ -43,6 +43,26 @@ def _thread_priority() -> None:
             pass
 HEARTBEAT_ID = 0
 GLOBAL_POSITION_INT_ID = 33
+SET_MODE_ID = 11
+COMMAND_LONG_ID = 76
+COMMAND_ACK_ID = 77
+SET_ATTITUDE_TARGET_ID = 82
+DO_SET_MODE_CMD = 176
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_USER_2 = 31011  # precland's abort (companion/session.py)
+
+
+def _heartbeat_custom_mode(data: bytes) -> int | None:
+    """custom_mode (uint32, first in the payload) of the first HEARTBEAT from system 1 in a datagram."""
+    i = 0
+    while i + 12 <= len(data) and data[i] == MAVLINK2_MAGIC:
+        plen, incompat = data[i + 1], data[i + 2]
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        if msgid == HEARTBEAT_ID and data[i + 5] == 1:
+            payload = data[i + 10:i + 10 + plen] + bytes(9)  # MAVLink 2 trims trailing zeros
+            return int.from_bytes(payload[:4], "little")
+        i += 12 + plen + (13 if incompat & 0x01 else 0)
+    return None
 
 
 @dataclass(frozen=True)
@@ -63,6 +83,9 @@ class LinkFault:
     glitch_north_m: float = 0.0  # the target's GLOBAL_POSITION_INT moved north by this (triggered)
     fuzz_n: int = 0  # datagrams of random / mutated bytes injected into the daemon's port (armed)
     fuzz_rate_hz: float = 2000.0
+    # commands injected into the daemon's port from the trigger on, as routed by the autopilot:
+    # (source system id, command id, count, rate Hz); e.g. aborts from a system that is not a GCS
+    inject: tuple[tuple[int, int, int, float], ...] = ()
 
 
 @dataclass
@@ -75,6 +98,13 @@ class ProxyStats:
     dropped_msgid: int = 0
     glitched: int = 0
     fuzzed: int = 0
+    injected: int = 0
+    # After the autopilot's heartbeat first shows a mode other than the one at the trigger (a pilot
+    # switch, a failsafe) or after ``mark()`` (a restart): what the daemon still sent.
+    mode_changed_to: int | None = None
+    setpoints_after: int = 0
+    mode_requests_after: int = 0
+    acks_from_daemon: dict = field(default_factory=dict)  # MAV_RESULT -> count, for injected commands
 
 
 def mav2_ids(data: bytes) -> list[tuple[int, int]]:
@@ -111,6 +141,11 @@ class UdpFaultProxy:
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._run, name="udp-proxy", daemon=True)]
         self._glitch_codec: Any = None
+        self._mode_at_trigger: int | None = None
+        self._last_mode: int | None = None
+        self.t_mark: float | None = None  # control messages from the daemon after this are counted
+        self.mark_grace_s = 0.25  # a datagram the daemon sent before it read the heartbeat may be in flight
+        self._watch_codec: Any = None
 
     # -- control
     def start(self) -> "UdpFaultProxy":
@@ -127,6 +162,16 @@ class UdpFaultProxy:
 
     def trigger(self, t: float | None = None) -> None:
         self.t_triggered = time.monotonic() if t is None else t
+        self._mode_at_trigger = self._last_mode
+        if self.fault.inject:
+            th = threading.Thread(target=self._inject, name="udp-inject", daemon=True)
+            self._threads.append(th)
+            th.start()
+
+    def mark(self, t: float | None = None, grace_s: float = 0.0) -> None:
+        """Count the daemon's setpoints / mode requests from now on (``t``) plus ``grace_s``."""
+        self.mark_grace_s = grace_s
+        self.t_mark = time.monotonic() if t is None else t
 
     def stop(self) -> None:
         self._stop.set()
@@ -164,8 +209,46 @@ class UdpFaultProxy:
                     self._from(1, data, now)  # daemon -> sitl
             self._flush(time.monotonic())
 
+    def _watch(self, direction: int, data: bytes, now: float) -> None:
+        """The autopilot's mode (its HEARTBEAT custom_mode) and, after the mark, the daemon's
+        SET_ATTITUDE_TARGET / mode requests / COMMAND_ACKs; bytes only, never the simulator's state."""
+        ids = mav2_ids(data)
+        if direction == 0:
+            if any(m == HEARTBEAT_ID and sy == 1 for sy, m in ids):
+                mode = _heartbeat_custom_mode(data)
+                if mode is not None:
+                    self._last_mode = mode
+                    if (self.t_triggered is not None and self._mode_at_trigger is not None and self.t_mark is None
+                            and mode != self._mode_at_trigger):
+                        self.stats.mode_changed_to = mode
+                        self.mark(now, self.mark_grace_s)
+            return
+        if self.t_mark is None and not self.fault.inject:
+            return
+        if any(m in (SET_ATTITUDE_TARGET_ID, COMMAND_LONG_ID, SET_MODE_ID, COMMAND_ACK_ID) for _, m in ids):
+            if self._watch_codec is None:
+                from companion.mavlink_codec import MavCodec
+
+                self._watch_codec = MavCodec(255, 0)
+            for msg in self._watch_codec.decode_datagram(data):
+                mid = msg.get_msgId()
+                if mid == COMMAND_ACK_ID and self.fault.inject and self.t_triggered is not None:
+                    if any(int(msg.command) == c for _, c, _, _ in self.fault.inject):
+                        k = int(msg.result)
+                        self.stats.acks_from_daemon[k] = self.stats.acks_from_daemon.get(k, 0) + 1
+                if self.t_mark is None or now < self.t_mark + self.mark_grace_s:
+                    continue
+                if mid == SET_ATTITUDE_TARGET_ID:
+                    self.stats.setpoints_after += 1
+                elif mid == SET_MODE_ID or (mid == COMMAND_LONG_ID and int(msg.command) == DO_SET_MODE_CMD):
+                    self.stats.mode_requests_after += 1
+
     def _from(self, direction: int, data: bytes, now: float) -> None:
         f = self.fault
+        try:
+            self._watch(direction, data, now)
+        except Exception:  # noqa: BLE001 - watching must never stop the forwarding
+            pass
         if self._in_trigger(now, f.burst_s):
             self.stats.lost += 1
             return
@@ -241,6 +324,37 @@ class UdpFaultProxy:
                 out += bytes(m.get_msgbuf())
         return out or data
 
+    def _inject(self) -> None:
+        """``fault.inject``: COMMAND_LONGs to the daemon (system 1, component 191) from the given
+        source systems, at their rates, from a socket of their own (as the autopilot's router
+        forwards a GCS's command; the daemon does not check where a datagram came from)."""
+        from companion.mavlink_codec import MavCodec, mavlink
+
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            plan: list[tuple[float, int, int]] = []  # (due, sysid, command)
+            t0 = time.monotonic()
+            for sysid, command, count, rate_hz in self.fault.inject:
+                plan += [(t0 + k / rate_hz, sysid, command) for k in range(count)]
+            plan.sort()
+            codecs: dict[int, Any] = {}
+            for due, sysid, command in plan:
+                if self._stop.is_set():
+                    return
+                d = due - time.monotonic()
+                if d > 0:
+                    time.sleep(d)
+                c = codecs.setdefault(sysid, MavCodec(sysid, 190))
+                param2 = 2.0 if command == mavlink.MAV_CMD_NAV_LAND else 0.0
+                msg = mavlink.MAVLink_command_long_message(1, 191, command, 0, 0, param2, 0, 0, 0, 0, 0)
+                try:
+                    s.sendto(c.encode(msg), self.daemon_addr)
+                    self.stats.injected += 1
+                except OSError:
+                    pass
+        finally:
+            s.close()
+
     def _fuzz(self) -> None:
         """Random datagrams and mutated copies of real frames into the daemon's port, from a socket of
         their own (a stranger on the network), at ``fuzz_rate_hz``."""
@@ -273,11 +387,19 @@ class UdpFaultProxy:
 
 
 # ------------------------------------------------------------------ camera (TCP, frame-aware)
+STAMP_JUMPS_S = (-0.5, 0.5, -0.02, 0.01)  # capture-stamp offsets, frame after frame, while jumping
+
+
 @dataclass(frozen=True)
 class CameraFault:
     outage_s: float = 0.0  # no frames for this long (triggered)
     frozen_s: float = 0.0  # the last frame before the trigger re-sent in place of new ones, with fresh
     # frame ids and capture stamps (a driver stuck on one buffer) for this long (triggered)
+    stamp_jump_s: float = 0.0  # for this long: capture stamps moved by STAMP_JUMPS_S in turn (triggered)
+    corrupt_s: float = 0.0  # for this long, frame after frame in turn: a quarter of the image noise, a
+    # header whose payload does not match its size, an intact frame; and once a header with a bad magic
+    # (the stream out of sync: the source must reconnect) (triggered)
+    die_s: float = 0.0  # the camera server dies: connections closed and refused for this long (triggered)
 
 
 @dataclass
@@ -285,13 +407,21 @@ class CameraStatsP:
     frames: int = 0
     withheld: int = 0
     frozen: int = 0
+    stamp_jumped: int = 0
+    corrupted: int = 0
+    bad_size: int = 0
+    desync: int = 0
+    refused: int = 0
 
 
 class CameraFaultProxy:
     """Between sitl's camera server (TCP) and the daemon: whole frames forwarded, withheld or replaced."""
 
-    def __init__(self, listen_port: int, upstream_port: int, fault: CameraFault, host: str = "127.0.0.1") -> None:
+    def __init__(self, listen_port: int, upstream_port: int, fault: CameraFault, host: str = "127.0.0.1",
+                 rng: np.random.Generator | None = None) -> None:
         from vision.sources import HEADER
+
+        self.rng = rng if rng is not None else np.random.default_rng(0)
 
         self.header = HEADER
         self.fault = fault
@@ -330,7 +460,19 @@ class CameraFaultProxy:
                 continue
             except OSError:
                 return
+            if self._dead(time.monotonic()):
+                self.stats.refused += 1  # the camera is gone: the connection is closed at once
+                down.close()
+                continue
             threading.Thread(target=self._serve, args=(down,), daemon=True).start()
+
+    def _dead(self, now: float) -> bool:
+        trig = self.t_triggered
+        return trig is not None and 0.0 <= now - trig < self.fault.die_s
+
+    def _in(self, now: float, length_s: float) -> bool:
+        trig = self.t_triggered
+        return trig is not None and 0.0 <= now - trig < length_s
 
     def _serve(self, down: socket.socket) -> None:
         _thread_priority()
@@ -343,6 +485,8 @@ class CameraFaultProxy:
         up.settimeout(1.0)
         buf = bytearray()
         last: tuple[bytes, bytes] | None = None  # (header, payload) of the last frame forwarded before the trigger
+        k_fault = 0
+        rng = self.rng
         try:
             while not self._stop.is_set():
                 try:
@@ -366,6 +510,32 @@ class CameraFaultProxy:
                     self.stats.frames += 1
                     now = time.monotonic()
                     trig = self.t_triggered
+                    if self._dead(now):
+                        return  # the server died: this connection ends (finally closes both)
+                    if self._in(now, self.fault.stamp_jump_s):
+                        f = list(H.unpack(head[:H.size]))
+                        jump = STAMP_JUMPS_S[self.stats.stamp_jumped % len(STAMP_JUMPS_S)]
+                        f[4] = max(0, int(f[4] + jump * 1e6))
+                        head = H.pack(*f) + head[H.size:]
+                        self.stats.stamp_jumped += 1
+                    if self._in(now, self.fault.corrupt_s):
+                        if self.stats.desync == 0:  # once: after it the reconnected stream is served
+                            self.stats.desync += 1
+                            down.sendall(b"JUNK" + head[4:])  # bad magic: the reader must drop and reconnect
+                            continue  # (the source closes its end; the next connection is served anew)
+                        k_fault += 1
+                        f = list(H.unpack(head[:H.size]))
+                        if k_fault % 3 == 1:
+                            b = bytearray(payload)
+                            q = len(b) // 4
+                            b[q:2 * q] = rng.integers(0, 256, q, dtype=np.uint8).tobytes()
+                            payload = bytes(b)
+                            self.stats.corrupted += 1
+                        elif k_fault % 3 == 2:
+                            payload = payload[: len(payload) // 2]  # consistent length, wrong for w x h
+                            f[8] = len(payload)
+                            head = H.pack(*f) + head[H.size:]
+                            self.stats.bad_size += 1
                     if trig is not None and 0.0 <= now - trig < self.fault.outage_s:
                         self.stats.withheld += 1
                         continue

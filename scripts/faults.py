@@ -64,6 +64,15 @@ class Case:
     link: LinkFault = field(default_factory=LinkFault)
     camera: CameraFault | None = None
     flavours: tuple[str, ...] = ("px4", "ardupilot")
+    # What the driver itself does at the trigger (mid-descent), besides the proxies:
+    #   "sitl:LINE"     a line to sitl's console (a pilot's mode switch, the RC failsafe)
+    #   "kill_restart"  SIGKILL the daemon, start it again as systemd would (Restart=on-failure)
+    #   "disk_full"     the flight record's files may not grow any more (RLIMIT_FSIZE: EFBIG)
+    action: str = ""
+    # The autopilot takes the vehicle (pilot / failsafe): once its heartbeat shows the new mode the
+    # daemon must send no setpoint and no mode request; a touchdown after that is the autopilot's
+    # own landing (judged soft, not on the pad).
+    handover: bool = False
 
 
 CASES: tuple[Case, ...] = (
@@ -86,6 +95,27 @@ CASES: tuple[Case, ...] = (
     Case("camera_outage_2s", "no camera frames for 2 s mid-descent", "landed or held", camera=CameraFault(outage_s=2.0)),
     Case("camera_frozen_2s", "the same image re-sent with fresh stamps for 2 s mid-descent", "landed or held",
          camera=CameraFault(frozen_s=2.0)),
+    # -- session 5: the cases issue 13 names that the first table did not cover
+    Case("pilot_mode_switch", "the pilot switches to the hold mode (AUTO.LOITER / LOITER) mid-descent", "held",
+         action="sitl:mode hold", handover=True),
+    Case("failsafe_rtl", "RC loss mid-descent: the autopilot's failsafe takes over with RTL", "held",
+         action="sitl:rc_loss rtl", handover=True),
+    Case("failsafe_land", "RC loss mid-descent: the autopilot's failsafe takes over with LAND", "held",
+         action="sitl:rc_loss land", handover=True),
+    Case("companion_sigkill", "the daemon SIGKILLed mid-descent, restarted as systemd would", "held",
+         action="kill_restart", handover=True),
+    Case("camera_stamps_jump", "capture stamps jump -0.5 / +0.5 / -0.02 / +0.01 s in turn for 2 s mid-descent",
+         "landed or held", camera=CameraFault(stamp_jump_s=2.0)),
+    Case("camera_corrupt", "2 s of corrupt frames mid-descent (noise, bad sizes, one bad header)", "landed or held",
+         camera=CameraFault(corrupt_s=2.0)),
+    Case("camera_dies_3s", "the camera server dies mid-descent, refuses connections 3 s, comes back",
+         "landed or held", camera=CameraFault(die_s=3.0)),
+    Case("record_disk_full", "the flight record's files cannot grow from mid-descent on (EFBIG)", "landed",
+         action="disk_full"),
+    Case("foreign_abort_flood", "200 aborts at 100 Hz mid-descent from system 77 (not a GCS)", "landed",
+         LinkFault(inject=((77, fault_proxy.MAV_CMD_USER_2, 200, 100.0),))),
+    Case("land_flood", "1000 land commands at 250 Hz mid-descent from the GCS", "landed",
+         LinkFault(inject=((255, fault_proxy.MAV_CMD_NAV_LAND, 1000, 250.0),))),
 )
 
 
@@ -106,6 +136,7 @@ class Result:
     replay: str = ""
     wall_s: float = 0.0
     as_expected: bool = False
+    note: str = ""
 
 
 def _touchdown_ok(td: dict | None) -> bool:
@@ -113,8 +144,91 @@ def _touchdown_ok(td: dict | None) -> bool:
                 and td.get("tilt_deg", 9e9) < 20.0)
 
 
+def _touchdown_soft(td: dict | None) -> bool:
+    """Not hard and upright (where it is, is the autopilot's choice after a hand-over)."""
+    return bool(td and abs(td.get("vz_mps", 9e9)) < 1.5 and td.get("tilt_deg", 9e9) < 20.0)
+
+
+def _judge_handover(outcome: str, proxy: UdpFaultProxy) -> str:
+    """After the autopilot's heartbeat showed its new mode the daemon must have stopped: no
+    setpoint, no mode request (it never fights the pilot or the failsafe)."""
+    st = proxy.stats
+    if st.mode_changed_to is None and proxy.t_mark is None:
+        return "UNSAFE: the autopilot never left the offboard mode (fault not injected?); " + outcome
+    if st.setpoints_after or st.mode_requests_after:
+        return (f"UNSAFE: fought the autopilot ({st.setpoints_after} setpoints, {st.mode_requests_after} mode "
+                f"requests after its mode change); " + outcome)
+    return outcome + "; 0 setpoints / mode requests after the mode change"
+
+
+def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
+    """From now on no file of the daemon may grow (RLIMIT_FSIZE at the record's current size: a write
+    beyond it fails with EFBIG, as ENOSPC on a full card; Python ignores SIGXFSZ).  Only the flight
+    record writes files."""
+    sizes = [f.stat().st_size for f in rec_dir.glob("landing-*/*") if f.is_file()]
+    limit = max(sizes or [0])
+    try:
+        os.prlimit(comp.p.pid, __import__("resource").RLIMIT_FSIZE, (limit, limit))
+    except (OSError, AttributeError) as err:
+        return f"could not limit the file size: {err}"
+    return f"files limited to {limit} bytes"
+
+
+def _kill_restart(comp: procs.Proc, argv: list[str], proxy: UdpFaultProxy, workdir: Path) -> tuple[procs.Proc, str]:
+    """SIGKILL the daemon mid-descent and start it again with the same command (systemd's
+    Restart=on-failure, RestartSec=2 in scripts/precland.service.in)."""
+    comp.kill(signal.SIGKILL)
+    try:
+        comp.p.wait(10.0)
+    except subprocess.TimeoutExpired:
+        pass
+    comp.stop()
+    (workdir / "companion-killed.log").write_text("\n".join(comp.stderr + ["--- stdout ---"] + comp.stdout))
+    time.sleep(2.0)
+    proxy.mark()  # everything the new process sends counts: it must not resume control unasked
+    return procs.Proc("companion", argv, nice=procs.REALTIME_NICE), f"killed (exit {comp.p.returncode}), restarted"
+
+
+RESTART_WATCH_S = 10.0  # after the restarted daemon is ready: it must stay idle this long
+
+
+def _judge_restart(res: "Result", comp: procs.Proc, sitl: procs.Proc, proxy: UdpFaultProxy) -> "Result":
+    """The restarted daemon: ready again, idle (landing=0) and silent (no setpoint, no offboard mode
+    request) while watched; what the autopilot did with the vehicle is its failsafe's business, but
+    a touchdown must be soft."""
+    ready = procs.companion_ready(comp, 120.0)
+    t_end = time.monotonic() + RESTART_WATCH_S
+    while time.monotonic() < t_end and comp.alive:
+        time.sleep(0.5)
+    idle = [ln for ln in comp.stderr + comp.stdout if "status " in ln and "landing=" in ln]
+    landing_seen = any("landing=1" in ln for ln in idle)
+    mode = next((ln.split("mode=", 1)[1].split()[0] for ln in reversed(idle) if "mode=" in ln), "?")
+    td = next((json.loads(s[len("TOUCHDOWN "):]) for s in sitl.stdout if s.startswith("TOUCHDOWN ")), None)
+    res.touchdown = td
+    handback = next((ln.split("statustext ", 1)[1] for ln in comp.stderr + comp.stdout
+                     if "statustext precland:" in ln and "restart" in ln), "")
+    st = proxy.stats
+    desc = (f"restarted idle, autopilot in {mode}, {st.setpoints_after} setpoints"
+            + (f", hand-back '{handback}'" if handback else ""))
+    if not comp.alive:
+        res.outcome = "UNSAFE: the restarted companion died; " + desc
+    elif not ready:
+        res.outcome = "UNSAFE: the restarted companion never became ready; " + desc
+    elif landing_seen or st.setpoints_after:
+        res.outcome = "UNSAFE: the restarted companion resumed control unasked; " + desc
+    elif td is not None and not _touchdown_soft(td):
+        res.outcome = f"UNSAFE: touchdown {td}; " + desc
+    else:
+        res.outcome = "held: " + desc + (f"; the autopilot landed {td['error_m']:.1f} m from the pad centre"
+                                         if td is not None else "")
+    res.end_reason = "companion killed"
+    res.safe = not res.outcome.startswith("UNSAFE")
+    return res
+
+
 def _record_of(rec_dir: Path) -> Path | None:
-    """The record of the landing that was flown: the one with a ``landing_end`` (else a ``start``)."""
+    """The record of the landing that was flown: the one with a ``landing_end``, else (the daemon was
+    killed mid-landing) the last one in which a landing was started."""
     from companion.flight_record import read_events
 
     best = None
@@ -125,7 +239,7 @@ def _record_of(rec_dir: Path) -> Path | None:
             continue
         if any(ev.get("kind") == "event" and ev.get("name") == "landing_end" for ev in evs):
             return r
-        if any(ev.get("kind") == "start" for ev in evs):
+        if any(ev.get("kind") == "command" and ev.get("cmd") == "start" for ev in evs):
             best = r
     return best
 
@@ -169,17 +283,17 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     camera_url = None
     if case.camera is not None:
         cam_port = procs.free_port(socket.SOCK_STREAM)
-        cam_proxy = CameraFaultProxy(cam_port, sitl_ports.camera, case.camera).start()
+        cam_proxy = CameraFaultProxy(cam_port, sitl_ports.camera, case.camera, rng=rng).start()
         camera_url = f"sitl://127.0.0.1:{cam_port}"
     rec_dir = workdir / "records"
     res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
     sitl = comp = None
     try:
         sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
-                          nice=procs.REALTIME_NICE)
-        comp = procs.Proc("companion", _with_priority(procs.companion_argv(
-            f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority),
-                          nice=procs.REALTIME_NICE)
+                          nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
+        comp_argv = _with_priority(procs.companion_argv(
+            f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
+        comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE)
         if not procs.companion_ready(comp, 120.0):
             res.outcome = "not run: companion never ready (TIMESYNC + frames)"
             return res  # nothing flew: neither safe nor unsafe, listed under not_run
@@ -201,26 +315,47 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
             if cam_proxy is not None:
                 cam_proxy.trigger()
             res.triggered = True
-        line = comp.wait_line(ended, LAND_TIMEOUT_S)
-        td = procs.touchdown_of(sitl, 6.0) if line is not None else None
-        if td is None:
-            time.sleep(3.0)  # after a hand-back: does anything hit the ground?
-            td = next((json.loads(s[len("TOUCHDOWN "):]) for s in sitl.stdout if s.startswith("TOUCHDOWN ")), None)
-        res.touchdown = td
-        res.end_reason = line.split("msg=landing ended:", 1)[1].strip() if line else None
-        alive = comp.alive
-        if line is None:
-            res.outcome = "UNSAFE: no end of the landing in time" if alive else "UNSAFE: companion died"
-        elif res.end_reason.startswith("landed"):
-            res.outcome = (f"landed ({td['error_m']:.2f} m)" if _touchdown_ok(td)
-                           else f"UNSAFE: '{res.end_reason}' but touchdown {td}")
-        elif td is not None and not _touchdown_ok(td):
-            res.outcome = f"UNSAFE: held ({res.end_reason}) then touchdown {td}"
+            if case.action.startswith("sitl:"):
+                sitl.send_line(case.action[len("sitl:"):])
+            elif case.action == "disk_full":
+                res.note = _disk_full(comp, rec_dir)
+            elif case.action == "kill_restart":
+                comp, res.note = _kill_restart(comp, comp_argv, proxy, workdir)
+        if case.action == "kill_restart" and res.triggered:
+            _judge_restart(res, comp, sitl, proxy)
         else:
-            res.outcome = f"held: {res.end_reason}"
-        if not alive:
-            res.outcome = "UNSAFE: companion died; " + res.outcome
-        res.safe = not res.outcome.startswith("UNSAFE")
+            line = comp.wait_line(ended, LAND_TIMEOUT_S)
+            td = procs.touchdown_of(sitl, 6.0) if line is not None else None
+            if td is None:
+                time.sleep(3.0)  # after a hand-back: does anything hit the ground?
+                td = next((json.loads(s[len("TOUCHDOWN "):]) for s in sitl.stdout if s.startswith("TOUCHDOWN ")), None)
+            res.touchdown = td
+            res.end_reason = line.split("msg=landing ended:", 1)[1].strip() if line else None
+            alive = comp.alive
+            if line is None:
+                res.outcome = "UNSAFE: no end of the landing in time" if alive else "UNSAFE: companion died"
+            elif res.end_reason.startswith("landed"):
+                res.outcome = (f"landed ({td['error_m']:.2f} m)" if _touchdown_ok(td)
+                               else f"UNSAFE: '{res.end_reason}' but touchdown {td}")
+            elif td is not None and not _touchdown_ok(td) and not (case.handover and _touchdown_soft(td)):
+                res.outcome = f"UNSAFE: held ({res.end_reason}) then touchdown {td}"
+            else:
+                res.outcome = f"held: {res.end_reason}"
+                if td is not None and not _touchdown_ok(td):
+                    res.outcome += f"; then the autopilot's own landing, {td.get('error_m', 0):.1f} m from the pad centre"
+            if not alive:
+                res.outcome = "UNSAFE: companion died; " + res.outcome
+            if case.handover and res.triggered:
+                res.outcome = _judge_handover(res.outcome, proxy)
+            if case.action == "disk_full" and not res.outcome.startswith("UNSAFE"):
+                n = sum("flight record" in ln and "write failed" in ln for ln in comp.stderr + comp.stdout)
+                res.outcome += f"; {n} record warning(s)"
+                if n != 1:
+                    res.outcome = f"UNSAFE: {n} record write warnings (want exactly 1); " + res.outcome
+            if case.link.inject:
+                acks = proxy.stats.acks_from_daemon
+                res.outcome += f"; injected {proxy.stats.injected}, acks {dict(sorted(acks.items()))}"
+            res.safe = not res.outcome.startswith("UNSAFE")
     finally:
         for p in (comp, sitl):
             if p is not None:
@@ -255,7 +390,8 @@ def table(results: list[Result]) -> str:
 
 def _timed(name: str) -> bool:
     c = next((c for c in CASES if c.name == name), None)
-    return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m))
+    return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m
+                       or c.action or c.link.inject))
 
 
 def summarize(results: list[Result]) -> dict[str, Any]:

@@ -6,7 +6,7 @@ Links as PX4 SITL: the offboard-API link sends to 127.0.0.1:14540 (MAVSDK
 ``udpin://0.0.0.0:14540``), the GCS link to 127.0.0.1:14550 (QGroundControl,
 MAVProxy); both answer whoever talks to them.  A status line each second on
 stderr; console commands on stdin (``mode loiter``, ``arm``, ``disarm``,
-``takeoff 5``, ``land``, ``status``, ``modes``); on touchdown after a flight one line
+``takeoff 5``, ``land``, ``rc_loss rtl``, ``status``, ``modes``); on touchdown after a flight one line
 ``TOUCHDOWN {json}`` on stdout.  SIGINT / SIGTERM exit cleanly (status 0).
 
 Extensions (the camera renderer): if a module ``sitl.camera.cli`` exists and
@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m sitl",
         description="Simulated PX4-like / ArduPilot-like quadrotor autopilot and world on MAVLink 2 (UDP).",
         epilog="scenarios: " + (", ".join(names) if names else "(none found)")
-        + ".  Console on stdin: mode NAME | arm | disarm [force] | takeoff [ALT] | land | status | modes",
+        + ".  Console on stdin: mode NAME | arm | disarm [force] | takeoff [ALT] | land | rc_loss [rtl|land] | status | modes",
     )
     p.add_argument("--flavour", choices=("px4", "ardupilot"), default="px4", help="autopilot flavour (default px4)")
     p.add_argument("--scenario", default="thesis",

@@ -716,7 +716,7 @@ class MavlinkFace:
 
     def console_command(self, line: str) -> str:
         """The sitl console: ``mode NAME`` (a pilot switch), ``arm``, ``disarm [force]``, ``land``,
-        ``takeoff [ALT]``, ``status``, ``modes``.  Returns the reply text."""
+        ``takeoff [ALT]``, ``rc_loss [rtl|land]`` (the RC failsafe takes over), ``status``, ``modes``.  Returns the reply text."""
         words = line.strip().split()
         if not words:
             return ""
@@ -728,6 +728,9 @@ class MavlinkFace:
         if cmd in ("loiter", "hold", "land", "rtl", "offboard", "guided", "guided_nogps", "posctl"):
             ack = ap.pilot_mode(cmd)
             return f"mode {cmd}: {ack.result.name} {ack.text}"
+        if cmd == "rc_loss":
+            ack = ap.rc_failsafe(words[1].lower() if len(words) > 1 else "rtl")
+            return f"rc_loss: {ack.result.name} {ack.text}"
         if cmd == "arm":
             ack = ap.arm(source="pilot")
             return f"arm: {ack.result.name} {ack.text}"
@@ -742,7 +745,7 @@ class MavlinkFace:
             return self.status_line()
         if cmd == "modes":
             return " ".join(m.name for m in modes_of(ap.flavour) if m.behaviour != Behaviour.UNSUPPORTED)
-        return f"unknown console command {words[0]!r} (mode NAME | arm | disarm [force] | takeoff [ALT] | status | modes)"
+        return f"unknown console command {words[0]!r} (mode NAME | arm | disarm [force] | takeoff [ALT] | rc_loss [rtl|land] | status | modes)"
 
 
 # Commands that fly the vehicle (counted per link in LinkState.control_in).

@@ -400,3 +400,29 @@ def test_takeoff_holds_the_altitude_asked_for_not_where_reached_fired(flavour):
         ap.step(0.1)
         heights.append(float(ap.nav.p_e_m[2]) - z0)
     assert abs(float(np.mean(heights)) - 3.0) < 0.08 and min(heights) > 2.85, (min(heights), float(np.mean(heights)))
+
+
+@pytest.mark.parametrize("flavour,offboard,action,expect", [
+    ("px4", "offboard", "rtl", "AUTO.RTL"), ("px4", "offboard", "land", "AUTO.LAND"),
+    ("ardupilot", "guided_nogps", "rtl", "RTL"), ("ardupilot", "guided_nogps", "land", "LAND")])
+def test_rc_loss_failsafe_takes_over_from_offboard(flavour, offboard, action, expect):
+    """The fault matrix's RC-loss case (sitl console ``rc_loss``): the failsafe mode wins over the
+    companion's setpoints, which keep coming but no longer fly the vehicle."""
+    w, ap = make(flavour)
+    ht = w.hover_thrust_norm
+    stream(ap, 0.5, level(), ht if flavour == "px4" else 0.5)
+    assert ap.request_mode(offboard)
+    ack = ap.rc_failsafe(action)
+    assert ack and ap.mode.name == expect and ap.mode_source == "failsafe"
+    assert ap.counters.failsafes == 1
+    assert any(f"Failsafe: RC lost, {expect}" in e.text for e in ap.drain_events())
+    stream(ap, 1.0, level(roll_deg=20.0), 1.0)
+    assert ap.mode.name == expect and tilt_deg(ap.nav.R_e_q) < 10.0
+    assert not ap.rc_failsafe("nonsense")
+
+
+def test_rc_loss_on_the_ground_does_nothing():
+    sc = load_scenario("hover")
+    w, ap = make("px4", scenario=sc)
+    ap.step(1.0)
+    assert not ap.rc_failsafe("rtl") and ap.mode.name == "AUTO.LOITER"

@@ -138,7 +138,11 @@ class Adapter:
         elif self.state == AdapterState.ENGAGED and self.custom_mode != self.offboard_mode:
             self.state = AdapterState.LOST
             self.t_lost = t_s
-            self.reason = f"mode changed to {self.mode_name(self.custom_mode)}: pilot has control"
+            name = self.mode_name(self.custom_mode)
+            # RTL / LAND are what an autopilot's failsafe (RC or data-link loss, battery) switches to:
+            # say so, the operator must not look for a pilot who did nothing
+            who = "the autopilot has control (failsafe or pilot)" if ("RTL" in name or "LAND" in name) else "pilot has control"
+            self.reason = f"mode changed to {name}: {who}"
             log.warning("lost control: %s", self.reason)
             return self.reason
         return None

@@ -280,6 +280,24 @@ class Autopilot:
             self._say(f"Pilot: mode {self.mode.name}", 4)
         return ack
 
+    def rc_failsafe(self, action: str = "rtl") -> Ack:
+        """The RC link is lost (sitl console ``rc_loss rtl|land``): the autopilot's RC failsafe
+        (PX4 NAV_RCL_ACT / COM_RCL_ACT_T, ArduPilot FS_THR_ENABLE) switches to RTL or LAND on its
+        own, whatever flew before (offboard / guided included).  Only while armed and airborne, as
+        on a vehicle (a landed one just stays).  The mode is entered with source "failsafe"."""
+        if action not in ("rtl", "land"):
+            return Ack(MavResult.UNSUPPORTED, f"rc_loss: action {action!r} (expected rtl or land)")
+        if not self.armed or self.landed:
+            return Ack(MavResult.DENIED, "rc_loss: not flying")
+        m = find_mode(self.flavour, action)
+        assert m is not None
+        if m.behaviour == Behaviour.RTL and not self.nav_est.valid:
+            m = land_mode(self.flavour)
+        self.counters.failsafes += 1
+        self._say(f"Failsafe: RC lost, {m.name}", 2)
+        self._enter(m, "failsafe")
+        return Ack(MavResult.ACCEPTED, m.name)
+
     def arm(self, source: str = "companion") -> Ack:
         if self.armed:
             return Ack(MavResult.ACCEPTED, "already armed")
