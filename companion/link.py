@@ -32,6 +32,7 @@ from .transport import MavEndpoint
 
 log = logging.getLogger("precland.daemon")
 
+ORPHAN_WINDOW_S = 5.0  # after our first heartbeat: the autopilot in our offboard mode then is our predecessor's
 MAX_FUTURE_STAMP_S = 0.2  # a sample may not claim to be from later than its arrival (+ mapping noise)
 
 # Streams we ask for: config field -> message id / name.
@@ -209,7 +210,31 @@ class LinkSide:
         if lost is not None:
             self._pilot_took_over(t, lost)
         if first:
+            self._first_heartbeat_s = t
             self._request_streams(t)
+        self._check_orphan(t)
+
+    def _check_orphan(self, t: float) -> None:
+        """Just started and the autopilot is armed in *our* offboard mode with no landing of ours: the
+        previous daemon died mid-landing (SIGKILL, crash, power) and systemd restarted us.  Nobody
+        streams setpoints: ArduPilot's GUIDED_NOGPS would level and hover without holding position
+        (GUID_TIMEOUT), so hand it to the hold mode, as a clean stop does.  Only in the first
+        ORPHAN_WINDOW_S after our first heartbeat, once: later, another program may have chosen
+        that mode and we never fight it.  Never resumes the landing."""
+        ad = self.adapter
+        t0 = getattr(self, "_first_heartbeat_s", None)
+        if (ad is None or t0 is None or getattr(self, "_orphan_checked", False) or self.landing
+                or getattr(self, "sensor", None) is not None):
+            return
+        if t - t0 > ORPHAN_WINDOW_S:
+            self._orphan_checked = True
+            return
+        if ad.armed and ad.custom_mode == ad.offboard_mode:
+            self._orphan_checked = True
+            name = ad.mode_name(ad.custom_mode)
+            ad.hand_back_orphan(t)
+            self._announce(f"precland: autopilot in {name} without a landing of ours (companion restarted?): "
+                           f"asking {ad.mode_name(ad.hold_mode)}")
 
     def _h_timesync(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if msg.tc1 != 0 and not from_ap:
@@ -414,6 +439,9 @@ class LinkSide:
 
     def _pilot_took_over(self, t: float, reason: str) -> None:
         raise NotImplementedError  # companion.session.LandingSession
+
+    def _announce(self, text: str) -> None:
+        self.statustext(text, mavlink.MAV_SEVERITY_WARNING)  # type: ignore[attr-defined]
 
 
 LINK_HANDLERS: dict[str, Callable[[Any, MAVLinkMessage, float, bool], None]] = {

@@ -163,3 +163,22 @@ def test_idle_record_is_nothing_to_replay_not_a_failure(tmp_path):
     rep = replay(tmp_path / "idle", lander_factory=lambda h: StatefulFake())
     assert rep.steps == 0 and not rep.reproduced()
     assert "NOTHING TO REPLAY" in format_report(rep, 1e-6)
+
+
+def test_record_cut_short_by_a_kill_replays_up_to_its_last_line(tmp_path):
+    """SIGKILL mid-landing (or a full disk): events.jsonl ends in a torn line with no footer while the
+    tlog, flushed at another moment, holds setpoints whose steps were lost.  The record is still
+    readable and replays exactly up to its last line; the wire beyond it is not compared."""
+    record = _fly_and_record(tmp_path)
+    ev = record / "events.jsonl"
+    lines = ev.read_text().splitlines(keepends=True)
+    cut = len(lines) // 2
+    ev.write_text("".join(lines[:cut]) + lines[cut][: len(lines[cut]) // 2])  # torn mid-line, no footer
+    rep = replay(record, lander_factory=lambda h: StatefulFake(h["lander_config"]["gain"]))
+    assert 0 < rep.steps < 149
+    assert rep.wire_beyond_end > 0 and rep.wire_compared <= rep.steps
+    assert any("cut short" in n for n in rep.notes)
+    assert rep.worst() < 1e-12 and max(rep.wire_max_diff.values()) < 1e-6
+    assert rep.reproduced()
+    text = format_report(rep, 1e-6)
+    assert "after the record's last line not compared" in text and "NOT REPRODUCED" not in text

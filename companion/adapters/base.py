@@ -195,6 +195,16 @@ class Adapter:
         else:
             self.reason = "idle"
 
+    def hand_back_orphan(self, t_s: float) -> None:
+        """The autopilot is in our offboard mode but we are not landing (a companion restarted
+        after it died mid-landing: nobody streams setpoints any more).  Ask for the hold mode,
+        with the hand-back's follow-up; never a setpoint, never our offboard mode."""
+        if self.state != AdapterState.IDLE:
+            return
+        self.send(self.set_mode_command(self.hold_mode))
+        self.reason = f"handed back in {self.mode_name(self.hold_mode)}"
+        self._hold_until_s, self._hold_sent_s = t_s + HOLD_FOLLOW_UP_S, t_s
+
     def follow_up(self, t_s: float) -> None:
         """After a hand-back to hold: re-send the hold request every ``retry_s`` while the heartbeat
         still shows our offboard mode, for ``HOLD_FOLLOW_UP_S``.  Stops as soon as the autopilot
