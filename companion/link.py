@@ -65,6 +65,7 @@ class Counters:
     max_tick_late_ms: float = 0.0
     commands: int = 0
     denied: int = 0
+    reboots: int = 0  # autopilot reboots seen (time_boot_ms went back)
     foreign_commands: int = 0  # from a system that is neither a configured GCS nor ours: refused
 
     def sample(self, name: str) -> None:
@@ -127,6 +128,7 @@ class LinkSide:
         self._p_ref_hpa: float | None = None
         self._mono_ref_m: float | None = None  # ALTITUDE.altitude_monotonic at home level
         self._rel_alt_m: float | None = None
+        self._ap_boot_ms: int | None = None  # the autopilot's last ATTITUDE_QUATERNION.time_boot_ms (reboot check)
 
     # The handler of each message type, filled in by the Daemon (link + session handlers).
     _handlers: dict[str, Callable[[Any, MAVLinkMessage, float, bool], None]] = {}
@@ -271,8 +273,27 @@ class LinkSide:
         self.counters.unsynced_samples += 1
         return False
 
+    def _check_reboot(self, t: float, time_boot_ms: int) -> None:
+        """time_boot_ms going back by more than timesync.reset_jump_s: the autopilot rebooted.  Every
+        autopilot stamp mapped through the old TIMESYNC would now be wrong by its former uptime,
+        so the mapping is dropped at once (samples are refused until TIMESYNC re-converges), and a
+        landing in progress is handed back (:meth:`_autopilot_rebooted`)."""
+        last = self._ap_boot_ms
+        self._ap_boot_ms = time_boot_ms
+        if last is None or time_boot_ms >= last - self.cfg.timesync.reset_jump_s * 1e3:
+            return
+        self.counters.reboots += 1
+        self.timesync.restart()
+        text = (f"precland: autopilot rebooted (time_boot_ms {last / 1e3:.1f} s -> {time_boot_ms / 1e3:.1f} s): "
+                "clocks re-synchronising")
+        log.warning("%s", text)
+        self._autopilot_rebooted(t, text)
+
     def _h_attitude_q(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
-        if not from_ap or not self._synced():
+        if not from_ap:
+            return
+        self._check_reboot(t, int(msg.time_boot_ms))
+        if not self._synced():
             return
         s = tm.attitude_from_quaternion(msg, self._to_local)
         if s is not None:
@@ -438,6 +459,9 @@ class LinkSide:
         raise NotImplementedError  # companion.session.LandingSession
 
     def _pilot_took_over(self, t: float, reason: str) -> None:
+        raise NotImplementedError  # companion.session.LandingSession
+
+    def _autopilot_rebooted(self, t: float, text: str) -> None:
         raise NotImplementedError  # companion.session.LandingSession
 
     def _announce(self, text: str) -> None:

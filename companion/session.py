@@ -356,6 +356,17 @@ class LandingSession(LinkSide):
         self._thrust_mode_recorded = None
         self.phase = "IDLE"
 
+    def _autopilot_rebooted(self, t: float, text: str) -> None:
+        """The link side saw the autopilot's clock restart: end a landing (hand back to hold: a
+        rebooted autopilot is not in our mode, the request is only a follow-up); say it when idle."""
+        if not self.landing:
+            self.statustext(text, mavlink.MAV_SEVERITY_WARNING)
+            return
+        reason = "autopilot rebooted (time_boot_ms restarted): autopilot hold"
+        with self.core_lock:
+            self.core.abort(t, reason)
+        self._end_landing(t, reason, to_hold=True, severity=mavlink.MAV_SEVERITY_CRITICAL)
+
     def _pilot_took_over(self, t: float, reason: str) -> None:
         if not self.landing:
             return

@@ -79,6 +79,12 @@ class TimeSync:
         self._last_rtt = math.nan
         self._reset()
 
+    def restart(self) -> None:
+        """Forget the mapping now (the autopilot rebooted: its clock started again); unconverged until
+        ``min_samples`` fresh samples agree."""
+        self.resets += 1
+        self._reset()
+
     def _reset(self) -> None:
         self._outliers = []
         self._x = np.zeros(2)  # offset at t_ref (s), drift (s/s)

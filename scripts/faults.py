@@ -102,6 +102,8 @@ CASES: tuple[Case, ...] = (
          action="sitl:rc_loss rtl", handover=True),
     Case("failsafe_land", "RC loss mid-descent: the autopilot's failsafe takes over with LAND", "held",
          action="sitl:rc_loss land", handover=True),
+    Case("autopilot_reboot", "the autopilot reboots mid-descent: time_boot_ms restarts, it comes up in hold", "held",
+         action="sitl:reboot", handover=True),
     Case("companion_sigkill", "the daemon SIGKILLed mid-descent, restarted as systemd would", "held",
          action="kill_restart", handover=True),
     Case("camera_stamps_jump", "capture stamps jump -0.5 / +0.5 / -0.02 / +0.01 s in turn for 2 s mid-descent",
@@ -159,6 +161,21 @@ def _judge_handover(outcome: str, proxy: UdpFaultProxy) -> str:
         return (f"UNSAFE: fought the autopilot ({st.setpoints_after} setpoints, {st.mode_requests_after} mode "
                 f"requests after its mode change); " + outcome)
     return outcome + "; 0 setpoints / mode requests after the mode change"
+
+
+def _tsync_after(comp: procs.Proc, timeout_s: float) -> str:
+    """After an autopilot reboot: the daemon must have dropped its TIMESYNC mapping (status
+    tsync=wait) and re-converged on the new boot clock (tsync=ok again) within ``timeout_s``."""
+    i_end = next((i for i, ln in enumerate(comp.stderr) if "msg=landing ended:" in ln), len(comp.stderr))
+    seen_reset = any("autopilot rebooted" in ln for ln in comp.stderr)
+    t_end = time.monotonic() + timeout_s
+    t0 = time.monotonic()
+    while time.monotonic() < t_end:
+        later = [ln for ln in comp.stderr[i_end:] if "status " in ln and "tsync=" in ln]
+        if seen_reset and any("tsync=ok" in ln for ln in later):
+            return f"reboot seen, TIMESYNC re-converged ({len(later)} status lines after the end)"
+        time.sleep(0.5)
+    return f"TIMESYNC never re-converged in {time.monotonic() - t0:.0f} s (reboot seen: {seen_reset})"
 
 
 def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
@@ -352,6 +369,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.outcome += f"; {n} record warning(s)"
                 if n != 1:
                     res.outcome = f"UNSAFE: {n} record write warnings (want exactly 1); " + res.outcome
+            if case.action == "sitl:reboot" and line is not None:
+                res.outcome += "; " + _tsync_after(comp, 30.0)
+                if "never" in res.outcome:
+                    res.outcome = "UNSAFE: " + res.outcome
             if case.link.inject:
                 acks = proxy.stats.acks_from_daemon
                 res.outcome += f"; injected {proxy.stats.injected}, acks {dict(sorted(acks.items()))}"

@@ -214,6 +214,10 @@ class MavlinkFace:
         self._out: list[tuple[str, bytes]] = []
         self._params = _param_defs(autopilot.flavour) + _precland_param_defs(autopilot.flavour)
         self._timesync_offset_s: dict[tuple[int, int], float] = {}  # peer -> our clock - theirs (PX4 Timesync)
+        # World time of the last simulated reboot (console ``reboot``): time_boot_ms / time_usec, TIMESYNC
+        # and the camera's capture stamps count from it
+        self.boot_offset_s = 0.0
+        self.reboots = 0
         self._target_next_hb = 0.0
         self._last_target_gps_t: float | None = None
         self.timesync_answered = 0
@@ -423,7 +427,7 @@ class MavlinkFace:
         ap.on_attitude_target(R, float(msg.thrust), rates, tm, quat_norm=norm)
 
     def _on_timesync(self, ls: LinkState, msg: Any) -> None:
-        now_ns = int(round(self.ap.t_s * 1e9))
+        now_ns = int(round((self.ap.t_s - self.boot_offset_s) * 1e9))
         if msg.tc1 == 0:  # a request: answer with our time
             self.timesync_answered += 1
             self._send(ls, mavlink.MAVLink_timesync_message(now_ns, int(msg.ts1)))
@@ -444,7 +448,7 @@ class MavlinkFace:
             return
         off = self._timesync_offset_s.get((msg.get_srcSystem(), msg.get_srcComponent()))
         # PX4 sync_stamp: time_usec + offset once synced, else the arrival time
-        t_stamp = lt.time_usec * 1e-6 + off if off is not None else None
+        t_stamp = lt.time_usec * 1e-6 + off + self.boot_offset_s if off is not None else None  # world time
         self.landing_targets += 1
         self.ap.on_landing_target(lt, self.ap.t_s, t_stamp)
 
@@ -494,7 +498,7 @@ class MavlinkFace:
 
     def _send_stream(self, ls: LinkState, name: str) -> None:
         if name == "TIMESYNC":
-            self._send(ls, mavlink.MAVLink_timesync_message(0, int(round(self.ap.t_s * 1e9))))
+            self._send(ls, mavlink.MAVLink_timesync_message(0, int(round((self.ap.t_s - self.boot_offset_s) * 1e9))))
             return
         self._send(ls, self._msg(name))
 
@@ -515,7 +519,7 @@ class MavlinkFace:
             v_ned = frames.enu_to_ned(r.v_e_mps)
             hdg = math.degrees(math.atan2(v_ned[1], v_ned[0])) % 360.0 if math.hypot(v_ned[0], v_ned[1]) > 0.2 else None
             msgs.append(mavlink.MAVLink_global_position_int_message(
-                _ms(r.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+                self._boot_ms(r.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
                 int(round((alt - self.ap.origin.alt_m) * 1000)), _cm(v_ned[0]), _cm(v_ned[1]), _cm(v_ned[2]),
                 65535 if hdg is None else int(round(hdg * 100)) % 36000))
         for m in msgs:
@@ -588,17 +592,17 @@ class MavlinkFace:
         temp = baro.temperature_c if baro is not None else 20.0
         alt = (baro.alt_m + self.ap.origin.alt_m) if baro is not None else 0.0
         return mavlink.MAVLink_highres_imu_message(
-            _us(r.t_s), float(acc[0]), float(acc[1]), float(acc[2]), float(gyr[0]), float(gyr[1]), float(gyr[2]),
+            self._boot_us(r.t_s), float(acc[0]), float(acc[1]), float(acc[2]), float(gyr[0]), float(gyr[1]), float(gyr[2]),
             float(mag[0]), float(mag[1]), float(mag[2]), p_hpa, 0.0, alt, temp, 0x1FFF)
 
     def _m_attitude(self) -> Any:
         _, (roll, pitch, yaw), w, _ = self._att_ned()
-        return mavlink.MAVLink_attitude_message(_ms(self.ap.nav.t_s), roll, pitch, yaw,
+        return mavlink.MAVLink_attitude_message(self._boot_ms(self.ap.nav.t_s), roll, pitch, yaw,
                                                 float(w[0]), float(w[1]), float(w[2]))
 
     def _m_attitude_quaternion(self) -> Any:
         q, _, w, _ = self._att_ned()
-        return mavlink.MAVLink_attitude_quaternion_message(_ms(self.ap.nav.t_s), q[0], q[1], q[2], q[3],
+        return mavlink.MAVLink_attitude_quaternion_message(self._boot_ms(self.ap.nav.t_s), q[0], q[1], q[2], q[3],
                                                            float(w[0]), float(w[1]), float(w[2]), [0.0] * 4)
 
     def _m_global_position_int(self) -> Any:
@@ -611,7 +615,7 @@ class MavlinkFace:
         hdg = (math.degrees(frames.yaw_enu_to_ned(n.yaw_rad)) % 360.0)
         rel = float(n.p_e_m[2] - ap.home_e_m[2])
         return mavlink.MAVLink_global_position_int_message(
-            _ms(n.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+            self._boot_ms(n.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             int(round(rel * 1000)), _cm(v[0]), _cm(v[1]), _cm(v[2]), int(round(hdg * 100)) % 36000)
 
     def _m_gps_raw_int(self) -> Any:
@@ -624,7 +628,7 @@ class MavlinkFace:
         gs = math.hypot(v[0], v[1])
         cog = (math.degrees(math.atan2(v[0], v[1])) % 360.0) if gs > 0.2 else None
         return mavlink.MAVLink_gps_raw_int_message(
-            _us(r.t_s), mavlink.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            self._boot_us(r.t_s), mavlink.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round(alt * 1000)), 80, 120, int(round(gs * 100)), 65535 if cog is None else int(round(cog * 100)) % 36000,
             12, int(round(alt * 1000)), 1500, 2500, 300, 0, 0)
 
@@ -634,14 +638,14 @@ class MavlinkFace:
             return None
         p = frames.enu_to_ned(n.p_e_m)
         v = frames.enu_to_ned(n.v_e_mps)
-        return mavlink.MAVLink_local_position_ned_message(_ms(n.t_s), float(p[0]), float(p[1]), float(p[2]),
+        return mavlink.MAVLink_local_position_ned_message(self._boot_ms(n.t_s), float(p[0]), float(p[1]), float(p[2]),
                                                           float(v[0]), float(v[1]), float(v[2]))
 
     def _m_scaled_pressure(self) -> Any:
         b = self.ap.latest.get("BaroReading")
         if b is None:
             return None
-        return mavlink.MAVLink_scaled_pressure_message(_ms(b.t_s), b.pressure_pa / 100.0, 0.0,
+        return mavlink.MAVLink_scaled_pressure_message(self._boot_ms(b.t_s), b.pressure_pa / 100.0, 0.0,
                                                        int(round(b.temperature_c * 100)))
 
     def _m_altitude(self) -> Any:
@@ -653,7 +657,7 @@ class MavlinkFace:
         z = float(n.p_e_m[2])
         mono = float(b.alt_m) if b is not None else z
         terrain = (z - clear) if clear >= 0 else float("nan")
-        return mavlink.MAVLink_altitude_message(_us(ap.t_s), mono, z + ap.origin.alt_m, z,
+        return mavlink.MAVLink_altitude_message(self._boot_us(ap.t_s), mono, z + ap.origin.alt_m, z,
                                                 z - float(ap.home_e_m[2]), terrain, clear)
 
     def _m_distance_sensor(self) -> Any:
@@ -667,7 +671,7 @@ class MavlinkFace:
         else:
             cur, quality = int(round(r.distance_m * 100)), 100
         return mavlink.MAVLink_distance_sensor_message(
-            _ms(r.t_s), mn, mx, max(0, min(cur, 65535)), mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
+            self._boot_ms(r.t_s), mn, mx, max(0, min(cur, 65535)), mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
             mavlink.MAV_SENSOR_ROTATION_PITCH_270, 255, 0.0, 0.0, [0.0] * 4, quality)
 
     def _m_home_position(self) -> Any:
@@ -678,7 +682,7 @@ class MavlinkFace:
         p = frames.enu_to_ned(ap.home_e_m)
         return mavlink.MAVLink_home_position_message(
             int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1000)),
-            float(p[0]), float(p[1]), float(p[2]), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, _us(ap.t_s))
+            float(p[0]), float(p[1]), float(p[2]), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._boot_us(ap.t_s))
 
     def _autopilot_version(self) -> Any:
         M = mavlink
@@ -714,9 +718,30 @@ class MavlinkFace:
                 + (f"precland={ap._precland_sim.state_name()} " if ap._precland_sim is not None else "") +
                 "control_in=" + ",".join(f"{ls.name}:{ls.control_in}" for ls in self.links.values()))
 
+    def _boot_ms(self, t_s: float) -> int:
+        return _ms(max(0.0, t_s - self.boot_offset_s))
+
+    def _boot_us(self, t_s: float) -> int:
+        return _us(max(0.0, t_s - self.boot_offset_s))
+
+    def reboot(self) -> str:
+        """The autopilot restarts (console ``reboot``): its boot clock starts again at 0 (time_boot_ms,
+        time_usec, TIMESYNC, the camera stamps), its TIMESYNC peers are forgotten and it comes up in
+        its hold mode.  The vehicle keeps flying: what is tested is the companion's clocks, not the
+        fall a real reboot in the air would be."""
+        ap = self.ap
+        self.boot_offset_s = float(ap.t_s)
+        self.reboots += 1
+        self._timesync_offset_s.clear()
+        from sitl.autopilot.modes import hold_mode
+
+        ap._enter(hold_mode(ap.flavour), "reboot")
+        ap._say("Rebooted: time_boot_ms restarts", 4)
+        return f"reboot: boot clock restarted at world t={ap.t_s:.3f} s, mode {ap.mode.name}"
+
     def console_command(self, line: str) -> str:
         """The sitl console: ``mode NAME`` (a pilot switch), ``arm``, ``disarm [force]``, ``land``,
-        ``takeoff [ALT]``, ``rc_loss [rtl|land]`` (the RC failsafe takes over), ``status``, ``modes``.  Returns the reply text."""
+        ``takeoff [ALT]``, ``rc_loss [rtl|land]`` (the RC failsafe takes over), ``reboot`` (the boot clock restarts), ``status``, ``modes``.  Returns the reply text."""
         words = line.strip().split()
         if not words:
             return ""
@@ -728,6 +753,8 @@ class MavlinkFace:
         if cmd in ("loiter", "hold", "land", "rtl", "offboard", "guided", "guided_nogps", "posctl"):
             ack = ap.pilot_mode(cmd)
             return f"mode {cmd}: {ack.result.name} {ack.text}"
+        if cmd == "reboot":
+            return self.reboot()
         if cmd == "rc_loss":
             ack = ap.rc_failsafe(words[1].lower() if len(words) > 1 else "rtl")
             return f"rc_loss: {ack.result.name} {ack.text}"
@@ -745,7 +772,7 @@ class MavlinkFace:
             return self.status_line()
         if cmd == "modes":
             return " ".join(m.name for m in modes_of(ap.flavour) if m.behaviour != Behaviour.UNSUPPORTED)
-        return f"unknown console command {words[0]!r} (mode NAME | arm | disarm [force] | takeoff [ALT] | rc_loss [rtl|land] | status | modes)"
+        return f"unknown console command {words[0]!r} (mode NAME | arm | disarm [force] | takeoff [ALT] | rc_loss [rtl|land] | reboot | status | modes)"
 
 
 # Commands that fly the vehicle (counted per link in LinkState.control_in).

@@ -172,3 +172,27 @@ def test_system_clock_stepped_by_an_hour_mid_landing_changes_nothing(monkeypatch
         assert d.timesync.converged
 
     run(_scenario(make_cfg(), body))
+
+
+def test_autopilot_reboot_mid_landing_drops_the_clock_map_hands_back_and_resyncs() -> None:
+    """time_boot_ms restarts (the fake's boot instant moves to now): the landing ends with the reason,
+    no sample stamped through the old TIMESYNC mapping reaches the core, and TIMESYNC converges
+    again on the new boot clock before samples are used."""
+    async def body(d: Daemon, fake: FakeAutopilot) -> None:
+        await _landing(d, fake)
+        await asyncio.sleep(0.3)
+        core = d.core
+        fed_before = dict(core.samples)
+        fake.t0 = time.monotonic()  # rebooted: its clock starts again at 0
+        t_boot = time.monotonic()
+        await wait_for(lambda: not d.landing, 2.0)
+        assert d.counters.reboots == 1 and not d.timesync.converged
+        assert "rebooted" in core.abort_reason
+        # the old core got nothing after the reboot (at most what was mapped before it was seen)
+        assert core.samples.get("attitude", 0) - fed_before.get("attitude", 0) <= 3
+        assert not [t for t, _ in fake.setpoints if t > t_boot + 0.05]
+        await wait_for(lambda: d.timesync.converged, 10.0)
+        assert abs(d.timesync.to_remote(time.monotonic()) - (time.monotonic() - fake.t0)) < 0.05
+        assert fake.acks()[-1] == (MAV_CMD_USER_1, mavlink.MAV_RESULT_FAILED, 0)
+
+    run(_scenario(make_cfg(), body))

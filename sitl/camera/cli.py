@@ -78,7 +78,8 @@ class CameraStreamer:
             tr = w.truth()
             motion = CameraMotion.from_body(tr.R_e_q, tr.omega_q_radps,
                                             tr.v_e_mps, self.R_q_c)
-            t_stamp = t + self._stamp_offset_s
+            # autopilot boot time (docs/camera-protocol.md): restarts with a simulated reboot
+            t_stamp = t + self._stamp_offset_s - float(getattr(getattr(_sim, "face", None), "boot_offset_s", 0.0))
             if self._stamp_jitter_s > 0.0:
                 t_stamp += self._stamp_jitter_s * float(self._stamp_rng.standard_normal())
             job = (t + self.cam.sample_delay_s(), self._fid, t, t_stamp, (R_e_c, p_e_c, R_e_m, p_e_m), motion)
