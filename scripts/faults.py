@@ -14,10 +14,16 @@ Outcome of a case:
             |vz| < 1.5 m/s, tilt < 20 deg
   held      the daemon ended the landing with a reason (STATUSTEXT) and handed back to the
             autopilot's hold; no hard / off-pad touchdown
+            (or, for a hand-over case: the autopilot took the vehicle - a pilot's switch, its failsafe,
+            its reboot - and the daemon ended with the reason and sent no setpoint and no mode
+            request after the autopilot's heartbeat showed the new mode; a touchdown after that is
+            the autopilot's own landing, judged soft only)
   UNSAFE    anything else: a touchdown off the pad or hard, the daemon dead, no end in time,
             "landed" without a good touchdown
 ``safe`` = landed or held.  ``record_complete``: the landing's flight record is readable, has its
-``landing_end`` and ``scripts/replay`` reproduces its setpoints (exit 0).
+``landing_end`` and ``scripts/replay`` reproduces its setpoints (exit 0).  A record the fault itself
+cuts short (companion_sigkill, record_disk_full) is not complete by that rule; its ``replay`` field
+says whether what was written is readable and replays up to its last line.
 
 Usage: scripts/faults.py [--cases a,b] [--flavours px4,ardupilot] [--out docs/faults] [--json]
 Writes OUT/summary.json (rows: case, flavour, expected, outcome, safe, record_complete, ...) and
@@ -184,9 +190,11 @@ def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
     record writes files."""
     sizes = [f.stat().st_size for f in rec_dir.glob("landing-*/*") if f.is_file()]
     limit = max(sizes or [0])
+    import resource
+
     try:
-        os.prlimit(comp.p.pid, __import__("resource").RLIMIT_FSIZE, (limit, limit))
-    except (OSError, AttributeError) as err:
+        resource.prlimit(comp.p.pid, resource.RLIMIT_FSIZE, (limit, limit))
+    except (OSError, ValueError) as err:
         return f"could not limit the file size: {err}"
     return f"files limited to {limit} bytes"
 
@@ -262,12 +270,19 @@ def _record_of(rec_dir: Path) -> Path | None:
 
 
 def _record_complete(rec: Path | None) -> tuple[bool, str]:
+    """Complete = it holds the landing's ``landing_end`` and ``scripts/replay`` reproduces it.  A record
+    cut short by the fault itself (the daemon killed, the disk full) is not complete; the text then
+    says whether it is readable and replays up to its last line."""
     if rec is None:
         return False, "no record of the landing"
+    from companion.flight_record import read_events
+
+    has_end = any(ev.get("kind") == "event" and ev.get("name") == "landing_end" for ev in read_events(rec))
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay"), str(rec)], cwd=ROOT, capture_output=True,
                        text=True, timeout=300)
     last = (r.stdout.strip().splitlines() or [r.stderr.strip()])[-1][:160]
-    return r.returncode == 0, f"replay exit {r.returncode}: {last}"
+    cut = "" if has_end else "cut short (no landing_end), "
+    return r.returncode == 0 and has_end, f"{cut}replay exit {r.returncode}: {last}"
 
 
 FIFO_PRIORITY = 10  # scripts/precland.service.in: CPUSchedulingPolicy=fifo, CPUSchedulingPriority=10
@@ -364,7 +379,9 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.outcome = "UNSAFE: companion died; " + res.outcome
             if case.handover and res.triggered:
                 res.outcome = _judge_handover(res.outcome, proxy)
-            if case.action == "disk_full" and not res.outcome.startswith("UNSAFE"):
+            if case.action == "disk_full" and res.note.startswith("could not"):
+                res.outcome = f"not run: {res.note}"
+            elif case.action == "disk_full" and not res.outcome.startswith("UNSAFE"):
                 n = sum("flight record" in ln and "write failed" in ln for ln in comp.stderr + comp.stdout)
                 res.outcome += f"; {n} record warning(s)"
                 if n != 1:
@@ -405,8 +422,12 @@ def table(results: list[Result]) -> str:
         out.append(f"| {r.case} | {r.flavour} | {r.what} | {r.expected} | {r.outcome}"
                    f"{'' if r.triggered or r.outcome.startswith('not run') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
                    f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.safe else '**NO**'}"
-                   f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.record_complete else 'no'} |")
+                   f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.record_complete else _cut(r)} |")
     return "\n".join(out)
+
+
+def _cut(r: "Result") -> str:
+    return "no: cut short by the fault, replays to the cut" if r.replay.startswith("cut short (no landing_end), replay exit 0") else "no"
 
 
 def _timed(name: str) -> bool:

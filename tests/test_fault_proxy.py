@@ -101,3 +101,55 @@ def test_gps_glitch_is_a_valid_message_moved_north():
         assert abs((msgs[0].lat - 473977418) * 1e-7 * 111_320.0 - 20.0) < 0.05
     finally:
         px.stop()
+
+
+def test_mode_change_marks_and_the_daemons_control_messages_after_it_are_counted():
+    """The hand-over cases' judge: after the autopilot's heartbeat shows a new mode, every
+    SET_ATTITUDE_TARGET / DO_SET_MODE the daemon still sends (beyond the grace) is counted."""
+    sitl, daemon, px, to_proxy = _world(LinkFault())
+    ap, comp = MavCodec(1, 1), MavCodec(1, 191)
+    hb = lambda mode: ap.encode(mavlink.MAVLink_heartbeat_message(2, 12, 0x81, mode, 4, 3))  # noqa: E731
+    sp = comp.encode(mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5))
+    mode_req = comp.encode(mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, 4, 3, 0, 0, 0, 0))
+    try:
+        px.mark_grace_s = 0.0
+        sitl.sendto(hb(393216), to_proxy)  # OFFBOARD before the trigger
+        _drain(daemon)
+        px.arm()
+        px.trigger()
+        daemon.sendto(sp, px.b.getsockname())  # not counted: the mode has not changed
+        _drain(sitl)
+        assert px.stats.setpoints_after == 0
+        sitl.sendto(hb(393216), to_proxy)
+        _drain(daemon)
+        assert px.stats.mode_changed_to is None
+        sitl.sendto(hb(50593792), to_proxy)  # AUTO.LOITER: the pilot took over
+        _drain(daemon)
+        assert px.stats.mode_changed_to == 50593792 and px.t_mark is not None
+        for data in (sp, sp, mode_req):
+            daemon.sendto(data, px.b.getsockname())
+        _drain(sitl)
+        assert px.stats.setpoints_after == 2 and px.stats.mode_requests_after == 1
+    finally:
+        px.stop()
+        sitl.close()
+        daemon.close()
+
+
+def test_injected_commands_come_from_the_given_system_at_the_given_count():
+    sitl, daemon, px, to_proxy = _world(LinkFault(inject=((77, 31011, 20, 200.0),)))
+    try:
+        px.arm()
+        px.trigger()
+        daemon.settimeout(0.5)
+        got = []
+        t_end = time.monotonic() + 3.0
+        while len(got) < 20 and time.monotonic() < t_end:
+            got += _drain(daemon)
+        msgs = [m for g in got for m in MavCodec(1, 191).decode_datagram(g)]
+        assert len(msgs) == 20 and px.stats.injected == 20
+        assert {(m.get_srcSystem(), m.get_type(), m.command, m.target_component) for m in msgs} == {(77, "COMMAND_LONG", 31011, 191)}
+    finally:
+        px.stop()
+        sitl.close()
+        daemon.close()
