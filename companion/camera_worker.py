@@ -35,6 +35,8 @@ import numpy as np
 
 log = logging.getLogger("precland.camera")
 
+QUICK_NONES_BEFORE_BACKOFF = 5  # empty reads in a row, each back at once, before the worker pauses
+
 
 class FrameSource(Protocol):
     """What the worker needs of a camera source (vision's sources satisfy it)."""
@@ -58,6 +60,7 @@ class CameraStats:
     too_old: int = 0  # older than max_age_s when read: skipped so a backlog cannot grow the latency
     frozen: int = 0  # the same image as the previous frame (a stuck driver): dropped
     errors: int = 0
+    backoffs: int = 0  # pauses after empty reads in a row (a source that fails at once on every read)
     t_last_frame_s: float | None = None  # companion clock, when the last frame was processed
     process_ms_last: float = 0.0
 
@@ -96,6 +99,7 @@ class CameraWorker:
         self._last_t: float | None = None
         self.last_t_read_s = math.nan  # when the frame being delivered was read (latency breakdown)
         self._last_sig: int | None = None
+        self._quick_nones = 0  # empty reads in a row that returned at once (see _back_off)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="camera-worker", daemon=True)
@@ -129,6 +133,7 @@ class CameraWorker:
                     self.source_error = str(err) or type(err).__name__
                     self._stop.wait(self.reopen_s)
                     continue
+            t_read = time.monotonic()
             try:
                 frame = source.read(self.read_timeout_s)
             except Exception as err:  # noqa: BLE001
@@ -143,7 +148,9 @@ class CameraWorker:
                 self._stop.wait(self.reopen_s)
                 continue
             if frame is None:
+                self._back_off(time.monotonic() - t_read)
                 continue
+            self._quick_nones = 0
             try:
                 self._process(frame)
             except Exception:  # noqa: BLE001 - one bad frame must not end the camera
@@ -154,6 +161,23 @@ class CameraWorker:
                 source.close()
             except Exception:  # noqa: BLE001
                 pass
+
+    def _back_off(self, read_took_s: float) -> None:
+        """A read that came back empty at once, again and again, is a source that cannot give
+        frames right now (a camera server that closes or refuses every connection: the reader
+        reconnects on each call).  Without a pause this thread would spin thousands of reconnects
+        a second and take the CPU the control loop needs.  After QUICK_NONES_BEFORE_BACKOFF such
+        reads in a row, wait 10 ms, doubling to ``reopen_s``; the first frame resets it.  An
+        occasional dropped frame (one quick None) costs nothing."""
+        if read_took_s >= 0.5 * self.read_timeout_s:
+            self._quick_nones = 0  # a real wait for frames: not spinning
+            return
+        self._quick_nones += 1
+        if self._quick_nones < QUICK_NONES_BEFORE_BACKOFF:
+            return
+        self.stats.backoffs += 1
+        k = self._quick_nones - QUICK_NONES_BEFORE_BACKOFF
+        self._stop.wait(min(self.reopen_s, 0.01 * (2.0 ** min(k, 10))))
 
     def _process(self, frame: Any) -> None:
         self.last_t_read_s = self.clock()

@@ -135,3 +135,44 @@ def test_a_frozen_driver_re_delivering_one_image_under_fresh_stamps_is_dropped()
     _run_until(w, lambda: len(delivered) >= 3, 3.0)
     assert [fid for fid, _ in tracker.seen] == [1, 4, 5]  # 2 and 3: the image of frame 1 again
     assert w.stats.frozen == 2
+
+
+class DeadServerSource:
+    """A camera server that closes every connection at once (the fault matrix's camera_dies_3s):
+    each read reconnects, fails and returns None immediately; then the camera comes back."""
+
+    def __init__(self, dead_until: float) -> None:
+        self.reads = 0
+        self.dead_until = dead_until
+        self.i = 0
+
+    def read(self, timeout_s: float = 0.5):
+        self.reads += 1
+        if time.monotonic() < self.dead_until:
+            return None
+        time.sleep(0.02)
+        self.i += 1
+        return F(self.i, time.monotonic() - 0.01)
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_source_failing_at_once_on_every_read_does_not_spin_and_frames_resume() -> None:
+    src = DeadServerSource(time.monotonic() + 1.0)
+    delivered: list = []
+    w = CameraWorker(lambda: src, FrameMissTracker(), lambda: Core(), threading.Lock(),
+                     lambda res, fr, t: delivered.append(time.monotonic()), reopen_s=0.2, max_age_s=10.0)
+    w.start()
+    time.sleep(1.0)
+    reads_dead = src.reads
+    time.sleep(0.6)
+    w.stop()
+    assert reads_dead < 60  # was ~3000 reconnects a second before the back-off
+    assert w.stats.backoffs > 0
+    assert delivered and delivered[0] - (src.dead_until) < 0.35  # back within one back-off step of the camera
+
+
+class FrameMissTracker:
+    def process(self, frame, R, pred):
+        return FrameMiss(frame.t_capture_s, frame.frame_id)
