@@ -36,6 +36,7 @@ import numpy as np
 log = logging.getLogger("precland.camera")
 
 QUICK_NONES_BEFORE_BACKOFF = 5  # empty reads in a row, each back at once, before the worker pauses
+QUICK_READ_S = 0.005  # "at once": a read that waited for a frame (33 ms at 30 Hz) and refused it is not spinning
 
 
 class FrameSource(Protocol):
@@ -169,8 +170,8 @@ class CameraWorker:
         a second and take the CPU the control loop needs.  After QUICK_NONES_BEFORE_BACKOFF such
         reads in a row, wait 10 ms, doubling to ``reopen_s``; the first frame resets it.  An
         occasional dropped frame (one quick None) costs nothing."""
-        if read_took_s >= 0.5 * self.read_timeout_s:
-            self._quick_nones = 0  # a real wait for frames: not spinning
+        if read_took_s >= min(QUICK_READ_S, 0.5 * self.read_timeout_s):
+            self._quick_nones = 0  # it waited (for a frame it then refused, or for none): not spinning
             return
         self._quick_nones += 1
         if self._quick_nones < QUICK_NONES_BEFORE_BACKOFF:
