@@ -84,3 +84,35 @@ def test_daemon_signs_everything_and_ignores_unsigned_or_wrongly_signed_land() -
         assert frames > 50 and check.stats.unsigned_rejected == 0 and check.stats.bad_data == 0
 
     asyncio.run(asyncio.wait_for(_signed_daemon(body), 30))
+
+
+def test_a_replayed_signed_command_is_refused_and_counted() -> None:
+    """A recording of a correctly signed land command, sent again after the landing was aborted,
+    must not start a landing: its signature timestamp is not newer than the stream's last."""
+    from companion.daemon import MAV_CMD_USER_1
+
+    async def body(d: Daemon, fake: RawKeepingAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        gcs = MavCodec(255, 190, signing_key=KEY)
+        land = gcs.encode(mavlink.MAVLink_command_long_message(1, 191, MAV_CMD_USER_1, 0, 0, 0, 0, 0, 0, 0, 0))
+        for _ in range(30):  # retried as a GCS does while "timesync not converged"; each try freshly signed
+            fake.tr.sendto(land, fake.dst)
+            await asyncio.sleep(0.3)
+            if d.landing:
+                break
+            land = gcs.encode(mavlink.MAVLink_command_long_message(1, 191, MAV_CMD_USER_1, 0, 0, 0, 0, 0, 0, 0, 0))
+        assert d.landing
+        fake.tr.sendto(gcs.encode(mavlink.MAVLink_command_long_message(1, 191, MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)),
+                       fake.dst)
+        await wait_for(lambda: not d.landing, 5.0)
+        n_cmd = d.counters.commands
+        bad0 = d.autopilot_link.codec.stats.bad_signature
+        for _ in range(3):
+            fake.tr.sendto(land, fake.dst)  # the recording, replayed
+        await asyncio.sleep(0.5)
+        assert not d.landing and d.counters.commands == n_cmd
+        # counted (pymavlink reports a failed check both as a bad signature and via the unsigned
+        # callback, so each refused frame moves the counter by 2 here)
+        assert d.autopilot_link.codec.stats.bad_signature - bad0 >= 3
+
+    asyncio.run(asyncio.wait_for(_signed_daemon(body), 30))
