@@ -37,3 +37,33 @@ def test_two_seconds_of_total_loss_mid_descent_is_held_with_the_reason(tmp_path)
     assert r.outcome.startswith("held"), r  # 2 s without attitude: never continued blind
     assert "stale" in (r.end_reason or ""), r.end_reason
     assert r.record_complete, r.replay
+
+
+def _triggered(r):
+    if not r.triggered:
+        pytest.fail(f"the landing ended before DESCENT, so the fault never came: {r.outcome}")
+
+
+def test_pilot_mode_switch_mid_descent_is_never_fought(tmp_path):
+    r = _run(tmp_path, "pilot_mode_switch")
+    _triggered(r)
+    assert r.outcome.startswith("held: mode changed to AUTO.LOITER: pilot has control"), r.outcome
+    assert r.proxy.get("mode_changed_to") and not r.proxy.get("setpoints_after") and not r.proxy.get("mode_requests_after")
+    assert r.record_complete, r.replay
+
+
+def test_sigkill_mid_descent_then_restart_comes_back_idle_and_hands_guided_nogps_to_loiter(tmp_path):
+    r = _run(tmp_path, "companion_sigkill", "ardupilot")
+    _triggered(r)
+    assert r.safe and "restarted idle" in r.outcome, r.outcome
+    assert not r.proxy.get("setpoints_after"), r.proxy  # the new process never streamed
+    # the vehicle was either already down (GUID_TIMEOUT kept it descending) or handed to LOITER
+    assert r.touchdown is not None or "asking LOITER" in r.outcome, r.outcome
+    assert r.replay.startswith("cut short") and "replay exit 0" in r.replay, r.replay
+
+
+def test_abort_flood_from_a_foreign_system_is_refused_and_the_landing_goes_on(tmp_path):
+    r = _run(tmp_path, "foreign_abort_flood")
+    _triggered(r)
+    assert r.outcome.startswith("landed"), r.outcome
+    assert r.proxy.get("injected") == 200 and r.proxy.get("acks_from_daemon") == {2: 200}, r.proxy
