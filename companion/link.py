@@ -32,6 +32,7 @@ from .transport import MavEndpoint
 
 log = logging.getLogger("precland.daemon")
 
+ORPHAN_WINDOW_S = 5.0  # after our first heartbeat: the autopilot in our offboard mode then is our predecessor's
 MAX_FUTURE_STAMP_S = 0.2  # a sample may not claim to be from later than its arrival (+ mapping noise)
 
 # Streams we ask for: config field -> message id / name.
@@ -64,6 +65,8 @@ class Counters:
     max_tick_late_ms: float = 0.0
     commands: int = 0
     denied: int = 0
+    reboots: int = 0  # autopilot reboots seen (time_boot_ms went back)
+    foreign_commands: int = 0  # from a system that is neither a configured GCS nor ours: refused
 
     def sample(self, name: str) -> None:
         self.samples[name] = self.samples.get(name, 0) + 1
@@ -125,6 +128,7 @@ class LinkSide:
         self._p_ref_hpa: float | None = None
         self._mono_ref_m: float | None = None  # ALTITUDE.altitude_monotonic at home level
         self._rel_alt_m: float | None = None
+        self._ap_boot_ms: int | None = None  # the autopilot's last ATTITUDE_QUATERNION.time_boot_ms (reboot check)
 
     # The handler of each message type, filled in by the Daemon (link + session handlers).
     _handlers: dict[str, Callable[[Any, MAVLinkMessage, float, bool], None]] = {}
@@ -208,7 +212,31 @@ class LinkSide:
         if lost is not None:
             self._pilot_took_over(t, lost)
         if first:
+            self._first_heartbeat_s = t
             self._request_streams(t)
+        self._check_orphan(t)
+
+    def _check_orphan(self, t: float) -> None:
+        """Just started and the autopilot is armed in *our* offboard mode with no landing of ours: the
+        previous daemon died mid-landing (SIGKILL, crash, power) and systemd restarted us.  Nobody
+        streams setpoints: ArduPilot's GUIDED_NOGPS would level and hover without holding position
+        (GUID_TIMEOUT), so hand it to the hold mode, as a clean stop does.  Only in the first
+        ORPHAN_WINDOW_S after our first heartbeat, once: later, another program may have chosen
+        that mode and we never fight it.  Never resumes the landing."""
+        ad = self.adapter
+        t0 = getattr(self, "_first_heartbeat_s", None)
+        if (ad is None or t0 is None or getattr(self, "_orphan_checked", False) or self.landing
+                or getattr(self, "sensor", None) is not None):
+            return
+        if t - t0 > ORPHAN_WINDOW_S:
+            self._orphan_checked = True
+            return
+        if ad.armed and ad.custom_mode == ad.offboard_mode:
+            self._orphan_checked = True
+            name = ad.mode_name(ad.custom_mode)
+            ad.hand_back_orphan(t)
+            self._announce(f"precland: autopilot in {name} without a landing of ours (companion restarted?): "
+                           f"asking {ad.mode_name(ad.hold_mode)}")
 
     def _h_timesync(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if msg.tc1 != 0 and not from_ap:
@@ -245,8 +273,27 @@ class LinkSide:
         self.counters.unsynced_samples += 1
         return False
 
+    def _check_reboot(self, t: float, time_boot_ms: int) -> None:
+        """time_boot_ms going back by more than timesync.reset_jump_s: the autopilot rebooted.  Every
+        autopilot stamp mapped through the old TIMESYNC would now be wrong by its former uptime,
+        so the mapping is dropped at once (samples are refused until TIMESYNC re-converges), and a
+        landing in progress is handed back (:meth:`_autopilot_rebooted`)."""
+        last = self._ap_boot_ms
+        self._ap_boot_ms = time_boot_ms
+        if last is None or time_boot_ms >= last - self.cfg.timesync.reset_jump_s * 1e3:
+            return
+        self.counters.reboots += 1
+        self.timesync.restart()
+        text = (f"precland: autopilot rebooted (time_boot_ms {last / 1e3:.1f} s -> {time_boot_ms / 1e3:.1f} s): "
+                "clocks re-synchronising")
+        log.warning("%s", text)
+        self._autopilot_rebooted(t, text)
+
     def _h_attitude_q(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
-        if not from_ap or not self._synced():
+        if not from_ap:
+            return
+        self._check_reboot(t, int(msg.time_boot_ms))
+        if not self._synced():
             return
         s = tm.attitude_from_quaternion(msg, self._to_local)
         if s is not None:
@@ -413,6 +460,12 @@ class LinkSide:
 
     def _pilot_took_over(self, t: float, reason: str) -> None:
         raise NotImplementedError  # companion.session.LandingSession
+
+    def _autopilot_rebooted(self, t: float, text: str) -> None:
+        raise NotImplementedError  # companion.session.LandingSession
+
+    def _announce(self, text: str) -> None:
+        self.statustext(text, mavlink.MAV_SEVERITY_WARNING)  # type: ignore[attr-defined]
 
 
 LINK_HANDLERS: dict[str, Callable[[Any, MAVLinkMessage, float, bool], None]] = {

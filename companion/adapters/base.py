@@ -138,7 +138,11 @@ class Adapter:
         elif self.state == AdapterState.ENGAGED and self.custom_mode != self.offboard_mode:
             self.state = AdapterState.LOST
             self.t_lost = t_s
-            self.reason = f"mode changed to {self.mode_name(self.custom_mode)}: pilot has control"
+            name = self.mode_name(self.custom_mode)
+            # RTL / LAND are what an autopilot's failsafe (RC or data-link loss, battery) switches to:
+            # say so, the operator must not look for a pilot who did nothing
+            who = "the autopilot has control (failsafe or pilot)" if ("RTL" in name or "LAND" in name) else "pilot has control"
+            self.reason = f"mode changed to {name}: {who}"
             log.warning("lost control: %s", self.reason)
             return self.reason
         return None
@@ -190,6 +194,16 @@ class Adapter:
             self._hold_until_s, self._hold_sent_s = t_s + HOLD_FOLLOW_UP_S, t_s
         else:
             self.reason = "idle"
+
+    def hand_back_orphan(self, t_s: float) -> None:
+        """The autopilot is in our offboard mode but we are not landing (a companion restarted
+        after it died mid-landing: nobody streams setpoints any more).  Ask for the hold mode,
+        with the hand-back's follow-up; never a setpoint, never our offboard mode."""
+        if self.state != AdapterState.IDLE:
+            return
+        self.send(self.set_mode_command(self.hold_mode))
+        self.reason = f"handed back in {self.mode_name(self.hold_mode)}"
+        self._hold_until_s, self._hold_sent_s = t_s + HOLD_FOLLOW_UP_S, t_s
 
     def follow_up(self, t_s: float) -> None:
         """After a hand-back to hold: re-send the hold request every ``retry_s`` while the heartbeat
