@@ -458,6 +458,9 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     why += f" — last: {ph[-1][1]} -> {ph[-1][2]}: {reason_class(ph[-1][3])}"
                 reasons[why] = reasons.get(why, 0) + 1
         lag = [_f(r.get("velocity_lag_s")) for r in g]
+        blind_t = [_f(r.get("blind_time_s")) for r in g]
+        blind_d = [_f(r.get("blind_drift_m")) for r in g]
+        tilt = [_f(r.get("tilt_cmd_band_rms_deg")) for r in g]
         out.append({
             "scenario": sc,
             "runs": len(g),
@@ -486,12 +489,12 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                                                      if math.isfinite(x)], 95),
             "hard_off_pad_contacts": sum(1 for r in g if r.get("outcome") == "landed_off_pad"
                                          and _f(r.get("touchdown_vz_mps")) < -1.0),
-            "blind_time_p50_s": _pct([_f(r.get("blind_time_s")) for r in g], 50),
-            "blind_time_max_s": max([x for x in (_f(r.get("blind_time_s")) for r in g) if math.isfinite(x)], default=None),
-            "blind_drift_p50_m": _pct([_f(r.get("blind_drift_m")) for r in g], 50),
-            "blind_drift_max_m": max([x for x in (_f(r.get("blind_drift_m")) for r in g) if math.isfinite(x)], default=None),
-            "tilt_cmd_band_rms_p50_deg": _pct([_f(r.get("tilt_cmd_band_rms_deg")) for r in g], 50),
-            "tilt_cmd_band_rms_p95_deg": _pct([_f(r.get("tilt_cmd_band_rms_deg")) for r in g], 95),
+            "blind_time_p50_s": _pct(blind_t, 50),
+            "blind_time_max_s": _pct(blind_t, 100),
+            "blind_drift_p50_m": _pct(blind_d, 50),
+            "blind_drift_max_m": _pct(blind_d, 100),
+            "tilt_cmd_band_rms_p50_deg": _pct(tilt, 50),
+            "tilt_cmd_band_rms_p95_deg": _pct(tilt, 95),
             "outcomes": outcomes,
             "failure_reasons": reasons,
             "wall_time_total_s": float(sum(_f(r.get("wall_time_s")) for r in g if math.isfinite(_f(r.get("wall_time_s"))))),

@@ -37,7 +37,7 @@ from typing import Any, Literal, Sequence
 import numpy as np
 
 from harness.camera import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
-from harness.metrics import blind_stretch, tilt_band_rms_deg
+from harness.metrics import blind_stretch, contiguous_stretches, tilt_band_rms_deg
 from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
                                      RangeSample, TargetGpsSample, VehicleNavSample)
 from guidance.lander import Lander
@@ -606,15 +606,9 @@ class _Recorder:
         ok = m & np.all(np.isfinite(est_v), axis=1)
         if ok.sum() < 20:
             return float("nan")
-        ts, ev = t[ok], est_v[ok]
-        # Only contiguous tracking: use the longest run of consecutive samples.
-        idx = np.flatnonzero(ok)
-        breaks = np.flatnonzero(np.diff(idx) > 1)
-        starts = np.r_[0, breaks + 1]
-        ends = np.r_[breaks + 1, len(idx)]
-        k = int(np.argmax(ends - starts))
-        sl = slice(starts[k], ends[k])
-        ts, ev = ts[sl], ev[sl]
+        # Only contiguous tracking: use the longest run of consecutive samples (the first of equals).
+        sl = max(contiguous_stretches(ok), key=lambda x: x.stop - x.start)
+        ts, ev = t[sl], est_v[sl]
         if len(ts) < 20:
             return float("nan")
         lags = np.arange(-0.3, 1.0 + 1e-9, 0.005)

@@ -22,7 +22,8 @@ import numpy as np
 MIN_STRETCH_S = 2.0
 
 
-def _stretches(mask: np.ndarray) -> list[slice]:
+def contiguous_stretches(mask: np.ndarray) -> list[slice]:
+    """The runs of consecutive True samples of ``mask``, as slices in sample order."""
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return []
@@ -42,7 +43,7 @@ def tilt_band_rms_deg(t_s: Sequence[float], roll_rad: Sequence[float], pitch_rad
     p = np.asarray(pitch_rad, dtype=float)
     m = np.asarray(mask, dtype=bool) & np.isfinite(r) & np.isfinite(p)
     sq, n = 0.0, 0
-    for sl in _stretches(m):
+    for sl in contiguous_stretches(m):
         ts = t[sl]
         if ts.size < 8 or ts[-1] - ts[0] < MIN_STRETCH_S:
             continue
@@ -71,4 +72,4 @@ def blind_stretch(t_touch_s: float | None, t_last_fix_s: float | None, est_err_a
     return max(0.0, float(t_touch_s - t_last_fix_s)), drift
 
 
-__all__ = ["tilt_band_rms_deg", "blind_stretch"]
+__all__ = ["contiguous_stretches", "tilt_band_rms_deg", "blind_stretch"]
