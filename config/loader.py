@@ -261,6 +261,40 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_yaml_extending(path: str | Path, subdir: str = "", _chain: tuple[str, ...] = ()) -> dict[str, Any]:
+    """:func:`load_yaml`, with a top-level ``extends: <name or path>`` resolved: the named file
+    (next to this one, else under ``config/<subdir>``) is loaded first and this file's keys merge over it,
+    section by section.  So a user's file says only what differs from, e.g., ``lander_tuned``.
+    A missing base or a cycle is a ConfigError naming the file and the ``extends`` key."""
+    p = Path(path)
+    src = str(path)
+    data = load_yaml(p)
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    if not isinstance(base_name, str) or not base_name.strip():
+        raise ConfigError(src, "extends", f"expected the name or path of a config file, got {base_name!r}")
+    cand = p.parent / base_name
+    base = next((c for c in (cand, cand.with_name(cand.name + ".yaml")) if c.is_file()), None)
+    if base is None:
+        base = resolve(base_name, subdir)
+    if not base.is_file():
+        where = CONFIG_DIR / subdir if subdir else CONFIG_DIR
+        raise ConfigError(src, "extends", f"no such config file {base_name!r} (looked next to this file and in {where})")
+    key = str(base.resolve())
+    if key in _chain or key == str(p.resolve()):
+        raise ConfigError(src, "extends", f"{base_name!r} extends itself (a cycle through {base})")
+    return _merge(load_yaml_extending(base, subdir, _chain + (str(p.resolve()),)), data)
+
+
 def load_config(path: str | Path, cls: type[T]) -> T:
     """Load YAML file ``path`` into the frozen dataclass ``cls``."""
     return from_dict(cls, load_yaml(path), source=str(path))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from config.loader import load_config, param, resolve
+from config.loader import from_dict, load_yaml_extending, param, resolve
 from estimation.height import HeightEstimatorConfig
 from estimation.inertial import TargetCvConfig
 from estimation.relative import RelativeEstimatorConfig
@@ -218,5 +218,10 @@ class LanderConfig:
 
 
 def load_lander_config(name_or_path: str | Path = "lander") -> LanderConfig:
-    """``config/lander.yaml`` by default; a name under config/ or a path otherwise."""
-    return load_config(resolve(name_or_path), LanderConfig)
+    """``config/lander.yaml`` by default; a name under config/ or a path otherwise.
+
+    A file may start with ``extends: lander_tuned`` (any lander file) and list only what differs:
+    e.g. an airframe's ``vehicle:`` section over shared gains (config/lander_light500.yaml).
+    """
+    path = resolve(name_or_path)
+    return from_dict(LanderConfig, load_yaml_extending(path), source=str(path))

@@ -64,7 +64,15 @@ class HarnessCamera:
         self.rng = rng
         self.cam = load_camera_config(scenario.camera)
         self.pad = load_pad_config(scenario.pad)
-        self.R_q_c = Rotation.from_matrix(self.cam.R_q_c_matrix)
+        # The world renders through the camera as really mounted (scenario camera_mount_error_deg);
+        # the tracker and the synthetic measurement's reconstruction keep the configured extrinsic.
+        from sitl.camera.geometry import mounted_R_q_c
+
+        self.R_q_c_cfg = Rotation.from_matrix(self.cam.R_q_c_matrix)
+        self.R_q_c = mounted_R_q_c(self.R_q_c_cfg, scenario.camera_mount_error_deg)
+        # synthetic mode: a body-frame vector seen by the true camera, read back through the configured one
+        self._R_mount_q: Rotation | None = (None if self.R_q_c is self.R_q_c_cfg
+                                            else self.R_q_c_cfg * self.R_q_c.inv())
         self.p_q_c = np.asarray(self.cam.t_q_c_m, dtype=float)
         self.dropouts = tuple(scenario.vision_dropouts)
         self.noise_m = 0.03  # thesis 4.3.1: 3 cm
@@ -182,6 +190,11 @@ class HarnessCamera:
             # at the stamp, so the measurement turns by the tilt the vehicle made between exposure and stamp.
             R_tilt_true = R_q0_e * R_e_q
             p_r = (self._tilt_at_stamp(t_cap) * R_tilt_true.inv()).apply(p_r)
+        if self._R_mount_q is not None:
+            # the real chain measures in the TRUE camera frame and turns it into Q with the configured
+            # extrinsic: p_q_meas = R_q_c_cfg R_q_c_true^T p_q (the CG-camera offset is small: ignored)
+            R_tilt_true = R_q0_e * R_e_q
+            p_r = (R_tilt_true * self._R_mount_q * R_tilt_true.inv()).apply(p_r)
         p_r = p_r + self.rng.normal(0.0, self.noise_m, 3)
         R_q0_m = R_q0_e * R_e_m
         return PadObservation(t_cap, p_r, np.eye(3) * self.noise_m**2, R_q0_m, len(self.pad.tags), fid)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional
 
-from config.loader import CONFIG_DIR, ConfigError, from_dict, load_config, param, resolve, to_dict
+from config.loader import CONFIG_DIR, ConfigError, from_dict, load_yaml, load_yaml_extending, param, resolve, to_dict
 
 Vec3 = tuple[float, float, float]
 
@@ -138,6 +138,12 @@ class ImuConfig:
     gyro_noise_radps: float = param(0.005, min=0.0, max=1.0, unit="rad/s")
     gyro_bias_sigma_radps: float = param(0.002, min=0.0, max=1.0, unit="rad/s", doc="stationary std")
     gyro_bias_tau_s: float = param(300.0, min=1.0, max=1e6, unit="s")
+    # Issue 12 mismatch: what calibration leaves behind.  A constant accelerometer bias (IMU axes),
+    # and the IMU board mounted rotated from the body (thrust) axes by (roll, pitch, yaw) deg: the
+    # autopilot levels the IMU, so its attitude estimate -- what ATTITUDE reports and what it flies
+    # -- is off the true body attitude by that rotation (a "tilt estimate 1-2 deg off").
+    accel_bias_mps2: Vec3 = (0.0, 0.0, 0.0)
+    mount_error_deg: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -221,6 +227,21 @@ class GpsGlitch:
 
 
 @dataclass(frozen=True)
+class VehicleScale:
+    """The simulated airframe as it really is, against its config file (issue 12 mismatch rows).
+
+    The Lander flies on what the user configured (``config/vehicles/<vehicle>.yaml`` through the
+    lander config); these scale the simulated truth only: mass (and inertia with it), every drag
+    coefficient, and the autopilot's attitude-loop time constant (1 / ``att_p_rp``; 2.0 = a loop
+    twice as slow).
+    """
+
+    mass: float = param(1.0, min=0.2, max=5.0)
+    drag: float = param(1.0, min=0.0, max=10.0)
+    attitude_tau: float = param(1.0, min=0.2, max=5.0)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One simulated world.  Loaded with :func:`load_scenario`."""
 
@@ -237,6 +258,10 @@ class Scenario:
     # stamps frames: the harness's lockstep camera and sitl's real-time camera stream.
     camera_stamp_offset_s: float = param(0.0, min=-0.5, max=0.5, unit="s")
     camera_stamp_jitter_s: float = param(0.0, min=0.0, max=0.2, unit="s")
+    # The camera as really mounted, against its config: (roll, pitch, yaw) deg about the camera's
+    # configured axes, applied to the world's camera only (the tracker keeps the configured extrinsic).
+    camera_mount_error_deg: Vec3 = (0.0, 0.0, 0.0)
+    vehicle_scale: VehicleScale = field(default_factory=VehicleScale)
     target_sysid: int = param(2, min=1, max=255)
     origin_lat_deg: float = param(47.3977, min=-90.0, max=90.0, unit="deg")
     origin_lon_deg: float = param(8.5456, min=-180.0, max=180.0, unit="deg")
@@ -321,17 +346,20 @@ class Scenario:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Scenario by name (``config/scenarios/<name>.yaml``) or path; ConfigError if bad.
 
-    ``name`` defaults to the file's stem when the file does not set it.
+    ``name`` defaults to the file's stem when the file does not set it.  A file may start with
+    ``extends: <scenario>`` and list only what differs (merged section by section).
     """
     path = resolve(name_or_path, "scenarios")
     if not path.exists():
         raise ConfigError(
             str(name_or_path), "", f"no such scenario (known: {', '.join(list_scenarios())})"
         )
-    sc = load_config(path, Scenario)
-    if sc.name == "unnamed":
-        sc = dataclasses.replace(sc, name=path.stem)
-    return sc
+    # ``extends: thesis`` (a scenario name or path): the file lists only what differs from that
+    # world.  The name is the file's own (or its stem), never inherited from the base.
+    data = load_yaml_extending(path, "scenarios")
+    if "name" not in load_yaml(path):
+        data["name"] = path.stem
+    return from_dict(Scenario, data, source=str(path))
 
 
 def list_scenarios() -> list[str]:

@@ -98,8 +98,9 @@ class OUBias:
 
 
 class Imu:
-    """Accelerometer (2.19): specific force + white noise (bias calibrated out, as the thesis says);
-    gyroscope (2.20): rates + white noise + decaying random-walk bias (2.21).
+    """Accelerometer (2.19): specific force + white noise (bias calibrated out, as the thesis says,
+    unless the scenario leaves a constant ``accel_bias_mps2``); gyroscope (2.20): rates + white noise
+    + decaying random-walk bias (2.21).  Both in the IMU's axes: the body's unless ``mount_error_deg``.
 
     Noise and bias are drawn in vectorised blocks (the IMU is the fastest sensor);
     the sequence depends only on the seed, not on how the world is stepped.
@@ -114,6 +115,26 @@ class Imu:
         self.gyro_bias = OUBias(np.full(3, cfg.gyro_bias_sigma_radps), cfg.gyro_bias_tau_s, self.period_s, rng)
         self._buf: list[list[float]] = []
         self._i = 0
+        # Issue 12 mismatch (ImuConfig): a constant accelerometer bias and the IMU rotated from the
+        # body axes.  Readings are in the IMU's axes, v_i = R_q_i^T v_q; identity / zero by default,
+        # and then skipped so the default readings stay bit-identical.
+        self._accel_bias = tuple(float(b) for b in cfg.accel_bias_mps2)
+        r, p, y = (math.radians(a) for a in cfg.mount_error_deg)
+        if r == 0.0 and p == 0.0 and y == 0.0:
+            self._R_i_q: tuple[tuple[float, float, float], ...] | None = None
+        else:
+            from scipy.spatial.transform import Rotation
+
+            R_q_i = Rotation.from_euler("ZYX", [y, p, r]).as_matrix()
+            self._R_i_q = tuple(tuple(float(v) for v in row) for row in R_q_i.T)
+
+    def _rot(self, v: list[float]) -> list[float]:
+        m = self._R_i_q
+        if m is None:
+            return v
+        return [m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+                m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+                m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2]]
 
     def _refill(self) -> None:
         c = self.cfg
@@ -144,6 +165,11 @@ class Imu:
             self._refill()
         e = self._buf[self._i]
         self._i += 1
+        if self._R_i_q is not None:
+            sf_q, w_q = self._rot(sf_q), self._rot(w_q)
+        ba = self._accel_bias
+        if ba[0] or ba[1] or ba[2]:
+            e = [e[0] + ba[0], e[1] + ba[1], e[2] + ba[2], e[3], e[4], e[5]]
         acc = np.array((sf_q[0] + e[0], sf_q[1] + e[1], sf_q[2] + e[2]))
         gyr = np.array((w_q[0] + e[3], w_q[1] + e[4], w_q[2] + e[5]))
         return ImuReading(t_s, acc, gyr)

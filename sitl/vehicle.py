@@ -24,6 +24,7 @@ times faster than numpy or scipy ``Rotation`` and allocates nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,6 +119,31 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     if not path.exists():
         raise ConfigError(str(name_or_path), "", "no such vehicle file in config/vehicles")
     return load_config(path, VehicleParams)
+
+
+def scaled_vehicle(params: VehicleParams, mass: float = 1.0, drag: float = 1.0, attitude_tau: float = 1.0) -> VehicleParams:
+    """The airframe as really built, against its file (scenario ``vehicle_scale``, issue 12).
+
+    ``mass`` scales the mass and the inertia together (same shape, heavier); ``drag`` every
+    translational and rotational drag coefficient; ``attitude_tau`` the attitude loop's time
+    constant 1 / ``att_p`` (the rate loop inside it is left alone: a slower or faster autopilot
+    tune, not a different airframe).  Scales of 1 return ``params`` itself.
+    """
+    if mass == 1.0 and drag == 1.0 and attitude_tau == 1.0:
+        return params
+    if mass <= 0 or drag < 0 or attitude_tau <= 0:
+        raise ValueError(f"vehicle scale must be positive: mass {mass}, drag {drag}, attitude_tau {attitude_tau}")
+    att = dataclasses.replace(params.attitude, att_p_rp=params.attitude.att_p_rp / attitude_tau,
+                              att_p_yaw=params.attitude.att_p_yaw / attitude_tau)
+    return dataclasses.replace(
+        params,
+        mass_kg=params.mass_kg * mass,
+        inertia_kgm2=tuple(j * mass for j in params.inertia_kgm2),  # type: ignore[arg-type]
+        drag_trans=tuple(c * drag for c in params.drag_trans),  # type: ignore[arg-type]
+        drag_rot=tuple(c * drag for c in params.drag_rot),  # type: ignore[arg-type]
+        drag_linear=tuple(c * drag for c in params.drag_linear),  # type: ignore[arg-type]
+        attitude=att,
+    )
 
 
 def mix(uz: float, mx: float, my: float, mz: float, arm: float, tau: float, f_max: float) -> tuple[float, float, float, float]:

@@ -49,7 +49,7 @@ from sitl.sensors import Barometer, Gps, Imu, Magnetometer, Rangefinder, SensorR
 from sitl.target import TargetMotion, TargetState
 from sitl.touchdown import TouchdownResult, deck_rect, make_touchdown, surface_below
 from sitl.truth_log import TruthLog
-from sitl.vehicle import RigidBody, VehicleParams, load_vehicle, quat_mul, quat_to_matrix, quat_yaw
+from sitl.vehicle import RigidBody, VehicleParams, load_vehicle, scaled_vehicle, quat_mul, quat_to_matrix, quat_yaw
 from sitl.wind import WindField
 
 HISTORY_S = 2.5
@@ -108,7 +108,9 @@ class World:
     def __init__(self, scenario: Scenario, seed: int, vehicle: VehicleParams | None = None) -> None:
         self.scenario = scenario
         self.seed = int(seed)
-        self.vehicle: VehicleParams = vehicle if vehicle is not None else load_vehicle(scenario.vehicle)
+        vs = scenario.vehicle_scale
+        self.vehicle: VehicleParams = vehicle if vehicle is not None else scaled_vehicle(
+            load_vehicle(scenario.vehicle), vs.mass, vs.drag, vs.attitude_tau)
         sc = scenario
         self._g = sc.gravity_mps2
         self.hover_thrust_norm: float = self.vehicle.hover_thrust_norm(self._g)

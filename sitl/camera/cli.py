@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .geometry import mounted_R_q_c
 from .render import CameraMotion, CameraSim
 from .server import FrameServer
 
@@ -41,13 +42,15 @@ class CameraStreamer:
         self.world = world
         rng = world.rng("camera_render") if hasattr(world, "rng") else np.random.default_rng(0)
         self.cam = sim or CameraSim.from_scenario(world.scenario, rng)
-        self.R_q_c = Rotation.from_matrix(self.cam.cam.R_q_c_matrix)
+        sc = getattr(world, "scenario", None)
+        # the camera as really mounted (scenario camera_mount_error_deg; the companion keeps its config)
+        self.R_q_c = mounted_R_q_c(Rotation.from_matrix(self.cam.cam.R_q_c_matrix),
+                                   getattr(sc, "camera_mount_error_deg", (0.0, 0.0, 0.0)))
         self.p_q_c_m = np.asarray(self.cam.cam.t_q_c_m, float)
         self.server = FrameServer(host, port)
         self._next_capture = float(world.t_s)
         # Capture-stamp error of the scenario (camera_stamp_offset_s / _jitter_s): the header carries
         # t + offset + jitter * N(0, 1) instead of the exposure instant; own stream, drawn only with jitter.
-        sc = getattr(world, "scenario", None)
         self._stamp_offset_s = float(getattr(sc, "camera_stamp_offset_s", 0.0) or 0.0)
         self._stamp_jitter_s = float(getattr(sc, "camera_stamp_jitter_s", 0.0) or 0.0)
         self._stamp_rng = world.rng("camera_stamp") if hasattr(world, "rng") else np.random.default_rng(1)

@@ -34,3 +34,16 @@ def true_R_q0_m(R_e_q: Rotation, R_e_m: Rotation) -> Rotation:
 
 def R_q_c_of(cam) -> Rotation:  # CameraConfig -> Rotation
     return Rotation.from_matrix(np.asarray(cam.R_q_c, float).reshape(3, 3))
+
+
+def mounted_R_q_c(R_q_c_configured: Rotation, mount_error_deg: tuple[float, float, float] | np.ndarray) -> Rotation:
+    """The camera's true mounting rotation: the configured one turned by the scenario's
+    ``camera_mount_error_deg`` (roll, pitch, yaw about the camera's own configured axes, issue 12).
+
+    The world renders through this; the tracker keeps the configured extrinsic, as on a vehicle
+    whose camera bracket is a little off.
+    """
+    err = [float(a) for a in mount_error_deg]
+    if not any(err):
+        return R_q_c_configured
+    return R_q_c_configured * Rotation.from_euler("xyz", err, degrees=True)
