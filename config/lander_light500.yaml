@@ -2,6 +2,8 @@
 # write it: lander_tuned's gains unchanged (no per-airframe tuning), only what the user knows of
 # the airframe -- its mass, a rough drag figure, the hover thrust the autopilot reports.
 extends: lander_tuned
+tracking:
+  touchdown_height_m: 0.06   # = the airframe's CG above its feet (docs/landing-core.md)
 vehicle:
   mass_kg: 0.5
   # mostly linear drag in truth; a user's single quadratic figure: ~1.6 N at 8 m/s -> 0.025

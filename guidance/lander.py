@@ -71,6 +71,10 @@ from guidance.wind import WindEstimator
 
 P = Phase
 
+#: 'contact' touchdown: how long a vehicle must have stopped descending with the rangefinder at its
+#: minimum (close to a surface) to count as on it; without the rangefinder, touchdown_stall_s.
+_RANGE_STALL_S = 0.1
+
 
 @dataclass
 class _Inertial:
@@ -767,11 +771,13 @@ class Lander:
         ``contact``: the prediction alone never cuts the motors (a vehicle that drifted past the deck's edge
         would fall the rest of the way, issue 12); two independent sources must agree:
 
-        - the rangefinder: three fresh readings in a row that are low (at most touchdown_height_m + 0.05 m,
-          or at the sensor's minimum if that minimum is at most ``rangefinder_contact_max_m``) while the
-          prediction is within 5 cm of touchdown_height_m (a 0.2 m sonar never reads the 0.12 m of a
-          landed CG; its minimum alone is ~10 cm of gear clearance, and cutting the motors there dropped
-          the vehicle at ~1 m/s; one reading can be a false short echo, 2.25);
+        - the rangefinder: three fresh readings in a row below touchdown_height_m + 0.05 m (a sensor that
+          reads the landed CG's height itself) while the prediction is within 5 cm of touchdown_height_m
+          (one reading can be a false short echo, 2.25); or, at the sensor's minimum (if that minimum is
+          at most ``rangefinder_contact_max_m``), the same with the vehicle stopped for
+          ``_RANGE_STALL_S`` (0.1 s) instead of ``touchdown_stall_s``: a 0.2 m sonar never reads the
+          0.12 m of a landed Pelican's CG, and its minimum alone left a light airframe's feet up to
+          10 cm above the deck, where cutting the motors dropped it at ~1.1 m/s;
         - a stall: commanded down (FINAL; it starts only with the height command down at the vehicle,
           so never while still climbing back from a go-around) yet the vehicle not moving
           vertically (two-sided, climbing is not a stall: the autopilot's climb rate |v_z| < 0.05 m/s,
@@ -790,18 +796,26 @@ class Lander:
                 return f"predicted height {h:.2f} m"
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0
-        else:
+        at_min = False
+        if tr.touchdown_confirm == "contact":
             if fresh_rng and self._range_low_n >= 3 and h <= tr.touchdown_height_m + 0.05:
                 d = float(rng.distance_m)
-                if d < tr.touchdown_height_m + 0.05 or rng.min_m <= tr.rangefinder_contact_max_m:
-                    what = f"at its minimum {rng.min_m:.2f} m" if d <= rng.min_m + 0.02 else f"{d:.2f} m"
-                    return f"rangefinder {what}, predicted height {h:.2f} m"
+                if d < tr.touchdown_height_m + 0.05 and d > rng.min_m + 0.02:
+                    return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"  # it reads the landed CG itself
+                at_min = rng.min_m <= tr.rangefinder_contact_max_m and d <= rng.min_m + 0.02
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and self._dh_cmd < 0.0 and (abs(float(v_q[2])) < 0.05 or abs(dh) < 0.05)
         if stalled:
             if self._touch_s is None:
                 self._touch_s = t_s
-            if t_s - self._touch_s > tr.touchdown_stall_s:
+            # A sonar at its minimum says "within min_m of a surface", not "on it": the feet can still
+            # be 10 cm up (a light airframe's CG sits lower than the sonar's minimum), and cutting the
+            # motors there dropped it at ~1.1 m/s.  So it only shortens the stall that proves contact.
+            need_s = min(tr.touchdown_stall_s, _RANGE_STALL_S) if at_min else tr.touchdown_stall_s
+            if t_s - self._touch_s > need_s:
+                if at_min:
+                    return (f"rangefinder at its minimum {rng.min_m:.2f} m and stopped descending for "
+                            f"{need_s:.2f} s, predicted height {h:.2f} m")
                 return f"stopped descending for {tr.touchdown_stall_s:.1f} s, predicted height {h:.2f} m"
             return ""
         self._touch_s = None

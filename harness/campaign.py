@@ -76,6 +76,22 @@ ISSUE11_ROWS = (
 LEGACY_LANDER = "lander_tuned_legacy"
 CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE11_ROWS + tuple(f"{n}@{LEGACY_LANDER}" for n in ISSUE11_ROWS)
 
+#: Issue 12: any airframe and the mismatch between what the user configured and what flies.  Each
+#: airframe in the thesis world and in strong wind, flown with its user's lander config (lander_tuned's
+#: gains + that airframe's mass, drag figure and hover thrust: config/lander_<airframe>.yaml); the
+#: Pelican with each mismatch (the scenario's true airframe / sensors, or a lander config with a wrong
+#: hover-thrust guess); the fast racer on a car at 15 and 20 m/s; the single-tag pads.
+ISSUE12_ROWS = (
+    "light500_thesis@lander_light500", "light500_strong_wind@lander_light500",
+    "racer_fast_thesis@lander_racer_fast", "racer_fast_strong_wind@lander_racer_fast",
+    "mismatch_mass_heavy", "mismatch_mass_light", "mismatch_drag_half", "mismatch_drag_double",
+    "thesis@mismatch/lander_hover_high", "thesis@mismatch/lander_hover_low",
+    "mismatch_accel_bias", "mismatch_tilt_2deg", "mismatch_mount_2deg", "mismatch_att_slow", "mismatch_att_fast",
+    "fast_car_15@lander_racer_fast", "fast_car_20@lander_racer_fast",
+    "thesis_single020", "thesis_single030",
+)
+CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE12_ROWS
+
 
 def split_grid_name(name: str) -> tuple[str, str | None]:
     """A grid row "scenario" or "scenario@lander" -> (scenario name or path, lander or None)."""

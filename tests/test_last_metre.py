@@ -179,9 +179,28 @@ def test_the_rangefinder_branch_fires_with_a_sensor_that_reads_its_minimum_when_
     w.fly_until_landed(L, t_end=90.0)
     assert L.phase == Phase.LANDED, L.transitions[-3:]
     why = _landed_reason(L)
-    assert "rangefinder at its minimum 0.20 m" in why, why
-    feet = np.interp(_t_landed(L), [h[0] for h in heights], [h[1] for h in heights])
-    assert feet < 0.15, feet  # close: the motors go off within a few centimetres of the deck
+    assert "rangefinder at its minimum 0.20 m and stopped descending" in why, why
+    assert _t_landed(L) >= w.contact_t, (_t_landed(L), w.contact_t)  # never with the feet in the air
+    assert _t_landed(L) - w.contact_t < 0.35, (_t_landed(L), w.contact_t)  # quicker than the bare stall (0.5 s)
+    assert w.contact_vz_mps > -0.6, w.contact_vz_mps  # a powered contact, not a drop
+
+
+def test_a_sonar_at_its_minimum_with_the_feet_still_up_is_not_a_touchdown() -> None:
+    """A light airframe: the CG sits 0.06 m over its feet, far below the 0.2 m sonar's minimum, so the sonar
+    reads its minimum with the feet ~0.14 m up.  Motors must stay on until the vehicle has stopped on the deck."""
+    global GEAR_M
+    old = GEAR_M
+    GEAR_M = 0.06
+    try:
+        w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                      range_min_m=0.2)
+        L = Lander(_tuned(touchdown_height_m=0.06))  # touchdown_height_m = its gear height, as documented
+        w.fly_until_landed(L, t_end=90.0)
+    finally:
+        GEAR_M = old
+    assert L.phase == Phase.LANDED and w.contact == "deck", (L.transitions[-3:], w.contact)
+    assert _t_landed(L) >= w.contact_t, (_t_landed(L), w.contact_t)
+    assert w.contact_vz_mps > -0.6, w.contact_vz_mps
 
 
 def test_a_single_false_short_reading_at_the_minimum_is_not_a_touchdown() -> None:
