@@ -78,6 +78,7 @@ class StreamsConfig:
     local_position_ned_hz: float = param(0.0, min=0.0, max=100.0, unit="Hz")
     altitude_hz: float = param(20.0, min=0.0, max=100.0, unit="Hz")
     distance_sensor_hz: float = param(20.0, min=0.0, max=100.0, unit="Hz")
+    extended_sys_state_hz: float = param(5.0, min=0.0, max=100.0, unit="Hz", doc="the autopilot's landed state: touchdown evidence")
     check_after_s: float = param(3.0, min=0.5, max=60.0, unit="s", doc="when to check the streams arrive")
     min_fraction: float = param(0.5, min=0.0, max=1.0, doc="a stream is OK above this fraction of its rate")
 

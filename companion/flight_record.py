@@ -98,6 +98,7 @@ SAMPLE_METHODS: dict[str, str] = {
     "TargetGpsSample": "on_target_gps",
     "BaroSample": "on_baro",
     "RangeSample": "on_range",
+    "LandedStateSample": "on_landed_state",
 }
 DETECTION_TYPES = ("PadObservation", "FrameMiss")
 _TYPES: dict[str, type] = {
@@ -440,6 +441,9 @@ class RecordingLander:
 
     def on_range(self, s: Any) -> None:
         self._sample("on_range", s)
+
+    def on_landed_state(self, s: Any) -> None:
+        self._sample("on_landed_state", s)
 
     def on_frame_detections(self, obs: Any) -> None:
         self._rec.detection(self._clock(), obs)

@@ -43,6 +43,7 @@ STREAMS = {
     "local_position_ned_hz": (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
     "altitude_hz": (mavlink.MAVLINK_MSG_ID_ALTITUDE, "ALTITUDE"),
     "distance_sensor_hz": (mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR, "DISTANCE_SENSOR"),
+    "extended_sys_state_hz": (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE"),
 }
 # With signing on, these must be signed to have any effect; telemetry may come unsigned.
 _MUST_BE_SIGNED = {mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_COMMAND_INT}
@@ -383,6 +384,11 @@ class LinkSide:
             if s is not None or msg.orientation == mavlink.MAV_SENSOR_ROTATION_PITCH_270:
                 self._feed("range", "on_range", s, t)
 
+    def _h_extended_sys_state(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
+        # the autopilot's land detector: touchdown evidence for the core (no timestamp: arrival time)
+        if from_ap:
+            self._feed("landed_state", "on_landed_state", tm.landed_state_from_extended_sys_state(msg, t), t)
+
     def _h_command_ack(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
         if not from_ap or self.adapter is None:
             return
@@ -479,6 +485,7 @@ LINK_HANDLERS: dict[str, Callable[[Any, MAVLinkMessage, float, bool], None]] = {
     "ALTITUDE": LinkSide._h_altitude,
     "SCALED_PRESSURE": LinkSide._h_scaled_pressure,
     "DISTANCE_SENSOR": LinkSide._h_distance,
+    "EXTENDED_SYS_STATE": LinkSide._h_extended_sys_state,
     "COMMAND_ACK": LinkSide._h_command_ack,
     "PARAM_VALUE": LinkSide._h_param_value,
 }

@@ -22,6 +22,7 @@ from estimation.measurements import (
     AttitudeSample,
     BaroSample,
     ImuSample,
+    LandedStateSample,
     RangeSample,
     Setpoint,
     TargetGpsSample,
@@ -204,6 +205,15 @@ def range_from_distance_sensor(msg: MAVLinkMessage, to_local: ToLocal) -> RangeS
     # ArduPilot reports max + 1 cm, PX4 UINT16_MAX or 0 when nothing is in range.
     dist = d if (lo <= d <= hi and msg.current_distance not in (0, 65535)) else None
     return RangeSample(t_s=t, distance_m=dist, min_m=lo, max_m=hi)
+
+
+def landed_state_from_extended_sys_state(msg: MAVLinkMessage, t_rx_s: float) -> LandedStateSample | None:
+    """EXTENDED_SYS_STATE -> LandedStateSample stamped with its arrival (the message has no time);
+    a value outside MAV_LANDED_STATE is refused (None), not guessed."""
+    ls = int(getattr(msg, "landed_state", -1))
+    if not 0 <= ls <= 4:
+        return None
+    return LandedStateSample(t_s=float(t_rx_s), landed_state=ls)
 
 
 # --------------------------------------------------------------------------- commands out

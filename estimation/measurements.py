@@ -81,6 +81,21 @@ class RangeSample:
     max_m: float = 7.0
 
 
+#: MAV_LANDED_STATE values (MAVLink common.xml), so the core needs no MAVLink import.
+LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True)
+class LandedStateSample:
+    """The autopilot's own land detector (EXTENDED_SYS_STATE.landed_state, a MAV_LANDED_STATE value).
+
+    The message carries no timestamp: ``t_s`` is its arrival on the companion's clock.
+    """
+
+    t_s: float
+    landed_state: int
+
+
 @dataclass(frozen=True, eq=False)
 class PadObservation:
     """One camera frame's pad measurement, attitude-compensated (thesis 2.26).

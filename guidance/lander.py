@@ -38,6 +38,8 @@ from estimation.measurements import (
     BaroSample,
     FrameMiss,
     ImuSample,
+    LANDED_ON_GROUND,
+    LandedStateSample,
     PadObservation,
     Phase,
     RangeSample,
@@ -108,6 +110,10 @@ class Lander:
         self._baro: BaroSample | None = None
         self._range: RangeSample | None = None
         self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
+        #: the autopilot's land detector (EXTENDED_SYS_STATE): its last state, and when it last
+        #: changed to ON_GROUND (None = not on the ground since the last other state)
+        self._ap_landed_state: LandedStateSample | None = None
+        self._ap_on_ground_since: float | None = None
         self._last_imu: ImuSample | None = None
         #: (t_s, body rate resolved in Q0) per IMU sample, for the time-offset state's H_tau
         self._omega_q0: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
@@ -207,6 +213,18 @@ class Lander:
             self._range = s
             if self.height.initialised:
                 self.height.on_range(s, self._att.matrix_at(s.t_s))
+
+    def on_landed_state(self, s: LandedStateSample) -> None:
+        """The autopilot's own land detector (EXTENDED_SYS_STATE.landed_state): contact evidence."""
+        if not _finite_time(s.t_s):
+            return
+        if s.landed_state == LANDED_ON_GROUND:
+            prev = self._ap_landed_state
+            if self._ap_on_ground_since is None or prev is None or prev.landed_state != LANDED_ON_GROUND:
+                self._ap_on_ground_since = s.t_s
+        else:
+            self._ap_on_ground_since = None
+        self._ap_landed_state = s
 
     def on_frame_detections(self, obs: PadObservation | FrameMiss) -> None:
         """A processed frame, stamped with its capture time; fused there (delayed fusion)."""
@@ -798,6 +816,12 @@ class Lander:
             stalled = h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0
         at_min = False
         if tr.touchdown_confirm == "contact":
+            # the autopilot's land detector (thrust low, not moving, for its own confirmation time: PX4
+            # land_detector, ArduPilot land_complete), if it went to ON_GROUND during this FINAL and is fresh
+            ap, since = self._ap_landed_state, self._ap_on_ground_since
+            if (ap is not None and since is not None and t_s - ap.t_s < 1.0 and h < 0.5 and self._dh_cmd < 0.0
+                    and since >= t_s - self._sm.time_in_phase(t_s)):
+                return f"autopilot reports landed (EXTENDED_SYS_STATE ON_GROUND), predicted height {h:.2f} m"
             if fresh_rng and self._range_low_n >= 3 and h <= tr.touchdown_height_m + 0.05:
                 d = float(rng.distance_m)
                 if d < tr.touchdown_height_m + 0.05 and d > rng.min_m + 0.02:

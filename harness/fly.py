@@ -38,7 +38,7 @@ import numpy as np
 
 from harness.camera import HarnessCamera, vision_available  # noqa: F401 - vision_available is public here
 from harness.metrics import blind_stretch, contiguous_stretches, tilt_band_rms_deg
-from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, Phase,
+from estimation.measurements import (AttitudeSample, BaroSample, ImuSample, LandedStateSample, Phase,
                                      RangeSample, TargetGpsSample, VehicleNavSample)
 from guidance.lander import Lander
 from guidance.params import LanderConfig, load_lander_config
@@ -74,6 +74,7 @@ class LinkRates:
     nav_hz: float = 30.0
     baro_hz: float = 20.0
     range_hz: float = 20.0
+    landed_state_hz: float = 5.0  # EXTENDED_SYS_STATE (the daemon asks for 5 Hz)
 
 
 @dataclass(frozen=True)
@@ -245,7 +246,7 @@ def fly(
 
     base_dt = 0.01
     t_end = min(sc.duration_s, max_sim_s) if max_sim_s else sc.duration_s
-    next_t = {"att": 0.0, "imu": 0.0, "nav": 0.0, "baro": 0.0, "range": 0.0, "cam": 0.5, "ctl": 0.0}
+    next_t = {"att": 0.0, "imu": 0.0, "nav": 0.0, "baro": 0.0, "range": 0.0, "cam": 0.5, "ctl": 0.0, "landed": 0.0}
     pending: list[tuple[float, int, Any]] = []  # (deliver_at, seq, item)
     seq = 0
     started = False
@@ -294,6 +295,9 @@ def fly(
                 lander.on_nav(VehicleNavSample(t, np.asarray(nav.p_e_m), np.asarray(nav.v_e_mps)))
                 if led is not None:
                     led.on_nav(t, nav.p_e_m)
+        if t >= next_t["landed"] - 1e-9:
+            next_t["landed"] = t + 1.0 / link.landed_state_hz
+            lander.on_landed_state(LandedStateSample(t, int(ap.landed_state)))  # the autopilot's land detector
         if t >= next_t["cam"] - 1e-9:
             next_t["cam"] += cam_period
             item = cam.capture(t)

@@ -48,6 +48,7 @@ class FakeCore:
     def on_target_gps(self, s): self._n("target")
     def on_baro(self, s): self._n("baro")
     def on_range(self, s): self._n("range")
+    def on_landed_state(self, s): self._n("landed_state")
 
     def on_frame_detections(self, obs) -> None:
         self.detections += 1

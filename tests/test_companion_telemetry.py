@@ -108,6 +108,16 @@ def _sp(**kw) -> Setpoint:
     return Setpoint(**base)
 
 
+def test_extended_sys_state_landed_state_is_stamped_at_arrival_and_bad_values_refused() -> None:
+    from estimation.measurements import LANDED_ON_GROUND
+
+    msg = mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_ON_GROUND)
+    s = tm.landed_state_from_extended_sys_state(msg, 12.5)
+    assert s is not None and s.t_s == 12.5 and s.landed_state == LANDED_ON_GROUND == mavlink.MAV_LANDED_STATE_ON_GROUND
+    bad = mavlink.MAVLink_extended_sys_state_message(0, 9)
+    assert tm.landed_state_from_extended_sys_state(bad, 1.0) is None
+
+
 def test_setpoint_to_set_attitude_target_px4() -> None:
     R = Rotation.from_euler("ZYX", [0.3, 0.1, -0.05])
     m = tm.set_attitude_target(_sp(R_e_q_target=R), time_boot_ms=1234, target_system=1, target_component=1, yaw_enu_rad=0.0)

@@ -303,3 +303,43 @@ def test_a_go_around_with_the_error_gate_is_refused() -> None:
 
     with pytest.raises(ConfigError, match="go_around_error_m needs descent_gate 'contact'"):
         from_dict(TrackingParams, {"go_around_error_m": 0.5, "descent_gate": "error"}, source="t.yaml", prefix="tracking")
+
+
+def _fly_with_land_detector(ap_says_on_ground_after_s: float | None, *, stale_on_ground_at_start: bool = False):
+    """A sonar that cannot tell contact (0.3 m minimum, not accepted as evidence) and a long stall rule
+    (3 s), so only the autopilot's land detector (EXTENDED_SYS_STATE) can end the landing quickly: it
+    reports ON_GROUND ``ap_says_on_ground_after_s`` after the feet touch (None = never)."""
+    from estimation.measurements import LANDED_IN_AIR, LANDED_ON_GROUND, LandedStateSample
+
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  range_min_m=0.3)
+    L = Lander(_tuned(rangefinder_contact_max_m=0.1, touchdown_stall_s=3.0))
+    step = L.step
+
+    def step_with_land_detector(t):
+        if stale_on_ground_at_start:
+            L.on_landed_state(LandedStateSample(t, LANDED_ON_GROUND))  # stuck from before a hand launch
+        elif (ap_says_on_ground_after_s is not None and w.contact_t is not None
+              and t >= w.contact_t + ap_says_on_ground_after_s):
+            L.on_landed_state(LandedStateSample(t, LANDED_ON_GROUND))
+        else:
+            L.on_landed_state(LandedStateSample(t, LANDED_IN_AIR))
+        return step(t)
+
+    L.step = step_with_land_detector
+    w.fly_until_landed(L, t_end=90.0)
+    return w, L
+
+
+def test_the_autopilots_land_detector_is_touchdown_evidence() -> None:
+    w, L = _fly_with_land_detector(0.2)
+    assert L.phase == Phase.LANDED and w.contact == "deck", L.transitions[-3:]
+    assert "autopilot reports landed (EXTENDED_SYS_STATE ON_GROUND)" in _landed_reason(L), _landed_reason(L)
+    assert 0.2 <= _t_landed(L) - w.contact_t < 0.3  # as soon as it says so, not the 3 s stall
+
+
+def test_without_the_land_detector_the_stall_rule_still_lands() -> None:
+    w, L = _fly_with_land_detector(None, stale_on_ground_at_start=True)
+    assert L.phase == Phase.LANDED and w.contact == "deck", L.transitions[-3:]
+    assert "stopped descending" in _landed_reason(L), _landed_reason(L)  # ON_GROUND stuck since before FINAL never counts
+    assert _t_landed(L) - w.contact_t >= 3.0
