@@ -80,7 +80,8 @@ CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE11_ROWS + tuple(f"{n}@{LEGACY_LAN
 #: airframe in the thesis world and in strong wind, flown with its user's lander config (lander_tuned's
 #: gains + that airframe's mass, drag figure and hover thrust: config/lander_<airframe>.yaml); the
 #: Pelican with each mismatch (the scenario's true airframe / sensors, or a lander config with a wrong
-#: hover-thrust guess); the fast racer on a car at 15 and 20 m/s; the single-tag pads.
+#: hover-thrust guess); the fast racer on a car at 15 and 20 m/s; the single-tag pads, flown from a
+#: cruise height their one tag is detectable from (config/lander_single0*.yaml).
 ISSUE12_ROWS = (
     "light500_thesis@lander_light500", "light500_strong_wind@lander_light500",
     "racer_fast_thesis@lander_racer_fast", "racer_fast_strong_wind@lander_racer_fast",
@@ -88,7 +89,7 @@ ISSUE12_ROWS = (
     "thesis@mismatch/lander_hover_high", "thesis@mismatch/lander_hover_low",
     "mismatch_accel_bias", "mismatch_tilt_2deg", "mismatch_mount_2deg", "mismatch_att_slow", "mismatch_att_fast",
     "fast_car_15@lander_racer_fast", "fast_car_20@lander_racer_fast",
-    "thesis_single020", "thesis_single030",
+    "thesis_single020@lander_single020", "thesis_single030@lander_single030",
 )
 CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE12_ROWS
 
