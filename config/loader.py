@@ -261,11 +261,11 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+def merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
     out = dict(base)
     for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = merge_config(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -292,7 +292,7 @@ def load_yaml_extending(path: str | Path, subdir: str = "", _chain: tuple[str, .
     key = str(base.resolve())
     if key in _chain or key == str(p.resolve()):
         raise ConfigError(src, "extends", f"{base_name!r} extends itself (a cycle through {base})")
-    return _merge(load_yaml_extending(base, subdir, _chain + (str(p.resolve()),)), data)
+    return merge_config(load_yaml_extending(base, subdir, _chain + (str(p.resolve()),)), data)
 
 
 def load_config(path: str | Path, cls: type[T]) -> T:

@@ -52,6 +52,21 @@ def test_inline_lander_config_is_validated(tmp_path: Path) -> None:
     assert r.returncode == 2 and "lander.tracking.no_such_gain" in r.stderr and str(cfg) in r.stderr
 
 
+def test_inline_lander_config_may_extend_a_shipped_one(tmp_path: Path) -> None:
+    from companion.config import load_companion_config
+    from companion.session import load_lander_cfg
+    from guidance.params import load_lander_config
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("lander:\n  extends: lander_tuned\n  vehicle: {mass_kg: 0.5}\n")
+    lc = load_lander_cfg(load_companion_config(cfg))
+    tuned = load_lander_config("lander_tuned")
+    assert lc.vehicle.mass_kg == 0.5 and lc.vehicle.max_tilt_deg == tuned.vehicle.max_tilt_deg and lc.tracking == tuned.tracking
+    cfg.write_text("lander:\n  extends: no_such_lander\n")
+    r = run_cli("--config", str(cfg), "--check")
+    assert r.returncode == 2 and "lander.extends" in r.stderr and "no_such_lander" in r.stderr, r.stderr
+
+
 def test_missing_config_file(tmp_path: Path) -> None:
     r = run_cli("--config", str(tmp_path / "nope.yaml"))
     assert r.returncode == 2 and "file not found" in r.stderr
