@@ -25,17 +25,21 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from estimation.attitude_history import AttitudeHistory
-from estimation.measurements import PadObservation
-from sitl.camera import CameraMotion, CameraSim, load_camera_config
-from sitl.camera.geometry import R_q_c_of, camera_pose, true_p_rel_q0, true_R_q0_m
-from vision import Frame, PadTracker, TrackerConfig, load_camera, load_pad_layout
-from vision.pad_layout import tag_corners_m
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's packages, not an installed copy's
+
+from estimation.attitude_history import AttitudeHistory  # noqa: E402
+from estimation.measurements import PadObservation  # noqa: E402
+from harness.vision_rig import VisionRig  # noqa: E402
+from sitl.camera import CameraMotion, CameraSim, load_camera_config  # noqa: E402
+from sitl.camera.geometry import R_q_c_of, true_p_rel_q0, true_R_q0_m  # noqa: E402
+from vision import Frame, PadTracker, TrackerConfig  # noqa: E402
+from vision.pad_layout import tag_corners_m  # noqa: E402
 
 RANGES_M = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0, 20.0)
 
@@ -83,21 +87,19 @@ def pose_sample(rng, h, max_tilt, cam_cfg):
 
 # ------------------------------------------------------------------------------------------------
 def accuracy(cam_name: str, n: int, seed: int, pad: str = "default", ranges=RANGES_M):
-    cam_cfg = load_camera_config(cam_name)
-    sim = CameraSim(cam_cfg, pad, np.random.default_rng(seed))
-    camera, ext = load_camera(cam_name)
-    layout = load_pad_layout(pad)
+    rig = VisionRig.build(cam_name, pad, np.random.default_rng(seed))
+    cam_cfg, sim, camera, ext, layout = rig.cam_cfg, rig.sim, rig.camera, rig.ext, rig.layout
     rng = np.random.default_rng(seed + 1)
     rows, all_h = [], []
     for h in ranges:
-        trk = PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
-        search = PadTracker(camera, layout, TrackerConfig(search_on_window_miss=False), ext.R_q_c, ext.p_q_c_m)
+        trk = rig.tracker()
+        search = rig.tracker(TrackerConfig(search_on_window_miss=False))
         e_h, e_z, e_yaw, visible, found, found_search = [], [], [], 0, 0, 0
         for k in range(n):
             R_e_q, p_e_q = pose_sample(rng, h, 30.0, cam_cfg)
             R_e_m = Rotation.from_euler("z", rng.uniform(-math.pi, math.pi))
             p_e_m = np.zeros(3)
-            R_e_c, p_e_c = camera_pose(R_e_q, p_e_q, ext.R_q_c, ext.p_q_c_m)
+            R_e_c, p_e_c = rig.camera_pose(R_e_q, p_e_q)
             if not tags_in_view(camera, R_e_c, p_e_c, layout, R_e_m, p_e_m):
                 continue
             visible += 1
@@ -133,11 +135,8 @@ def print_accuracy(cam_name, rows):
 # ------------------------------------------------------------------------------------------------
 def synchronisation(n_frames: int, seed: int, h: float = 6.0):
     """Aggressive tracking: attitude oscillates (peak rates ~1.3 rad/s) while the pad moves."""
-    cam_name = "ueye752"
-    cam_cfg = load_camera_config(cam_name)
-    camera, ext = load_camera(cam_name)
-    layout = load_pad_layout("default")
-    sim = CameraSim(cam_cfg, "default", np.random.default_rng(seed), delay_s=0.05, delay_jitter_s=0.005)
+    rig = VisionRig.build("ueye752", "default", np.random.default_rng(seed), delay_s=0.05, delay_jitter_s=0.005)
+    sim = rig.sim
     rng = np.random.default_rng(seed + 7)
     att_rate, cam_rate, link_s, proc_s = 50.0, 20.0, 0.005, 0.005
 
@@ -150,8 +149,8 @@ def synchronisation(n_frames: int, seed: int, h: float = 6.0):
         return ((att(t).inv() * att(t + dt)).as_rotvec()) / dt
 
     pad_v = np.array([1.0, 0.3, 0.0])
-    trk_hist = PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
-    trk_last = PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
+    trk_hist = rig.tracker()
+    trk_last = rig.tracker()
     hist = AttitudeHistory(capacity=512)
     samples = [(k / att_rate, att(k / att_rate)) for k in range(int((n_frames / cam_rate + 1.0) * att_rate))]
     err_hist, err_last, att_err_last = [], [], []
@@ -165,9 +164,7 @@ def synchronisation(n_frames: int, seed: int, h: float = 6.0):
         R_true = att(t_cap)
         p_e_m = pad_v * t_cap
         p_e_q = p_e_m + np.array([0.4 * math.sin(t_cap), 0.3 * math.cos(0.7 * t_cap), h])
-        R_e_c, p_e_c = camera_pose(R_true, p_e_q, ext.R_q_c, ext.p_q_c_m)
-        motion = CameraMotion.from_body(R_true, omega_q(t_cap), np.zeros(3), ext.R_q_c)
-        img = sim.render(R_e_c, p_e_c, Rotation.identity(), p_e_m, t_s=t_cap, motion=motion)
+        img = rig.render_body(R_true, p_e_q, Rotation.identity(), p_e_m, t_s=t_cap, omega_q_radps=omega_q(t_cap))
         truth = true_p_rel_q0(R_true, p_e_q, p_e_m)
         pred = truth + rng.normal(0.0, 0.15, 3)
         R_at = hist.at(t_cap)
@@ -184,16 +181,14 @@ def synchronisation(n_frames: int, seed: int, h: float = 6.0):
 
 # ------------------------------------------------------------------------------------------------
 def make_frames(cam_name: str, n: int, seed: int):
-    cam_cfg = load_camera_config(cam_name)
-    sim = CameraSim(cam_cfg, "default", np.random.default_rng(seed))
-    camera, ext = load_camera(cam_name)
-    layout = load_pad_layout("default")
+    rig = VisionRig.build(cam_name, "default", np.random.default_rng(seed))
+    cam_cfg, sim, camera, ext, layout = rig.cam_cfg, rig.sim, rig.camera, rig.ext, rig.layout
     rng = np.random.default_rng(seed + 3)
     frames = []
     while len(frames) < n:
         h = float(np.exp(rng.uniform(np.log(1.0), np.log(20.0))))
         R_e_q, p_e_q = pose_sample(rng, h, 20.0, cam_cfg)
-        R_e_c, p_e_c = camera_pose(R_e_q, p_e_q, ext.R_q_c, ext.p_q_c_m)
+        R_e_c, p_e_c = rig.camera_pose(R_e_q, p_e_q)
         if not tags_in_view(camera, R_e_c, p_e_c, layout, Rotation.identity(), np.zeros(3)):
             continue
         img = sim.render(R_e_c, p_e_c, Rotation.identity(), np.zeros(3), t_s=0.0)
@@ -253,12 +248,8 @@ def render_speed(cam_name: str, n: int, seed: int) -> float:
 
 # ------------------------------------------------------------------------------------------------
 def false_detections(n: int, seed: int):
-    cam_name = "ueye752"
-    cam_cfg = load_camera_config(cam_name)
-    sim = CameraSim(cam_cfg, "default", np.random.default_rng(seed + 100))
-    camera, ext = load_camera(cam_name)
-    layout = load_pad_layout("default")
-    trk = PadTracker(camera, layout, None, ext.R_q_c, ext.p_q_c_m)
+    rig = VisionRig.build("ueye752", "default", np.random.default_rng(seed + 100))
+    sim, trk = rig.sim, rig.tracker()
     rng = np.random.default_rng(seed + 101)
     far = np.array([1e5, 1e5, 0.0])
     obs_count, raw_tags = 0, 0
