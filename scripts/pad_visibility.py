@@ -13,8 +13,8 @@ For each camera (config/cameras/*.yaml) x pad (config/pads/*.yaml) x condition:
   - lowest: the smallest height at which some tag is still measured by the tracker *tracking* (the
     true P_r plus 2 cm noise as its prediction: windowed, search on a window miss), i.e. where the
     pad leaves the view in the final descent (``tracking.blind_height_m`` must be above it);
-  - gaps: coarse heights between the two where the tracking tracker missed (a pad seen
-    continuously from the highest to the lowest height has none).
+  - gaps: coarse heights between the two (more than 15 % from either) where the tracking tracker
+    missed (a pad seen continuously from the highest to the lowest height has none).
 Heights are of the vehicle's CG above the deck (the lander's height, (2.26)'s P_r z); the JSON also
 gives the camera's height.  Each frame: the CG wanders N(0, 0.01 + 0.01 h) m horizontally (hover;
 and the tag falls on different pixel phases), body rates ~0.1 rad/s, velocity ~0.2 m/s.  Conditions: ``centred`` -- level, CG over the landing point (pad
@@ -60,6 +60,7 @@ LOW_ABS_TOL_M = 0.01
 PREDICTION_SIGMA_M = 0.02  # the tracking tracker's prediction error (a converged relative estimator)
 OMEGA_SIGMA_RADPS = 0.1  # hover-sized body rates and velocity: the renderer's motion blur
 VEL_SIGMA_MPS = 0.2
+GAP_BAND = 0.15
 #: per-frame horizontal wander of the CG, m: a + b h.  A hovering vehicle is never exactly still, and
 #: near the search limit whether a ~15 px tag decodes depends on where it falls on the pixel grid
 #: (measured, hd1280 default pad, one fixed pose per height: the limit moved 28-36 m with 0.1-1.5 m
@@ -188,9 +189,12 @@ def lowest(probe: Probe, grid=GRID_M, abs_tol_m: float = LOW_ABS_TOL_M) -> tuple
     return hi, False
 
 
-def gaps(probe: Probe, low_m: float, high_m: float, grid=GRID_M) -> list[float]:
-    """Coarse heights strictly between the two limits where the tracking tracker missed."""
-    return [h for h in grid if low_m < h < high_m and not probe.sample(h, tracking=True).detected]
+def gaps(probe: Probe, low_m: float, high_m: float, grid=GRID_M, band: float = GAP_BAND) -> list[float]:
+    """Coarse heights between the two limits where the tracking tracker missed, leaving out the
+    ``band`` (relative) next to each limit: detection fades there over ~10 % of the height (the vote is
+    a coin toss right at a limit), which is the limit's own width, not a hole in the coverage."""
+    lo, hi = low_m * (1.0 + band), high_m * (1.0 - band)
+    return [h for h in grid if lo < h < hi and not probe.sample(h, tracking=True).detected]
 
 
 def measure(camera: str, pad: str, cond: Condition, seed: int, frames: int = 3, need: int = 2) -> dict:
