@@ -242,6 +242,10 @@ def main(argv=None) -> int:
         ap.error(f"--need must be in 1..--frames ({args.frames}), got {args.need}")
     cameras = [c for c in args.cameras.split(",") if c] or names("cameras")
     pads = [p for p in args.pads.split(",") if p] or names("pads")
+    for kind, asked in (("cameras", cameras), ("pads", pads)):
+        unknown = sorted(set(asked) - set(names(kind)))
+        if unknown:
+            ap.error(f"--{kind}: no config/{kind}/<name>.yaml for {', '.join(unknown)} (shipped: {', '.join(names(kind))})")
     cv2.setNumThreads(1)  # one core: the detector and the renderer in this thread
     t0 = time.perf_counter()
     rows = [measure(c, p, cond, args.seed, args.frames, args.need) for c in cameras for p in pads for cond in CONDITIONS]
