@@ -7,6 +7,7 @@ configured rotation), and ``extends:`` so each mismatch row is the thesis world 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -37,8 +38,11 @@ def test_lander_config_extends_keeps_the_base_gains_and_overrides_only_what_it_l
     base, light = load_lander_config("lander_tuned"), load_lander_config("lander_light500")
     assert light.vehicle.mass_kg == 0.5 and light.vehicle.hover_thrust_init == 0.44
     assert light.vehicle.max_tilt_deg == base.vehicle.max_tilt_deg  # merged key by key, not replaced
-    for section in ("tracking", "relative", "height", "acquisition", "rendezvous", "wind"):
+    for section in ("relative", "height", "acquisition", "rendezvous", "wind"):
         assert getattr(light, section) == getattr(base, section), section  # one set of gains
+    # tracking: the gains too; only the gear-height reference differs (docs/landing-core.md)
+    assert light.tracking.touchdown_height_m == 0.06
+    assert dataclasses.replace(light.tracking, touchdown_height_m=base.tracking.touchdown_height_m) == base.tracking
 
 
 def test_extends_errors_name_the_file_and_the_key(tmp_path):
