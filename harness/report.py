@@ -21,6 +21,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from harness.fly import THESIS_TABLE_4_2
+from harness.goals import goal_for, verdict
 
 #: The Table 4.2 rows: (label, summary key, thesis key, unit).
 TABLE_4_2_ROWS = (
@@ -252,6 +253,20 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
             f"{_fmt(s.get('blind_drift_p50_m'))} / {_fmt(s.get('blind_drift_max_m'))} | "
             f"{_fmt(s.get('tilt_cmd_band_rms_p50_deg'), 2)} / {_fmt(s.get('tilt_cmd_band_rms_p95_deg'), 2)} |"
         )
+    goal_rows = [(s, goal_for(s["scenario"])) for s in summary]
+    goal_rows = [(s, g) for s, g in goal_rows if g is not None]
+    if goal_rows:
+        L.append("\n## Against the issues' goals\n")
+        L.append("Each row the open issues set a goal for (harness/goals.py: issue 11's rows with the default "
+                 "lander; issue 12's airframes, mismatches, fast cars and single-tag pads, and the Pelican's "
+                 "thesis and strong-wind rows), the goal, and what the row misses of it.\n")
+        L.append("| scenario | issue | goal | runs | success | p95 [m] | v_z p95 [m/s] | verdict |")
+        L.append("|---|---|---|---|---|---|---|---|")
+        for s, g in goal_rows:
+            miss = verdict(g, s)
+            L.append(f"| {s['scenario']} | {g.issue} | {g.text()} | {s['runs']} | {100 * s['success_rate']:.0f} % | "
+                     f"{_fmt(s['touchdown_error_p95_m'])} | {_fmt(s.get('touchdown_descent_speed_p95_mps'), 2)} | "
+                     f"{'met' if not miss else 'missed: ' + '; '.join(miss)} |")
     L.append("\nScenario definitions (config/scenarios/):\n")
     for s in summary:
         L.append(f"- **{s['scenario']}**: {facts[s['scenario']].get('description', '')}")
