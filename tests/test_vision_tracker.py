@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 from estimation.measurements import FrameMiss, PadObservation
 from sitl.camera import CameraSim
 from sitl.camera.geometry import true_p_rel_q0, true_R_q0_m
-from vision import Frame, PadTracker, TrackerConfig, load_camera, load_pad_layout
+from vision import Frame, PadTracker, TrackerConfig, WindowConfig, load_camera, load_pad_layout
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +129,49 @@ def test_read_only_frames_from_the_socket_are_processed(setup):
     assert isinstance(trk.process(Frame(0, 0.0, ro), Rotation.identity(), None), PadObservation)
     assert isinstance(trk.process(Frame(1, 0.0, ro), Rotation.identity(), np.array([0.0, 0.0, -5.0])), PadObservation)
     assert trk.stats.errors == 0
+
+
+def _pad_near_edge(setup, u_px: float, v_px: float, h_m: float):
+    """A level vehicle h_m above the ground, the pad placed so its centre images at (u_px, v_px)."""
+    camera, ext, layout, sim = setup
+    R_e_q = Rotation.identity()
+    p_e_q = np.array([0.0, 0.0, h_m])
+    ray = camera.undistort_points(np.array([[u_px, v_px]]))[0]
+    R_e_c = R_e_q * (ext.R_q_c if isinstance(ext.R_q_c, Rotation) else Rotation.from_matrix(ext.R_q_c))
+    p_e_c = p_e_q + R_e_q.apply(ext.p_q_c_m)
+    d_e = R_e_c.apply([ray[0], ray[1], 1.0])
+    p_e_m = p_e_c + d_e * (-p_e_c[2] / d_e[2])  # where that pixel's ray meets the ground
+    p_e_m[2] = 0.0
+    img = sim.render_from_body(R_e_q, p_e_q, Rotation.identity(), p_e_m, t_s=0.0)
+    return img, R_e_q, true_p_rel_q0(R_e_q, p_e_q, p_e_m)
+
+
+@pytest.mark.parametrize("uv", [(45.0, 240.0), (707.0, 240.0), (376.0, 40.0), (376.0, 440.0)])
+def test_pad_near_the_image_edge_is_found_in_a_full_size_window(setup, uv):
+    """Issue 13: a window crossing the image border keeps its size, moved inside the image; the
+    tag is found in it, with no whole-frame search (the thesis's clamp below 85 % (4.2.2) sent
+    these frames to the whole frame, the detector's p99).  The same frames with the thesis rule
+    do fall back: the check can tell the two apart."""
+    camera, ext, layout, sim = setup
+    img, R_e_q, truth = _pad_near_edge(setup, *uv, h_m=5.0)
+    pred = truth + np.array([0.04, -0.03, 0.05])  # a prediction a few cm off
+    trk = _tracker(setup)
+    obs = trk.process(Frame(0, 0.0, img), R_e_q, pred)
+    assert isinstance(obs, PadObservation), uv
+    assert trk.last_mode == "track" and trk.stats.search_frames == 0 and trk.stats.window_fallbacks == 0
+    w = trk.last_window
+    assert 0 <= w.x0 and w.x1 <= camera.width_px and 0 <= w.y0 and w.y1 <= camera.height_px
+    assert w.x0 == 0 or w.x1 == camera.width_px or w.y0 == 0 or w.y1 == camera.height_px  # it met the border
+    from vision.compensation import predicted_in_camera
+
+    size, _, _ = trk._plan(predicted_in_camera(R_e_q.as_matrix(), trk.R_q_c, trk.p_q_c_m, pred))
+    cap_w, cap_h = trk.cfg.window.width_px, trk.cfg.window.height_px
+    want_w, want_h = (min(cap_w, size[0]), min(cap_h, size[1])) if size else (cap_w, cap_h)
+    assert w.x1 - w.x0 >= want_w - 1 and w.y1 - w.y0 >= want_h - 1  # not shrunk by the border
+    assert np.hypot(*(obs.p_rel_q0_m - truth)[:2]) < 0.02 * 5.0
+    for d in trk.last_detections:  # what was found lies in the region searched
+        assert np.all(d.corners_px >= [w.x0, w.y0]) and np.all(d.corners_px < [w.x1, w.y1])
+
+    thesis = PadTracker(camera, layout, TrackerConfig(window=WindowConfig(shift_inside=False)), ext.R_q_c, ext.p_q_c_m)
+    thesis.process(Frame(0, 0.0, img), R_e_q, pred)
+    assert thesis.stats.window_fallbacks == 1 and thesis.last_mode == "search"

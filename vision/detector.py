@@ -58,6 +58,11 @@ class DetectorConfig:
         doc="Gaussian pre-blur before a decimated search: sensor noise on flat areas otherwise makes the "
             "segmentation slow; tags it could hide are below what decimation finds anyway (0 = off)",
     )
+    flat_range_dn: float = param(
+        20.0, min=0.0, max=255.0, unit="DN",
+        doc="flat-area pre-blur (windows with small tags): only pixels whose 3x3 grey-level range is at "
+            "most this are blurred, so edges and tag cells keep their own values (0 = off)",
+    )
 
 
 @dataclass(frozen=True)
@@ -98,6 +103,23 @@ def _gaussian_taps(sigma: float) -> np.ndarray:
     return taps
 
 
+_K3 = np.ones((3, 3), np.uint8)
+
+
+def flat_blur(image: np.ndarray, sigma: float, max_range_dn: float) -> np.ndarray:
+    """``gaussian_blur`` on the flat areas only: a pixel whose 3x3 neighbourhood spans at most
+    ``max_range_dn`` grey levels takes its blurred value, every other pixel keeps its own.
+
+    Why: on sensor noise a flat deck or ground breaks into thousands of black/white specks in the
+    detector's adaptive threshold, and segmenting them is most of an un-blurred window's cost
+    (2-5x a blurred one).  A plain blur removes them but also softens the edges of tags under
+    ~16 px, which the detector then loses or fits less well; here the edges (and the tags' own
+    cells, whose neighbourhoods span far more than the noise) are not touched."""
+    blurred = gaussian_blur(image, sigma)
+    span = cv2.subtract(cv2.dilate(image, _K3), cv2.erode(image, _K3))
+    return np.where(span > max_range_dn, image, blurred)
+
+
 def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     """``cv2.GaussianBlur(image, (0, 0), sigma)`` for 8-bit images at half its cost: the same separable
     kernel and border (reflect-101) through ``cv2.sepFilter2D``, in float arithmetic where GaussianBlur
@@ -133,12 +155,13 @@ class TagDetector:
 
     def detect(
         self, image: np.ndarray | BlankImage, roi: tuple[int, int, int, int] | None = None, decimate: float | None = None,
-        prefilter: bool = False,
+        prefilter: bool = False, flat_prefilter: bool = False,
     ) -> list[TagDetection]:
         """Detect in ``image`` (uint8 HxW, or a :class:`BlankImage`: no tags) or its window ``roi`` =
         (x0, y0, x1, y1), end-exclusive.
 
-        ``prefilter``: blur by ``prefilter_sigma_px`` first (symmetric, so corners stay unbiased)."""
+        ``prefilter``: blur by ``prefilter_sigma_px`` first (symmetric, so corners stay unbiased);
+        ``flat_prefilter`` (without ``prefilter``): the same blur on flat areas only (:func:`flat_blur`)."""
         if isinstance(image, BlankImage):
             return []
         dec = snap_decimation(self.cfg.search_decimate if decimate is None else decimate)
@@ -153,6 +176,8 @@ class TagDetector:
             # scaled with decimation (0.8 px at 2, 1.2 px at 3): the blur is the anti-aliasing the
             # library's point-sampled decimation lacks
             sub = gaussian_blur(sub, self.cfg.prefilter_sigma_px * max(1.0, dec / 2.0))
+        elif flat_prefilter and self.cfg.prefilter_sigma_px > 0.0 and self.cfg.flat_range_dn > 0.0:
+            sub = flat_blur(sub, self.cfg.prefilter_sigma_px * max(1.0, dec / 2.0), self.cfg.flat_range_dn)
         raw = self._instance(dec).detect(sub)
         out: list[TagDetection] = []
         hh, ww = sub.shape[:2]

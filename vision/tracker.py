@@ -60,6 +60,11 @@ class TrackerConfig:
     track_prefilter_min_px: float = param(
         24.0, min=0.0, max=1000.0, unit="px",
         doc="pre-blur the window when the largest tag inside is at least this big after decimation")
+    track_flat_prefilter: bool = True  # a window not pre-blurred: blur its flat areas only (detector.flat_blur)
+    track_flat_max_decimate: float = param(
+        1.5, min=1.0, max=8.0,
+        doc="flat-area blur only up to this decimation: coarser, the window is cheap anyway, and the "
+            "filter would let tags of a few decimated pixels decode, whose corners spoil the joint fit")
 
 
 @dataclass
@@ -135,7 +140,10 @@ class PadTracker:
         if win is not None:
             self.stats.track_frames += 1
             self.last_mode, self.last_window, self.last_decimate = "track", win, dec
-            dets = self.detector.detect(image, win.roi, dec, prefilter=blur)
+            # no full blur (small tags): blur the flat areas only (the noise that makes it slow)
+            dets = self.detector.detect(image, win.roi, dec, prefilter=blur,
+                                        flat_prefilter=(not blur and self.cfg.track_flat_prefilter
+                                                        and dec <= self.cfg.track_flat_max_decimate))
             pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
             if pose is not None or not self.cfg.search_on_window_miss:
                 self.last_detections = dets
@@ -166,7 +174,10 @@ class PadTracker:
         prediction sigmas.  Decimation: the
         coarsest that leaves the largest tag wholly inside the window ``auto_px_per_decimate``
         pixels per decimation step.  Pre-blur when that tag stays big enough after decimation
-        (noise on flat deck/ground is what makes the detector slow).
+        (noise on flat deck/ground is what makes the detector slow); else, with
+        ``track_flat_prefilter``, the window's flat areas only are blurred (issue 13: those
+        un-blurred windows of 14-24 px tags were the detector's p99, 3-5 ms for 0.9 ms blurred),
+        which keeps the small tags and their corners as they are.
         """
         wc = self.cfg.window
         d = self.cfg.detector.track_decimate
