@@ -63,13 +63,40 @@ def R_enu_flu_to_R_ned_frd(R_e_q: Rotation) -> Rotation:
     return R_ENU_NED * R_e_q * R_FLU_FRD
 
 
+# The same two fixed rotations as quaternions (x, y, z, w): ENU<->NED is a half turn about
+# (1, 1, 0)/sqrt 2, FLU<->FRD a half turn about x.  The per-message conversions below compose
+# them with plain float arithmetic: scipy's Rotation costs ~50 us per product, and the
+# daemon converts every ATTITUDE_QUATERNION (100 Hz) and every setpoint (issue 13's CPU budget).
+_S = math.sqrt(0.5)
+_Q_ENU_NED = (_S, _S, 0.0, 0.0)
+_Q_FLU_FRD = (1.0, 0.0, 0.0, 0.0)
+
+
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """Hamilton product of (x, y, z, w) quaternions: the rotation ``a * b`` (b first, as scipy)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
 def mavlink_quat_to_R_e_q(q_wxyz: "np.ndarray | tuple[float, ...] | list[float]") -> Rotation:
-    """ATTITUDE_QUATERNION / SET_ATTITUDE_TARGET ``q`` (w, x, y, z; FRD->NED) -> R_e_q."""
-    return R_ned_frd_to_R_enu_flu(quat_wxyz_to_rotation(q_wxyz))
+    """ATTITUDE_QUATERNION / SET_ATTITUDE_TARGET ``q`` (w, x, y, z; FRD->NED) -> R_e_q
+    (= ``R_ned_frd_to_R_enu_flu(quat_wxyz_to_rotation(q))``, one scipy call instead of three)."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    return Rotation.from_quat(_qmul(_qmul(_Q_ENU_NED, (x, y, z, w)), _Q_FLU_FRD))
 
 
 def R_e_q_to_mavlink_quat(R_e_q: Rotation) -> list[float]:
-    return rotation_to_quat_wxyz(R_enu_flu_to_R_ned_frd(R_e_q))
+    """R_e_q -> MAVLink ``q`` (w, x, y, z; FRD->NED), w >= 0
+    (= ``rotation_to_quat_wxyz(R_enu_flu_to_R_ned_frd(R_e_q))``)."""
+    qx, qy, qz, qw = (float(c) for c in R_e_q.as_quat())
+    x, y, z, w = _qmul(_qmul(_Q_ENU_NED, (qx, qy, qz, qw)), _Q_FLU_FRD)
+    if w < 0:  # one hemisphere, so messages compare cleanly
+        w, x, y, z = -w, -x, -y, -z
+    return [w, x, y, z]
 
 
 def yaw_ned_to_enu(yaw_ned_rad: float) -> float:

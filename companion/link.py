@@ -22,6 +22,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from estimation.rotations import quat_to_matrix, yaw_from_matrix
+
 from .adapters import Adapter, flavour_from_heartbeat, make_adapter
 from .config import CompanionConfig
 from .frames import GeoRef
@@ -297,7 +299,8 @@ class LinkSide:
             return
         s = tm.attitude_from_quaternion(msg, self._to_local)
         if s is not None:
-            self.yaw_enu_rad = float(s.R_e_q.as_euler("ZYX")[0])
+            # as_euler("ZYX")[0] without scipy's Euler machinery (~40 us at 100 Hz); equal to 1e-12
+            self.yaw_enu_rad = yaw_from_matrix(quat_to_matrix(s.R_e_q.as_quat()))
         self._feed("attitude", "on_attitude", s, t)
 
     def _h_imu(self, msg: MAVLinkMessage, t: float, from_ap: bool) -> None:
