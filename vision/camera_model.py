@@ -88,6 +88,34 @@ class CameraModel:
         s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0 / np.maximum(p[:, 2], 1e-12))
         return np.stack([self.fx_px * p[:, 0] * s + self.cx_px, self.fy_px * p[:, 1] * s + self.cy_px], axis=1)
 
+    def project_one(self, x_m: float, y_m: float, z_m: float) -> tuple[float, float]:
+        """One point in C -> pixel (u, v), as :meth:`project` (NaN where it cannot be imaged).
+
+        The per-frame callers (window, local scale) project one to three points: OpenCV's and
+        numpy's per-call overhead (~20-60 us) is then most of the cost, so the pinhole model's
+        (4.3)-(4.9) run here on Python floats, the same formula as :meth:`_distort_normalized`."""
+        if self.model != "pinhole":
+            u, v = self.project(np.array([[x_m, y_m, z_m]]))[0]
+            return float(u), float(v)
+        if not z_m > 1e-9:
+            return math.nan, math.nan
+        return self._distort_one(x_m / z_m, y_m / z_m)  # (4.3), (4.4)
+
+    @functools.cached_property
+    def _dist_coeffs(self) -> tuple[float, ...]:
+        return tuple(float(c) for c in self.D)
+
+    def _distort_one(self, x: float, y: float) -> tuple[float, float]:
+        d = self._dist_coeffs
+        k1, k2, p1, p2, k3 = d[:5]
+        r2 = x * x + y * y  # (4.5)
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        if len(d) >= 8:
+            radial = radial / (1 + d[5] * r2 + d[6] * r2**2 + d[7] * r2**3)
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)  # (4.6)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y  # (4.7)
+        return self.fx_px * xd + self.cx_px, self.fy_px * yd + self.cy_px  # (4.8), (4.9)
+
     def _distort_normalized(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         d = self.D
         k1, k2, p1, p2, k3 = d[:5]
@@ -133,6 +161,11 @@ class CameraModel:
         if self.model == "pinhole" and not any(self.dist):
             return math.sqrt(self.fx_px * self.fy_px)  # (4.8)-(4.9) without distortion: J = diag(fx, fy)
         e = 1e-5
+        if self.model == "pinhole":  # the same finite difference on floats (called once per frame)
+            u0, v0 = self._distort_one(xn, yn)
+            u1, v1 = self._distort_one(xn + e, yn)
+            u2, v2 = self._distort_one(xn, yn + e)
+            return math.sqrt(abs(((u1 - u0) / e) * ((v2 - v0) / e) - ((u2 - u0) / e) * ((v1 - v0) / e)))
         p = np.array([[xn, yn, 1.0], [xn + e, yn, 1.0], [xn, yn + e, 1.0]])
         uv = self.project(p)
         J = np.stack([(uv[1] - uv[0]) / e, (uv[2] - uv[0]) / e], axis=1)

@@ -68,6 +68,11 @@ def tag_corners_t(size_m: float) -> np.ndarray:
 
 def R_m_t(tag: TagSpec) -> np.ndarray:
     """Rotation tag frame T -> pad frame M: at yaw 0, x_T -> -y_M, y_T -> +x_M, z_T -> z_M."""
+    return _R_m_t(tag).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _R_m_t(tag: TagSpec) -> np.ndarray:  # per frame in the pose solve: built once per tag
     base = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     c, s = math.cos(math.radians(tag.yaw_deg)), math.sin(math.radians(tag.yaw_deg))
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -76,7 +81,7 @@ def R_m_t(tag: TagSpec) -> np.ndarray:
 
 @functools.lru_cache(maxsize=256)
 def _corners_m(tag: TagSpec) -> np.ndarray:
-    return tag_corners_t(tag.size_m) @ R_m_t(tag).T + np.array([tag.x_m, tag.y_m, 0.0])
+    return tag_corners_t(tag.size_m) @ _R_m_t(tag).T + np.array([tag.x_m, tag.y_m, 0.0])
 
 
 def tag_corners_m(tag: TagSpec) -> np.ndarray:

@@ -69,11 +69,11 @@ def compute_window(
     """The window for a predicted pad centre ``p_c_m`` in C, or None (= process the full frame)."""
     if p_c_m is None:
         return None
-    p = np.asarray(p_c_m, float).reshape(3)
-    if not np.all(np.isfinite(p)) or (camera.model == "pinhole" and p[2] <= 1e-3):
+    x, y, z = (float(c) for c in np.asarray(p_c_m, float).reshape(3))
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)) or (camera.model == "pinhole" and z <= 1e-3):
         return None
-    uv = camera.project(p.reshape(1, 3))[0]  # (4.3)-(4.9)
-    if not np.all(np.isfinite(uv)):
+    uv = camera.project_one(x, y, z)  # (4.3)-(4.9)
+    if not (math.isfinite(uv[0]) and math.isfinite(uv[1])):
         return None
     w, h = float(cfg.width_px), float(cfg.height_px)
     if size_px is not None:
