@@ -24,10 +24,16 @@ WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
 
+_SIGN_ENU_NED = np.array([1.0, 1.0, -1.0])  # built once: these run for every telemetry message
+_SIGN_FLU_FRD = np.array([1.0, -1.0, -1.0])
+_SIGN_ENU_NED.setflags(write=False)
+_SIGN_FLU_FRD.setflags(write=False)
+
+
 def ned_to_enu(v_ned: np.ndarray) -> np.ndarray:
     """World vector(s) NED -> ENU (last axis of length 3)."""
     v = np.asarray(v_ned, dtype=float)
-    return v[..., [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
+    return v[..., [1, 0, 2]] * _SIGN_ENU_NED
 
 
 enu_to_ned = ned_to_enu  # the same permutation both ways
@@ -36,7 +42,7 @@ enu_to_ned = ned_to_enu  # the same permutation both ways
 def frd_to_flu(v_frd: np.ndarray) -> np.ndarray:
     """Body vector(s) FRD -> FLU (also body rates)."""
     v = np.asarray(v_frd, dtype=float)
-    return v * np.array([1.0, -1.0, -1.0])
+    return v * _SIGN_FLU_FRD
 
 
 flu_to_frd = frd_to_flu
