@@ -74,6 +74,8 @@ class Case:
     #   "sitl:LINE"     a line to sitl's console (a pilot's mode switch, the RC failsafe)
     #   "kill_restart"  SIGKILL the daemon, start it again as systemd would (Restart=on-failure)
     #   "disk_full"     the flight record's files may not grow any more (RLIMIT_FSIZE: EFBIG)
+    #   "clock_step"    the daemon's wall clock stepped +1 h, then -2 h 3 s later (scripts/fake_clock:
+    #                   time.time() & co. of that process only; its monotonic clock runs on)
     action: str = ""
     # The autopilot takes the vehicle (pilot / failsafe): once its heartbeat shows the new mode the
     # daemon must send no setpoint and no mode request; a touchdown after that is the autopilot's
@@ -124,6 +126,9 @@ CASES: tuple[Case, ...] = (
          LinkFault(inject=((77, fault_proxy.MAV_CMD_USER_2, 200, 100.0),))),
     Case("land_flood", "1000 land commands at 250 Hz mid-descent from the GCS", "landed",
          LinkFault(inject=((255, fault_proxy.MAV_CMD_NAV_LAND, 1000, 250.0),))),
+    # -- session 6
+    Case("clock_step", "the daemon's wall clock stepped +1 h at DESCENT, then to 1 h behind 3 s later", "landed",
+         action="clock_step"),
 )
 
 
@@ -197,6 +202,52 @@ def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
     except (OSError, ValueError) as err:
         return f"could not limit the file size: {err}"
     return f"files limited to {limit} bytes"
+
+
+FAKE_CLOCK_DIR = ROOT / "scripts" / "fake_clock"
+CLOCK_STEPS_S = (3600.0, -7200.0)  # +1 h at DESCENT, then to 1 h behind the real clock
+CLOCK_STEP_GAP_S = 3.0
+
+
+def _fake_clock_env() -> dict[str, str]:
+    """The daemon's environment for clock_step: scripts/fake_clock/sitecustomize.py in front, armed."""
+    pp = os.environ.get("PYTHONPATH", "")
+    return {"PYTHONPATH": str(FAKE_CLOCK_DIR) + (os.pathsep + pp if pp else ""), "PRECLAND_FAKE_CLOCK": "1",
+            "PRECLAND_FAKE_CLOCK_STEPS_S": ",".join(f"{d:g}" for d in CLOCK_STEPS_S)}
+
+
+def _clock_steps(comp: procs.Proc) -> str:
+    """Step the daemon's wall clock now and CLOCK_STEP_GAP_S later (SIGUSR1 each, see fake_clock)."""
+    import threading
+
+    def step() -> None:
+        try:
+            os.kill(comp.p.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+
+    step()
+    threading.Timer(CLOCK_STEP_GAP_S, step).start()
+    return "wall clock steps sent"
+
+
+def _judge_clock(outcome: str, comp: procs.Proc) -> str:
+    """The steps the daemon itself announced (its sitecustomize prints each) and how many of them came
+    before the landing ended: both must have come mid-landing for the case to count."""
+    t_end = time.monotonic() + CLOCK_STEP_GAP_S + 2.0
+    while sum("FAKE_CLOCK stepped" in ln for ln in comp.stderr) < len(CLOCK_STEPS_S) and time.monotonic() < t_end:
+        time.sleep(0.2)
+    lines = list(comp.stderr)
+    i_end = next((i for i, ln in enumerate(lines) if "msg=landing ended:" in ln), len(lines))
+    steps = [(i, ln.split("FAKE_CLOCK stepped ", 1)[1].split(" s:", 1)[0]) for i, ln in enumerate(lines)
+             if "FAKE_CLOCK stepped" in ln]
+    before = [d for i, d in steps if i < i_end]
+    said = f"wall clock stepped {' then '.join(d for _, d in steps) or 'never'} s in the daemon"
+    if not before:
+        return f"not run: no clock step reached the daemon before the landing ended ({outcome})"
+    if len(before) < len(CLOCK_STEPS_S):
+        said += f" ({len(before)} of {len(CLOCK_STEPS_S)} before the landing ended)"
+    return f"{outcome}; {said}"
 
 
 def _kill_restart(comp: procs.Proc, argv: list[str], proxy: UdpFaultProxy, workdir: Path) -> tuple[procs.Proc, str]:
@@ -325,7 +376,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                           nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
         comp_argv = _with_priority(procs.companion_argv(
             f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
-        comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE)
+        comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE,
+                          env=_fake_clock_env() if case.action == "clock_step" else None)
         if not procs.companion_ready(comp, 120.0):
             res.outcome = "not run: companion never ready (TIMESYNC + frames)"
             return res  # nothing flew: neither safe nor unsafe, listed under not_run
@@ -353,6 +405,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.note = _disk_full(comp, rec_dir)
             elif case.action == "kill_restart":
                 comp, res.note = _kill_restart(comp, comp_argv, proxy, workdir)
+            elif case.action == "clock_step":
+                res.note = _clock_steps(comp)
         if case.action == "kill_restart" and res.triggered:
             _judge_restart(res, comp, sitl, proxy)
         else:
@@ -390,6 +444,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.outcome += "; " + _tsync_after(comp, 30.0)
                 if "never" in res.outcome:
                     res.outcome = "UNSAFE: " + res.outcome
+            if case.action == "clock_step" and res.triggered and not res.outcome.startswith("UNSAFE"):
+                res.outcome = _judge_clock(res.outcome, comp)
             if case.link.inject:
                 acks = proxy.stats.acks_from_daemon
                 res.outcome += f"; injected {proxy.stats.injected}, acks {dict(sorted(acks.items()))}"

@@ -67,3 +67,15 @@ def test_abort_flood_from_a_foreign_system_is_refused_and_the_landing_goes_on(tm
     _triggered(r)
     assert r.outcome.startswith("landed"), r.outcome
     assert r.proxy.get("injected") == 200 and r.proxy.get("acks_from_daemon") == {2: 200}, r.proxy
+
+
+def test_wall_clock_stepped_an_hour_each_way_mid_descent_changes_nothing(tmp_path):
+    """scripts/fake_clock in the daemon process: time.time() +1 h at DESCENT, 1 h behind 3 s later;
+    only the monotonic clock drives it, so it lands as it would have."""
+    r = _run(tmp_path, "clock_step")
+    _triggered(r)
+    assert r.outcome.startswith("landed") and "stepped +3600 then -7200 s" in r.outcome, r.outcome
+    assert "before the landing ended" not in r.outcome, r.outcome  # both steps came mid-landing
+    log = (tmp_path / "clock_step" / "companion.log").read_text()
+    assert "wall clock now -3600 s" in log  # the step reached the daemon's own clock
+    assert r.record_complete, r.replay
