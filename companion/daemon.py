@@ -127,6 +127,11 @@ class Daemon(SensorSide, LandingSession):
             self._check_streams(t)
             if self.adapter is not None and self.sensor is None:  # sensor mode changes no autopilot parameter
                 self.adapter.prepare(t)
+        refused = self.signing_refused()
+        if refused != getattr(self, "_refused_said", refused) or (any(refused.values()) and not hasattr(self, "_refused_said")):
+            log.warning("MAVLink signing: refused %s so far (unsigned / signed with another key / replayed)",
+                        ", ".join(f"{n} {k}" for k, n in refused.items()))
+        self._refused_said = refused
         st = self.status_line(t)
         log.info("%s", st)
         if self.notifier is not None:
@@ -139,6 +144,12 @@ class Daemon(SensorSide, LandingSession):
             self.recorder.event(t, "timesync", converged=ts.converged, offset_s=ts.offset_s if ts.samples else None,
                                 drift_ppm=ts.drift_ppm, sigma_s=ts.sigma_s if ts.samples else None)
             self.recorder.tick(t)
+
+    def signing_refused(self) -> dict[str, int]:
+        """Frames refused by MAVLink signing on all links, by kind (mavlink_codec.REFUSED_KINDS)."""
+        from .mavlink_codec import REFUSED_KINDS
+
+        return {k: sum(ep.codec.stats.refused.get(k, 0) for ep in self.endpoints) for k in REFUSED_KINDS}
 
     def status_line(self, t: float) -> str:
         ts = self.timesync.status()
@@ -167,6 +178,9 @@ class Daemon(SensorSide, LandingSession):
         ]
         if self.counters.foreign_commands:
             parts.append(f"foreign={self.counters.foreign_commands}")
+        refused = self.signing_refused()
+        if any(refused.values()):  # commands refused by MAVLink signing, by kind
+            parts.append("refused=" + ",".join(f"{k}:{n}" for k, n in refused.items()))
         if self.sensor is not None:
             parts.insert(4, f"sensor_lt={self.sensor.stats.sent}")
         return "status " + " ".join(parts)

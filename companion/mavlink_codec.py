@@ -40,6 +40,10 @@ class CodecStats:
     datagrams: int = 0
     bytes_in: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)
+    # With signing on: frames refused for their signature, once per frame and by kind
+    # (REFUSED_KINDS); ``bad_signature`` / ``unsigned_rejected`` above count pymavlink's reports,
+    # which can see one frame more than once.
+    refused: dict[str, int] = field(default_factory=dict)
 
     def count_bad(self, reason: str) -> None:
         self.bad_data += 1
@@ -48,6 +52,12 @@ class CodecStats:
             self.bad_signature += 1
             key = "signature"
         self.by_reason[key] = self.by_reason.get(key, 0) + 1
+
+
+# Why a frame was refused by signing: no signature (and its message must be signed), a signature
+# that is not ours (another key, a damaged or forged frame), or ours but not newer than the last one
+# of its stream (link, system, component) or a new stream older than a minute: a recording replayed.
+REFUSED_KINDS = ("unsigned", "bad_signature", "replayed")
 
 
 class MavCodec:
@@ -70,6 +80,7 @@ class MavCodec:
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.stats = CodecStats()
+        self._refused_now: set[bytes] = set()
         self.system_id = system_id
         self.component_id = component_id
         if signing_key is not None:
@@ -133,6 +144,7 @@ class MavCodec:
         self.stats.datagrams += 1
         self.stats.bytes_in += len(data)
         bad_before = self.stats.bad_data
+        self._refused_now: set[bytes] = set()  # _resync feeds a refused frame again: count it once
         out = self._feed(data)
         self.reset_parser()
         if self.stats.bad_data != bad_before:
@@ -170,6 +182,7 @@ class MavCodec:
     def decode_stream(self, data: bytes) -> list[MAVLinkMessage]:
         """For byte streams (TCP, serial): keep partial frames between calls."""
         self.stats.bytes_in += len(data)
+        self._refused_now = set()  # a byte stream parses each frame once
         return self._feed(data)
 
     def _feed(self, data: bytes) -> list[MAVLinkMessage]:
@@ -186,11 +199,32 @@ class MavCodec:
             return out
         for m in msgs or ():
             if m.get_type() == "BAD_DATA":
-                self.stats.count_bad(str(getattr(m, "reason", "")))
+                reason = str(getattr(m, "reason", ""))
+                self.stats.count_bad(reason)
+                if reason == "Invalid signature" and self.signing:
+                    self._count_refused(bytes(m.data))
                 continue
             self.stats.messages += 1
             out.append(m)
         return out
+
+    def refusal_kind(self, frame: bytes) -> str:
+        """Which of REFUSED_KINDS a frame refused by signing is (its HMAC decides forged or replayed)."""
+        if len(frame) < 3 or frame[0] != 0xFD or not frame[2] & 0x01 or len(frame) < 25:
+            return "unsigned"
+        import hashlib
+
+        key = self.mav.signing.secret_key
+        if hashlib.sha256(key + frame[:-6]).digest()[:6] != frame[-6:]:
+            return "bad_signature"
+        return "replayed"
+
+    def _count_refused(self, frame: bytes) -> None:
+        if frame in self._refused_now:
+            return
+        self._refused_now.add(frame)
+        kind = self.refusal_kind(frame)
+        self.stats.refused[kind] = self.stats.refused.get(kind, 0) + 1
 
     def reset_parser(self) -> None:
         self.mav.buf = bytearray()

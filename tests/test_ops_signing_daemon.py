@@ -116,3 +116,49 @@ def test_a_replayed_signed_command_is_refused_and_counted() -> None:
         assert d.autopilot_link.codec.stats.bad_signature - bad0 >= 3
 
     asyncio.run(asyncio.wait_for(_signed_daemon(body), 30))
+
+
+def test_refused_commands_are_counted_once_each_by_kind_and_shown_on_the_status_line() -> None:
+    """Mid-landing: unsigned, wrongly signed and replayed signed commands do nothing, and the daemon
+    counts each frame once under its kind (unsigned / bad_signature / replayed); a correctly signed
+    command after them is still obeyed."""
+    from companion.daemon import MAV_CMD_USER_1
+
+    def cmd(codec: MavCodec, command: int) -> bytes:
+        return codec.encode(mavlink.MAVLink_command_long_message(1, 191, command, 0, 0, 0, 0, 0, 0, 0, 0))
+
+    async def body(d: Daemon, fake: RawKeepingAutopilot) -> None:
+        await wait_for(lambda: ready(d))
+        # an abort signed with the key, recorded before this GCS session began (its timestamp is older)
+        recorded_abort = cmd(MavCodec(255, 190, signing_key=KEY), MAV_CMD_USER_2)
+        await asyncio.sleep(0.05)
+        gcs = MavCodec(255, 190, signing_key=KEY)
+        land = cmd(gcs, MAV_CMD_USER_1)
+        for _ in range(30):
+            fake.tr.sendto(land, fake.dst)
+            await asyncio.sleep(0.3)
+            if d.landing:
+                break
+            land = cmd(gcs, MAV_CMD_USER_1)
+        assert d.landing
+        fake.tr.sendto(cmd(gcs, MAV_CMD_USER_1), fake.dst)  # moves the stream on past ``land``
+        await asyncio.sleep(0.2)
+        n_cmd = d.counters.commands
+        for _ in range(2):
+            fake.tr.sendto(cmd(MavCodec(255, 190), MAV_CMD_USER_2), fake.dst)  # unsigned abort
+        for _ in range(3):
+            fake.tr.sendto(cmd(MavCodec(255, 190, signing_key=bytes(32)), MAV_CMD_USER_2), fake.dst)  # another key
+        fake.tr.sendto(recorded_abort, fake.dst)
+        for _ in range(3):
+            fake.tr.sendto(land, fake.dst)  # the first land command, replayed
+        # a refused frame in front of a good one in one datagram (the codec's resync path)
+        fake.tr.sendto(cmd(MavCodec(255, 190, signing_key=bytes(32)), MAV_CMD_USER_2)
+                       + d.autopilot_link.codec.encode(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), fake.dst)
+        await asyncio.sleep(0.5)
+        assert d.landing and d.counters.commands == n_cmd
+        assert d.signing_refused() == {"unsigned": 2, "bad_signature": 4, "replayed": 4}
+        assert "refused=unsigned:2,bad_signature:4,replayed:4" in d.status_line(d.clock())
+        fake.tr.sendto(cmd(gcs, MAV_CMD_USER_2), fake.dst)  # correctly signed abort: obeyed
+        await wait_for(lambda: not d.landing, 5.0)
+
+    asyncio.run(asyncio.wait_for(_signed_daemon(body), 30))
