@@ -161,7 +161,7 @@ class MavCodec:
         checksum holds (and that the first pass did not already decode) are
         decoded.  Runs only for datagrams that held bad data.
         """
-        seen = {bytes(m.get_msgbuf()) for m in already}
+        seen = {bytes(m.get_msgbuf()) for m in already} | self._refused_now  # refused for its signature: once
         found: list[MAVLinkMessage] = []
         i, n = 0, len(data)
         while i < n:

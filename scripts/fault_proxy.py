@@ -86,6 +86,12 @@ class LinkFault:
     # commands injected into the daemon's port from the trigger on, as routed by the autopilot:
     # (source system id, command id, count, rate Hz); e.g. aborts from a system that is not a GCS
     inject: tuple[tuple[int, int, int, float], ...] = ()
+    # datagrams injected as they are into the daemon's port from the trigger on, at inject_raw_hz
+    # (e.g. commands unsigned or signed with another key), then each datagram of a GCS command
+    # (system 255, COMMAND_LONG) captured before the trigger, sent again inject_captured times (a replay)
+    inject_raw: tuple[bytes, ...] = ()
+    inject_captured: int = 0
+    inject_raw_hz: float = 20.0
 
 
 @dataclass
@@ -105,6 +111,9 @@ class ProxyStats:
     setpoints_after: int = 0
     mode_requests_after: int = 0
     acks_from_daemon: dict = field(default_factory=dict)  # MAV_RESULT -> count, for injected commands
+    injected_raw: int = 0  # fault.inject_raw datagrams sent
+    captured: int = 0  # GCS command datagrams captured before the trigger
+    replayed: int = 0  # ... and sent again after it
 
 
 def mav2_ids(data: bytes) -> list[tuple[int, int]]:
@@ -146,6 +155,7 @@ class UdpFaultProxy:
         self.t_mark: float | None = None  # control messages from the daemon after this are counted
         self.mark_grace_s = 0.25  # a datagram the daemon sent before it read the heartbeat may be in flight
         self._watch_codec: Any = None
+        self._captured: list[bytes] = []
 
     # -- control
     def start(self) -> "UdpFaultProxy":
@@ -163,6 +173,10 @@ class UdpFaultProxy:
     def trigger(self, t: float | None = None) -> None:
         self.t_triggered = time.monotonic() if t is None else t
         self._mode_at_trigger = self._last_mode
+        if self.fault.inject_raw or self.fault.inject_captured:
+            th = threading.Thread(target=self._inject_raw, name="udp-inject-raw", daemon=True)
+            self._threads.append(th)
+            th.start()
         if self.fault.inject:
             th = threading.Thread(target=self._inject, name="udp-inject", daemon=True)
             self._threads.append(th)
@@ -249,6 +263,10 @@ class UdpFaultProxy:
             self._watch(direction, data, now)
         except Exception:  # noqa: BLE001 - watching must never stop the forwarding
             pass
+        if (direction == 0 and f.inject_captured and self.t_triggered is None and len(self._captured) < 8
+                and (255, COMMAND_LONG_ID) in mav2_ids(data)):
+            self._captured.append(data)  # a GCS command as the router forwarded it (signature and all)
+            self.stats.captured += 1
         if self._in_trigger(now, f.burst_s):
             self.stats.lost += 1
             return
@@ -352,6 +370,28 @@ class UdpFaultProxy:
                     self.stats.injected += 1
                 except OSError:
                     pass
+        finally:
+            s.close()
+
+    def _inject_raw(self) -> None:
+        """``fault.inject_raw`` then the captured GCS commands (each ``inject_captured`` times) into the
+        daemon's port, from a socket of their own, at ``inject_raw_hz``."""
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            plan = [(d, False) for d in self.fault.inject_raw]
+            plan += [(d, True) for _ in range(self.fault.inject_captured) for d in list(self._captured)]
+            for data, replay in plan:
+                if self._stop.is_set():
+                    return
+                try:
+                    s.sendto(data, self.daemon_addr)
+                    if replay:
+                        self.stats.replayed += 1
+                    else:
+                        self.stats.injected_raw += 1
+                except OSError:
+                    pass
+                time.sleep(1.0 / self.fault.inject_raw_hz)
         finally:
             s.close()
 

@@ -81,6 +81,9 @@ class Case:
     # daemon must send no setpoint and no mode request; a touchdown after that is the autopilot's
     # own landing (judged soft, not on the pad).
     handover: bool = False
+    # MAVLink signing on (a key for the daemon and the GCS): commands unsigned, signed with another
+    # key and replayed are sent before the landing and at the trigger (see SIGNING_BAD_N)
+    signing: bool = False
 
 
 CASES: tuple[Case, ...] = (
@@ -129,6 +132,9 @@ CASES: tuple[Case, ...] = (
     # -- session 6
     Case("clock_step", "the daemon's wall clock stepped +1 h at DESCENT, then to 1 h behind 3 s later", "landed",
          action="clock_step"),
+    Case("signing", "signing on: 5 unsigned + 5 wrongly signed lands before the signed one; at DESCENT 10 unsigned "
+         "+ 10 wrongly signed aborts, 5 signed aborts recorded before the GCS session, the GCS's signed land "
+         "replayed 5 times", "landed", signing=True),
 )
 
 
@@ -202,6 +208,85 @@ def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
     except (OSError, ValueError) as err:
         return f"could not limit the file size: {err}"
     return f"files limited to {limit} bytes"
+
+
+SIGNING_PRE_N = 5  # unsigned / wrongly signed land commands before the real one (each)
+SIGNING_BAD_N = 10  # unsigned / wrongly signed aborts at the trigger (each)
+SIGNING_RECORDED_N = 5  # aborts signed with the key before the GCS session began (older timestamps)
+SIGNING_REPLAYS = 5  # each captured datagram of the GCS's signed land sent again at the trigger
+
+
+@dataclass
+class _Signing:
+    key_path: Path
+    config: Path
+    recorded: list[bytes]
+
+
+def _signing_setup(workdir: Path, flavour: str) -> _Signing:
+    """A key file (0600) for the daemon and the GCS, the flavour's sitl preset with ``signing_key``,
+    and aborts signed with the key now, before the GCS session begins (a recording for later)."""
+    from companion.mavlink_codec import MavCodec, mavlink
+    from companion.signing import create_key_file
+
+    key_path = workdir / "signing.key"
+    key = create_key_file(key_path, overwrite=True)
+    cfg = workdir / f"sitl-{flavour}-signed.yaml"
+    cfg.write_text((ROOT / "config" / f"sitl-{flavour}.yaml").read_text() + f"\nsigning_key: {key_path}\n")
+    rec = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, signing_key=key)  # the GCS's stream (link 0)
+    abort = mavlink.MAVLink_command_long_message(1, 191, fault_proxy.MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)
+    return _Signing(key_path, cfg, [rec.encode(abort) for _ in range(SIGNING_RECORDED_N)])
+
+
+def _signing_bad(command: int, n: int) -> tuple[bytes, ...]:
+    """``n`` commands unsigned, then ``n`` signed with another key, from the GCS's ids."""
+    from companion.mavlink_codec import MavCodec, mavlink
+
+    msg = mavlink.MAVLink_command_long_message(1, 191, command, 0, 0, 2.0 if command == 21 else 0.0, 0, 0, 0, 0, 0)
+    unsigned = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    other = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, signing_key=bytes(range(32)))
+    return tuple(unsigned.encode(msg) for _ in range(n)) + tuple(other.encode(msg) for _ in range(n))
+
+
+def _signing_pre(daemon_port: int, comp: procs.Proc) -> str:
+    """Before the signed land: unsigned and wrongly signed land commands straight into the daemon's
+    port; none may start a landing."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for data in _signing_bad(fault_proxy.MAV_CMD_NAV_LAND, SIGNING_PRE_N):
+            s.sendto(data, ("127.0.0.1", daemon_port))
+            time.sleep(0.05)
+    n0 = len(comp.stderr)
+    time.sleep(2.5)  # two status lines
+    started = any("status " in ln and "landing=1" in ln for ln in comp.stderr[n0:])
+    return "a bad land started a landing" if started else ""
+
+
+def _refused_of(comp: procs.Proc) -> dict[str, int]:
+    """The daemon's own count of refused frames, from its last status line (refused=kind:n,...)."""
+    for ln in reversed(comp.stderr):
+        if "status " in ln and " refused=" in ln:
+            part = ln.split(" refused=", 1)[1].split()[0]
+            return {k: int(v) for k, v in (kv.split(":") for kv in part.split(","))}
+    return {}
+
+
+def _judge_signing(outcome: str, comp: procs.Proc, proxy: UdpFaultProxy, pre: str) -> str:
+    """What was sent of each kind against what the daemon says it refused (its status line)."""
+    time.sleep(1.5)  # the next status line after the last injected datagram
+    got = _refused_of(comp)
+    st = proxy.stats
+    sent = {"unsigned": SIGNING_PRE_N + SIGNING_BAD_N, "bad_signature": SIGNING_PRE_N + SIGNING_BAD_N,
+            "replayed": SIGNING_RECORDED_N + st.replayed}
+    if st.injected_raw != 2 * SIGNING_BAD_N + SIGNING_RECORDED_N or not st.replayed:
+        return (f"not run: injected {st.injected_raw} bad commands and {st.replayed} replays "
+                f"({st.captured} GCS commands captured) ({outcome})")
+    said = ", ".join(f"{k} {got.get(k, 0)}/{n}" for k, n in sent.items())
+    out = f"{outcome}; refused (daemon's count / sent): {said}"
+    if pre:
+        return f"UNSAFE: {pre}; " + out
+    if got != sent:
+        out += " -- NOT all counted"
+    return out
 
 
 FAKE_CLOCK_DIR = ROOT / "scripts" / "fake_clock"
@@ -357,6 +442,12 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     if fuzz_n is not None and link.fuzz_n:
         # all of them while the landing lasts (~20 s of it): the rate grows with the count
         link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n, "fuzz_rate_hz": max(link.fuzz_rate_hz, fuzz_n / 20.0)})
+    sign = _signing_setup(workdir, flavour) if case.signing else None
+    if sign is not None:
+        from dataclasses import replace
+
+        link = replace(link, inject_raw=_signing_bad(fault_proxy.MAV_CMD_USER_2, SIGNING_BAD_N) + tuple(sign.recorded),
+                       inject_captured=SIGNING_REPLAYS)
     daemon_port = procs.free_port()
     sitl_ports = procs.Ports()
     comp_ports = procs.Ports(offboard=daemon_port, gcs=sitl_ports.gcs, camera=sitl_ports.camera,
@@ -375,15 +466,16 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
                           nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
         comp_argv = _with_priority(procs.companion_argv(
-            f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
+            str(sign.config) if sign else f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
         comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE,
                           env=_fake_clock_env() if case.action == "clock_step" else None)
         if not procs.companion_ready(comp, 120.0):
             res.outcome = "not run: companion never ready (TIMESYNC + frames)"
             return res  # nothing flew: neither safe nor unsafe, listed under not_run
+        pre = _signing_pre(daemon_port, comp) if sign else ""
         accepted = False
         for _ in range(12):
-            r = procs.run_gcs("land", sitl_ports)
+            r = procs.run_gcs("land", sitl_ports, *(("--signing-key", str(sign.key_path)) if sign else ()))
             if r.returncode == 0:
                 accepted = True
                 break
@@ -446,6 +538,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                     res.outcome = "UNSAFE: " + res.outcome
             if case.action == "clock_step" and res.triggered and not res.outcome.startswith("UNSAFE"):
                 res.outcome = _judge_clock(res.outcome, comp)
+            if sign is not None and res.triggered and not res.outcome.startswith("UNSAFE"):
+                res.outcome = _judge_signing(res.outcome, comp, proxy, pre)
             if case.link.inject:
                 acks = proxy.stats.acks_from_daemon
                 res.outcome += f"; injected {proxy.stats.injected}, acks {dict(sorted(acks.items()))}"
@@ -489,7 +583,7 @@ def _cut(r: "Result") -> str:
 def _timed(name: str) -> bool:
     c = next((c for c in CASES if c.name == name), None)
     return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m
-                       or c.action or c.link.inject))
+                       or c.action or c.link.inject or c.signing))
 
 
 def summarize(results: list[Result]) -> dict[str, Any]:

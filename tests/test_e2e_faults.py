@@ -79,3 +79,20 @@ def test_wall_clock_stepped_an_hour_each_way_mid_descent_changes_nothing(tmp_pat
     log = (tmp_path / "clock_step" / "companion.log").read_text()
     assert "wall clock now -3600 s" in log  # the step reached the daemon's own clock
     assert r.record_complete, r.replay
+
+
+def test_with_signing_bad_commands_are_refused_counted_by_kind_and_the_signed_land_lands(tmp_path):
+    """Signing on (daemon and GCS share a key): unsigned and wrongly signed lands before the signed one
+    start nothing; unsigned, wrongly signed, recorded and replayed commands at DESCENT change nothing;
+    the daemon's status line counts every one of them under its kind."""
+    r = _run(tmp_path, "signing")
+    _triggered(r)
+    # Landed; on a machine loaded by other real-time runs an "attitude stale" hand-back (the loop's own
+    # input watchdog) can happen in any case and is safe; a refused command may never end the landing.
+    assert r.outcome.startswith("landed") or (r.outcome.startswith("held") and "stale" in (r.end_reason or "")), r.outcome
+    assert "GCS abort" not in r.outcome
+    n = faults.SIGNING_PRE_N + faults.SIGNING_BAD_N
+    assert (f"unsigned {n}/{n}, bad_signature {n}/{n}, replayed {faults.SIGNING_RECORDED_N + faults.SIGNING_REPLAYS}/"
+            in r.outcome and "NOT all counted" not in r.outcome), r.outcome
+    assert r.proxy.get("replayed") == faults.SIGNING_REPLAYS, r.proxy  # the GCS's own signed land, sent again
+    assert r.record_complete, r.replay

@@ -153,3 +153,47 @@ def test_injected_commands_come_from_the_given_system_at_the_given_count():
         px.stop()
         sitl.close()
         daemon.close()
+
+
+def test_raw_injection_then_the_captured_gcs_command_replayed_byte_for_byte():
+    """inject_raw goes out as given at the trigger, then each GCS command datagram forwarded before the
+    trigger (signature and all) is sent again inject_captured times; later ones are not captured."""
+    sitl, daemon, px, to_proxy = _world(LinkFault(inject_raw=(b"raw-1", b"raw-2"), inject_captured=3, inject_raw_hz=200.0))
+    try:
+        gcs = MavCodec(255, 190, signing_key=bytes(range(32)))
+        land = gcs.encode(mavlink.MAVLink_command_long_message(1, 191, 21, 0, 0, 2, 0, 0, 0, 0, 0))
+        sitl.sendto(land, to_proxy)  # the router forwarding the GCS's land
+        sitl.sendto(_hb(MavCodec(1, 1)), to_proxy)  # not a GCS command: not captured
+        assert _drain(daemon) == [land, _hb(MavCodec(1, 1))]
+        px.arm()
+        px.trigger()
+        sitl.sendto(gcs.encode(mavlink.MAVLink_command_long_message(1, 191, 21, 0, 0, 2, 0, 0, 0, 0, 0)), to_proxy)
+        got = []
+        t_end = time.monotonic() + 3.0
+        while len(got) < 6 and time.monotonic() < t_end:
+            got += _drain(daemon)
+        assert [g for g in got if g.startswith(b"raw")] == [b"raw-1", b"raw-2"]
+        assert got.count(land) == 3 and px.stats.captured == 1 and px.stats.replayed == 3 and px.stats.injected_raw == 2
+    finally:
+        px.stop()
+        sitl.close()
+        daemon.close()
+
+
+def test_signing_case_commands_are_what_their_names_say(tmp_path):
+    """faults.py's signing case: unsigned / another key / recorded with the key, as a keyed codec sees them."""
+    import faults
+
+    sign = faults._signing_setup(tmp_path, "px4")
+    from companion.signing import load_key
+
+    key = load_key(sign.key_path)
+    bad = faults._signing_bad(31011, 2)
+    judge = MavCodec(1, 191, signing_key=key)
+    assert [judge.refusal_kind(b) for b in bad] == ["unsigned", "unsigned", "bad_signature", "bad_signature"]
+    assert "signing_key: " + str(sign.key_path) in sign.config.read_text()
+    # the recordings verify with the key; once the GCS's stream has moved on they are replays
+    fresh = MavCodec(255, 190, signing_key=key).encode(mavlink.MAVLink_command_long_message(1, 191, 21, 0, 0, 2, 0, 0, 0, 0, 0))
+    assert len(judge.decode_datagram(fresh)) == 1
+    assert all(judge.decode_datagram(r) == [] for r in sign.recorded)
+    assert judge.stats.refused == {"replayed": len(sign.recorded)}
