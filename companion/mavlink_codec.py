@@ -140,11 +140,21 @@ class MavCodec:
         The parser buffer is cleared afterwards: a UDP datagram carries whole
         frames, so leftover bytes are a truncated frame, not a prefix of the
         next datagram.
+
+        A datagram that is not a chain of whole frames of known messages never
+        reaches pymavlink's parser as a whole: that parser walks garbage byte by
+        byte in Python (~100-300 us a datagram), so a flood of junk on the port
+        (a fuzzer, a misrouted stream) would eat the control loop's CPU.  Only
+        the frames in it whose checksum holds are decoded (:meth:`_resync`), and
+        the datagram is counted once as ``garbage``.
         """
         self.stats.datagrams += 1
         self.stats.bytes_in += len(data)
+        self._refused_now: set[bytes] = set()  # a refused frame is counted once
+        if not frames_chain(data):
+            self.stats.count_bad("garbage")
+            return self._resync(data, [])
         bad_before = self.stats.bad_data
-        self._refused_now: set[bytes] = set()  # _resync feeds a refused frame again: count it once
         out = self._feed(data)
         self.reset_parser()
         if self.stats.bad_data != bad_before:
@@ -152,25 +162,26 @@ class MavCodec:
         return out
 
     def _resync(self, data: bytes, already: list[MAVLinkMessage]) -> list[MAVLinkMessage]:
-        """Intact frames the first pass lost behind garbage.
+        """Intact frames the first pass lost behind garbage (or that no first pass was given).
 
         pymavlink's robust parser takes a stray 0xFD in garbage for a frame
         start, reads a "frame" that spans the next real one, fails its CRC and
         skips it all: a valid command after junk in the same datagram is lost.
-        Here every magic byte is tried as a start, and only frames whose
-        checksum holds (and that the first pass did not already decode) are
-        decoded.  Runs only for datagrams that held bad data.
+        Here every magic byte is tried as a start (found with ``bytes.find``, not
+        byte by byte), and only frames of a known message whose checksum holds
+        (and that the first pass did not already decode) are decoded.
         """
         seen = {bytes(m.get_msgbuf()) for m in already} | self._refused_now  # refused for its signature: once
         found: list[MAVLinkMessage] = []
         i, n = 0, len(data)
         while i < n:
-            if data[i] not in (0xFD, 0xFE):
-                i += 1
-                continue
-            length = frame_length(data[i:])
+            a, b = data.find(b"\xfd", i), data.find(b"\xfe", i)
+            i = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+            if i < 0:
+                break
+            length = frame_length(data[i:i + 3])
             frame = data[i : i + length]
-            if length and len(frame) == length and frame_crc_ok(frame):
+            if length and len(frame) == length and _known_id(frame) and frame_crc_ok(frame):
                 if frame not in seen:
                     found.extend(self._feed(frame))
                     self.reset_parser()
@@ -240,6 +251,37 @@ def frame_length(data: bytes) -> int:
     if len(data) >= 2 and data[0] == 0xFE:
         return 6 + data[1] + 2
     return 0
+
+
+def _known_id(frame: bytes) -> bool:
+    """The message id in a frame header (``frame_length`` > 0) is one the dialect knows."""
+    if frame[0] == 0xFD:
+        return len(frame) >= 10 and (frame[7] | frame[8] << 8 | frame[9] << 16) in mavlink.mavlink_map
+    return len(frame) >= 6 and frame[5] in mavlink.mavlink_map
+
+
+def frames_chain(data: bytes) -> bool:
+    """``data`` is whole MAVLink frames of known messages back to back, nothing else (checksums not
+    checked): what a sender's datagram is, and the only kind worth the full parser."""
+    i, n = 0, len(data)
+    if n == 0:
+        return False
+    while i < n:
+        c = data[i]
+        if c == 0xFD:
+            if n - i < 12 or data[i + 2] & ~0x01:
+                return False
+            length = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+            if (data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16) not in mavlink.mavlink_map:
+                return False
+        elif c == 0xFE:
+            if n - i < 8 or data[i + 5] not in mavlink.mavlink_map:
+                return False
+            length = 8 + data[i + 1]
+        else:
+            return False
+        i += length
+    return i == n
 
 
 def frame_crc_ok(frame: bytes) -> bool:

@@ -83,6 +83,8 @@ class LinkFault:
     glitch_north_m: float = 0.0  # the target's GLOBAL_POSITION_INT moved north by this (triggered)
     fuzz_n: int = 0  # datagrams of random / mutated bytes injected into the daemon's port (armed)
     fuzz_rate_hz: float = 2000.0
+    # more of the daemon's ports fuzzed the same way (fuzz_n each, own thread and Generator): (name, port)
+    fuzz_extra: tuple[tuple[str, int], ...] = ()
     # commands injected into the daemon's port from the trigger on, as routed by the autopilot:
     # (source system id, command id, count, rate Hz); e.g. aborts from a system that is not a GCS
     inject: tuple[tuple[int, int, int, float], ...] = ()
@@ -104,6 +106,7 @@ class ProxyStats:
     dropped_msgid: int = 0
     glitched: int = 0
     fuzzed: int = 0
+    fuzzed_to: dict = field(default_factory=dict)  # port name ("autopilot", fuzz_extra's) -> datagrams
     injected: int = 0
     # After the autopilot's heartbeat first shows a mode other than the one at the trigger (a pilot
     # switch, a failsafe) or after ``mark()`` (a restart): what the daemon still sent.
@@ -166,9 +169,12 @@ class UdpFaultProxy:
     def arm(self, t: float | None = None) -> None:
         self.t_armed = time.monotonic() if t is None else t
         if self.fault.fuzz_n > 0:
-            th = threading.Thread(target=self._fuzz, name="udp-fuzz", daemon=True)
-            self._threads.append(th)
-            th.start()
+            # one thread and one Generator (seeded from the proxy's) per port: Generators are not thread-safe
+            for name, addr in [("autopilot", self.daemon_addr)] + [(n, (self.host, p)) for n, p in self.fault.fuzz_extra]:
+                rng = np.random.default_rng(int(self.rng.integers(0, 2**63)))
+                th = threading.Thread(target=self._fuzz, args=(name, addr, rng), name=f"udp-fuzz-{name}", daemon=True)
+                self._threads.append(th)
+                th.start()
 
     def trigger(self, t: float | None = None) -> None:
         self.t_triggered = time.monotonic() if t is None else t
@@ -395,35 +401,76 @@ class UdpFaultProxy:
         finally:
             s.close()
 
-    def _fuzz(self) -> None:
-        """Random datagrams and mutated copies of real frames into the daemon's port, from a socket of
-        their own (a stranger on the network), at ``fuzz_rate_hz``."""
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    def _fuzz(self, name: str, addr: tuple[str, int], rng: np.random.Generator) -> None:
+        """Random datagrams and mutated copies of real frames into one of the daemon's ports from a
+        process of its own (a stranger on the network: its own socket, normal priority, not sharing
+        this process's interpreter lock with the proxy's forwarding), at ``fuzz_rate_hz``; this
+        thread only follows its count."""
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        sent = ctx.Value("q", 0, lock=False)
+        seed = int(rng.integers(0, 2**63))
+        p = ctx.Process(target=_fuzz_process, args=(addr, self.fault.fuzz_n, self.fault.fuzz_rate_hz, seed, sent),
+                        name=f"fuzz-{name}", daemon=True)
+        p.start()
         try:
-            period = 1.0 / self.fault.fuzz_rate_hz
-            t_next = time.monotonic()
-            template = bytes([MAVLINK2_MAGIC, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + bytes(9) + b"\x00\x00"
-            for k in range(self.fault.fuzz_n):
-                if self._stop.is_set():
-                    return
-                if k % 2:
-                    data = self.rng.integers(0, 256, int(self.rng.integers(1, 300)), dtype=np.uint8).tobytes()
-                else:  # a plausible MAVLink 2 frame (heartbeat-sized, from the autopilot's ids) with bytes mutated
-                    b = bytearray(template)
-                    for _ in range(int(self.rng.integers(1, 6))):
-                        b[int(self.rng.integers(0, len(b)))] = int(self.rng.integers(0, 256))
-                    data = bytes(b)
-                try:
-                    s.sendto(data, self.daemon_addr)
-                    self.stats.fuzzed += 1
-                except OSError:
-                    pass
-                t_next += period
-                d = t_next - time.monotonic()
-                if d > 0:
-                    time.sleep(d)
+            while p.is_alive() and not self._stop.is_set():
+                p.join(0.1)
+                self.stats.fuzzed_to[name] = int(sent.value)  # each thread writes its own key only
+                self.stats.fuzzed = sum(self.stats.fuzzed_to.values())
         finally:
-            s.close()
+            if p.is_alive():
+                p.terminate()
+                p.join(2.0)
+            self.stats.fuzzed_to[name] = int(sent.value)
+            self.stats.fuzzed = sum(self.stats.fuzzed_to.values())
+
+
+def _fuzz_process(addr: tuple[str, int], n: int, rate_hz: float, seed: int, sent: Any) -> None:
+    """The fuzzer (a child process): ``n`` datagrams to ``addr``, half random bytes of random length,
+    half a heartbeat-sized MAVLink 2 frame (the autopilot's ids) with 1-5 bytes changed."""
+    try:  # a stranger's program: normal priority, whatever the fault matrix runs at
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+    data = _fuzz_corpus(np.random.default_rng(seed), n)  # made first: the send loop only sends
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    period = 1.0 / rate_hz
+    t_next = time.monotonic()
+    try:
+        for d in data:
+            try:
+                s.sendto(d, addr)
+                sent.value += 1
+            except OSError:
+                pass
+            t_next += period
+            dt = t_next - time.monotonic()
+            if dt > 0:
+                time.sleep(dt)
+    finally:
+        s.close()
+
+
+def _fuzz_corpus(rng: np.random.Generator, n: int) -> list[bytes]:
+    """``n`` fuzz datagrams (vectorised): odd ones random bytes of length 1-299, even ones the
+    heartbeat-sized template with 1-5 random bytes set to random values."""
+    template = np.frombuffer(bytes([MAVLINK2_MAGIC, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + bytes(9) + b"\x00\x00", np.uint8)
+    n_mut, n_rand = (n + 1) // 2, n // 2
+    mut = np.tile(template, (n_mut, 1))
+    k = rng.integers(1, 6, n_mut)
+    for j in range(5):  # up to 5 changed bytes each (a position may repeat, as before)
+        rows = np.nonzero(k > j)[0]
+        mut[rows, rng.integers(0, len(template), len(rows))] = rng.integers(0, 256, len(rows), dtype=np.uint8)
+    lens = rng.integers(1, 300, n_rand)
+    blob = rng.integers(0, 256, int(lens.sum()), dtype=np.uint8).tobytes()
+    ends = np.cumsum(lens)
+    rand = [blob[e - ln:e] for e, ln in zip(ends.tolist(), lens.tolist())]
+    out: list[bytes] = []
+    for i in range(n):
+        out.append(mut[i // 2].tobytes() if i % 2 == 0 else rand[i // 2])
+    return out
 
 
 # ------------------------------------------------------------------ camera (TCP, frame-aware)

@@ -84,6 +84,8 @@ class Case:
     # MAVLink signing on (a key for the daemon and the GCS): commands unsigned, signed with another
     # key and replayed are sent before the landing and at the trigger (see SIGNING_BAD_N)
     signing: bool = False
+    # the daemon also listens on a direct GCS link (links.gcs, udpin): fuzz_all_ports fuzzes it too
+    gcs_link: bool = False
 
 
 CASES: tuple[Case, ...] = (
@@ -135,6 +137,9 @@ CASES: tuple[Case, ...] = (
     Case("signing", "signing on: 5 unsigned + 5 wrongly signed lands before the signed one; at DESCENT 10 unsigned "
          "+ 10 wrongly signed aborts, 5 signed aborts recorded before the GCS session, the GCS's signed land "
          "replayed 5 times", "landed", signing=True),
+    Case("fuzz_all_ports", "10^5 random / mutated datagrams into each port the daemon listens on (the autopilot "
+         "link and a direct GCS link) from the land command on", "landed",
+         LinkFault(fuzz_n=100_000, fuzz_rate_hz=6500.0), gcs_link=True),
 )
 
 
@@ -449,6 +454,11 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         link = replace(link, inject_raw=_signing_bad(fault_proxy.MAV_CMD_USER_2, SIGNING_BAD_N) + tuple(sign.recorded),
                        inject_captured=SIGNING_REPLAYS)
     daemon_port = procs.free_port()
+    gcs_port = procs.free_port() if case.gcs_link else None
+    if gcs_port is not None and link.fuzz_n:
+        from dataclasses import replace as _replace
+
+        link = _replace(link, fuzz_extra=(("gcs", gcs_port),))
     sitl_ports = procs.Ports()
     comp_ports = procs.Ports(offboard=daemon_port, gcs=sitl_ports.gcs, camera=sitl_ports.camera,
                              sitl_offboard_bind=sitl_ports.sitl_offboard_bind, sitl_gcs_bind=sitl_ports.sitl_gcs_bind)
@@ -466,7 +476,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
                           nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
         comp_argv = _with_priority(procs.companion_argv(
-            str(sign.config) if sign else f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
+            str(sign.config) if sign else f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url)
+            + (["--gcs-url", f"udpin://127.0.0.1:{gcs_port}"] if gcs_port else []), priority)
         comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE,
                           env=_fake_clock_env() if case.action == "clock_step" else None)
         if not procs.companion_ready(comp, 120.0):
@@ -503,6 +514,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
             _judge_restart(res, comp, sitl, proxy)
         else:
             line = comp.wait_line(ended, LAND_TIMEOUT_S)
+            fuzzed_in_landing = dict(proxy.stats.fuzzed_to)
             td = procs.touchdown_of(sitl, 6.0) if line is not None else None
             if td is None:
                 time.sleep(3.0)  # after a hand-back: does anything hit the ground?
@@ -538,6 +550,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                     res.outcome = "UNSAFE: " + res.outcome
             if case.action == "clock_step" and res.triggered and not res.outcome.startswith("UNSAFE"):
                 res.outcome = _judge_clock(res.outcome, comp)
+            if link.fuzz_n and line is not None:
+                res.outcome += "; fuzzed during the landing: " + ", ".join(
+                    f"{n} into the {k} port" for k, n in fuzzed_in_landing.items())
+                res.note = f"fuzzed by the end of the case: {dict(proxy.stats.fuzzed_to)}"
             if sign is not None and res.triggered and not res.outcome.startswith("UNSAFE"):
                 res.outcome = _judge_signing(res.outcome, comp, proxy, pre)
             if case.link.inject:

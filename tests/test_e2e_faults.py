@@ -96,3 +96,13 @@ def test_with_signing_bad_commands_are_refused_counted_by_kind_and_the_signed_la
             in r.outcome and "NOT all counted" not in r.outcome), r.outcome
     assert r.proxy.get("replayed") == faults.SIGNING_REPLAYS, r.proxy  # the GCS's own signed land, sent again
     assert r.record_complete, r.replay
+
+
+def test_1e5_fuzzed_datagrams_into_each_port_the_daemon_listens_on_during_a_landing(tmp_path):
+    """The issue's size: 10^5 random / mutated datagrams into the autopilot link's port and 10^5 into a
+    direct GCS link's port (the daemon listens on nothing else: the camera is a connection it makes),
+    all of them while the landing lasts; it lands."""
+    r = _run(tmp_path, "fuzz_all_ports")
+    assert r.outcome.startswith("landed"), r.outcome
+    assert "100000 into the autopilot port" in r.outcome and "100000 into the gcs port" in r.outcome, r.outcome
+    assert r.record_complete, r.replay

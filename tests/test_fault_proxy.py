@@ -197,3 +197,27 @@ def test_signing_case_commands_are_what_their_names_say(tmp_path):
     assert len(judge.decode_datagram(fresh)) == 1
     assert all(judge.decode_datagram(r) == [] for r in sign.recorded)
     assert judge.stats.refused == {"replayed": len(sign.recorded)}
+
+
+def test_fuzz_reaches_every_port_it_is_given_with_its_count():
+    # (100 each: both sockets must hold what arrives while the other is drained)
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.3)
+    sitl, daemon, px, _ = _world(LinkFault(fuzz_n=100, fuzz_rate_hz=1000.0, fuzz_extra=(("gcs", gcs.getsockname()[1]),)))
+    try:
+        px.arm()
+        got = {"autopilot": [], "gcs": []}
+        t_end = time.monotonic() + 5.0
+        while (len(got["autopilot"]) < 100 or len(got["gcs"]) < 100) and time.monotonic() < t_end:
+            got["autopilot"] += _drain(daemon)
+            got["gcs"] += _drain(gcs)
+        time.sleep(0.3)
+        assert len(got["autopilot"]) == 100 and len(got["gcs"]) == 100
+        assert px.stats.fuzzed_to == {"autopilot": 100, "gcs": 100} and px.stats.fuzzed == 200
+        assert got["autopilot"] != got["gcs"]  # each port its own random stream
+    finally:
+        px.stop()
+        sitl.close()
+        daemon.close()
+        gcs.close()

@@ -67,3 +67,25 @@ def test_valid_frame_after_junk_with_stray_magic_is_not_swallowed():
     hb = tx.encode(_heartbeat())
     msgs = rx.decode_datagram(hb + junk + good)
     assert sorted(m.get_type() for m in msgs) == ["COMMAND_LONG", "HEARTBEAT"]
+
+
+def test_a_datagram_that_is_not_whole_frames_skips_the_byte_parser_but_keeps_its_intact_frames():
+    """Garbage is counted once per datagram ("garbage") and never handed to pymavlink's byte-by-byte
+    parser; an intact frame inside it is still decoded; whole-frame datagrams take the normal path."""
+    from companion.mavlink_codec import frames_chain
+
+    tx, rx = MavCodec(1, 1), MavCodec(255, 190)
+    good = tx.encode(_heartbeat())
+    cmd = tx.encode(mavlink.MAVLink_command_long_message(1, 191, mavlink.MAV_CMD_NAV_LAND, 0, 0, 2, 0, 0, 0, 0, 0))
+    assert frames_chain(good) and frames_chain(good + cmd)
+    assert not frames_chain(b"\x00" + good) and not frames_chain(good[:-1]) and not frames_chain(b"")
+    calls = []
+    real = rx.mav.parse_buffer
+    rx.mav.parse_buffer = lambda data: (calls.append(len(data)), real(data))[1]
+    rng = np.random.default_rng(3)
+    junk = bytes(rng.integers(0, 256, 200, dtype=np.uint8)).replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00")
+    assert rx.decode_datagram(junk) == [] and calls == []  # no magic byte at all: nothing parsed
+    msgs = rx.decode_datagram(junk[:50] + cmd + junk[50:80])
+    assert [m.get_type() for m in msgs] == ["COMMAND_LONG"] and calls == [len(cmd)]  # only the intact frame
+    assert rx.stats.by_reason["garbage"] == 2
+    assert len(rx.decode_datagram(good + cmd)) == 2
