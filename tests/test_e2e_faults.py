@@ -13,10 +13,10 @@ import faults  # noqa: E402
 CASES = {c.name: c for c in faults.CASES}
 
 
-def _run(tmp_path, name, flavour="px4"):
+def _run(tmp_path, name, flavour="px4", priority="nice"):
     # nice -5 like the other e2e tests, not the unit's SCHED_FIFO: on a 2-core CI machine a real-time
     # process that falls behind would starve the pytest workers beside it.
-    r = faults.run_case(CASES[name], flavour, 1, tmp_path / name, fuzz_n=None, priority="nice")
+    r = faults.run_case(CASES[name], flavour, 1, tmp_path / name, fuzz_n=None, priority=priority)
     if r.outcome.startswith("not run"):
         pytest.fail(f"{name}: the landing never started: {r.outcome}")
     return r
@@ -101,8 +101,11 @@ def test_with_signing_bad_commands_are_refused_counted_by_kind_and_the_signed_la
 def test_1e5_fuzzed_datagrams_into_each_port_the_daemon_listens_on_during_a_landing(tmp_path):
     """The issue's size: 10^5 random / mutated datagrams into the autopilot link's port and 10^5 into a
     direct GCS link's port (the daemon listens on nothing else: the camera is a connection it makes),
-    all of them while the landing lasts; it lands."""
-    r = _run(tmp_path, "fuzz_all_ports")
+    all of them while the landing lasts; it lands.  At the unit's SCHED_FIFO (as faults.py and the
+    systemd unit run it): 16 000 datagrams/s of junk take most of a core from the daemon, and at nice -5
+    on a machine loaded by other work it falls behind and hands back on "attitude stale" (safe, but
+    not what this case is about)."""
+    r = _run(tmp_path, "fuzz_all_ports", priority="fifo")
     assert r.outcome.startswith("landed"), r.outcome
     assert "100000 into the autopilot port" in r.outcome and "100000 into the gcs port" in r.outcome, r.outcome
     assert r.record_complete, r.replay
