@@ -86,6 +86,7 @@ class Case:
     signing: bool = False
     # the daemon also listens on a direct GCS link (links.gcs, udpin): fuzz_all_ports fuzzes it too
     gcs_link: bool = False
+    scenario: str = SCENARIO  # sitl's world (second_pad: e2e_arc with a decoy pad beside the real one)
 
 
 CASES: tuple[Case, ...] = (
@@ -140,6 +141,8 @@ CASES: tuple[Case, ...] = (
     Case("fuzz_all_ports", "10^5 random / mutated datagrams into each port the daemon listens on (the autopilot "
          "link and a direct GCS link) from the land command on", "landed",
          LinkFault(fuzz_n=100_000, fuzz_rate_hz=6500.0), gcs_link=True),
+    Case("second_pad", "a decoy pad printed with tag ids 10-12 (not in the layout) 2.5 m beside the real pad, in "
+         "view from the start (scenario e2e_arc_decoy)", "landed", scenario="e2e_arc_decoy"),
 )
 
 
@@ -473,7 +476,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
     sitl = comp = None
     try:
-        sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
+        sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, case.scenario, seed, sitl_ports), priority),
                           nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
         comp_argv = _with_priority(procs.companion_argv(
             str(sign.config) if sign else f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url)
@@ -554,6 +557,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.outcome += "; fuzzed during the landing: " + ", ".join(
                     f"{n} into the {k} port" for k, n in fuzzed_in_landing.items())
                 res.note = f"fuzzed by the end of the case: {dict(proxy.stats.fuzzed_to)}"
+            if case.scenario != SCENARIO and not res.outcome.startswith("UNSAFE"):  # second_pad: was the decoy drawn?
+                drawn = next((ln.split("with decoy pad ", 1)[1] for ln in sitl.stderr if "with decoy pad " in ln), None)
+                res.outcome = (f"{res.outcome}; sitl drew decoy pad {drawn}" if drawn
+                               else f"not run: sitl drew no decoy pad ({res.outcome})")
             if sign is not None and res.triggered and not res.outcome.startswith("UNSAFE"):
                 res.outcome = _judge_signing(res.outcome, comp, proxy, pre)
             if case.link.inject:
@@ -661,7 +668,9 @@ def main(argv: list[str] | None = None) -> int:
     print(table(results))
     summary = summarize(results)
     if args.out:
-        write_out(results, Path(args.out), f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, "
+        cmd = " ".join(["python scripts/faults.py", *(sys.argv[1:] if argv is None else argv)])
+        scen = sorted({c.scenario for c in CASES if c.name in names})
+        write_out(results, Path(args.out), f"`{cmd}` (scenario {', '.join(scen)}, "
                   f"seed {args.seed}, sitl and daemon at priority {args.priority}); real-time landings, load average "
                   f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end.")
     if args.json:

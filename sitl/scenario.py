@@ -250,6 +250,11 @@ class Scenario:
     vehicle: str = "pelican"
     camera: str = "thesis65"
     pad: str = "default"
+    # A second, decoy pad drawn by sitl's real-time camera beside the real one (same deck plane,
+    # moving with it): a pad config name whose tag ids the companion's layout does not have, and its
+    # origin (x, y) in the real pad's frame M, m.  None = no decoy (the rendering is unchanged).
+    decoy_pad: Optional[str] = None
+    decoy_offset_m: tuple[float, float] = (0.0, 2.5)
     camera_rate_hz: float = param(20.0, min=1.0, max=200.0, unit="Hz")
     camera_delay_s: float = param(0.05, min=0.0, max=2.0, unit="s")
     camera_delay_jitter_s: float = param(0.005, min=0.0, max=1.0, unit="s")

@@ -109,3 +109,12 @@ def test_1e5_fuzzed_datagrams_into_each_port_the_daemon_listens_on_during_a_land
     assert r.outcome.startswith("landed"), r.outcome
     assert "100000 into the autopilot port" in r.outcome and "100000 into the gcs port" in r.outcome, r.outcome
     assert r.record_complete, r.replay
+
+
+def test_a_decoy_pad_beside_the_real_one_is_never_landed_on(tmp_path):
+    """sitl draws a second pad (tag ids 10-12, not in the companion's layout) 2.5 m beside the real one,
+    in view from the start: the landing ends on the real pad (sitl's touchdown judges it)."""
+    r = _run(tmp_path, "second_pad")
+    assert r.outcome.startswith("landed"), r.outcome
+    assert r.touchdown["on_pad"] and r.touchdown["error_m"] < 0.5, r.touchdown  # the real pad, not 2.5 m off
+    assert r.record_complete, r.replay

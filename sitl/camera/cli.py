@@ -129,5 +129,8 @@ def install(sim: Any, args: argparse.Namespace) -> Callable[[], None] | None:
     sim.step_hooks.append(st.hook)
     c = st.cam.cam
     print(f"sitl: camera {c.name} {c.width_px}x{c.height_px} @ {st.cam.rate_hz:g} Hz, delay {st.cam.delay_s * 1e3:.0f}"
-          f" +- {st.cam.delay_jitter_s * 1e3:.0f} ms, streaming on tcp://{st.server.host}:{st.port}", file=sys.stderr)
+          f" +- {st.cam.delay_jitter_s * 1e3:.0f} ms, streaming on tcp://{st.server.host}:{st.port}"
+          + (f", with decoy pad {sim.world.scenario.decoy_pad} at {list(sim.world.scenario.decoy_offset_m)} m beside pad"
+             f" {sim.world.scenario.pad} (drawn: {st.cam.pad.name})" if getattr(sim.world.scenario, "decoy_pad", None) else ""),
+          file=sys.stderr)
     return st.close

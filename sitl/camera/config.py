@@ -14,6 +14,8 @@ Everything in ``sensor`` is the renderer's alone.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,6 +134,20 @@ class PadConfig:
             e = hw * (c + s)
             if t.x_m - e < x0 - 1e-9 or t.x_m + e > x1 + 1e-9 or t.y_m - e < y0 - 1e-9 or t.y_m + e > y1 + 1e-9:
                 raise ValueError(f"tags: tag {t.id} (with its white border) does not fit on deck_m")
+
+
+def with_decoy(pad: PadConfig, decoy: PadConfig, offset_m: tuple[float, float]) -> PadConfig:
+    """``pad`` and a second pad ``decoy`` on one deck plane: ``decoy``'s tags moved by ``offset_m``
+    (x, y in ``pad``'s frame M), the deck the rectangle around both (``pad``'s albedo and texel).
+    Tag ids must differ (a decoy carries ids the real layout lacks); ValueError otherwise."""
+    dx, dy = offset_m
+    clash = {t.id for t in pad.tags} & {t.id for t in decoy.tags}
+    if clash:
+        raise ValueError(f"decoy pad {decoy.name!r} repeats tag ids {sorted(clash)} of pad {pad.name!r}")
+    moved = tuple(dataclasses.replace(t, x_m=t.x_m + dx, y_m=t.y_m + dy) for t in decoy.tags)
+    a, b = pad.deck_m, decoy.deck_m
+    deck = (min(a[0], b[0] + dx), max(a[1], b[1] + dx), min(a[2], b[2] + dy), max(a[3], b[3] + dy))
+    return dataclasses.replace(pad, name=f"{pad.name}+{decoy.name}", tags=pad.tags + moved, deck_m=deck)
 
 
 def load_camera_config(name_or_path: str | Path) -> CameraConfig:

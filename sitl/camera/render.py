@@ -243,7 +243,13 @@ class CameraSim:
             rate_hz=getattr(scenario, "camera_rate_hz", None),
         )
         args.update(kw)
-        return cls(getattr(scenario, "camera", "thesis65"), getattr(scenario, "pad", "default"), rng, **args)  # type: ignore[arg-type]
+        pad: PadConfig | str = getattr(scenario, "pad", "default")
+        decoy = getattr(scenario, "decoy_pad", None)
+        if decoy:  # a second pad beside the real one (only then: without it the pad is the named one)
+            from .config import with_decoy
+
+            pad = with_decoy(load_pad_config(pad), load_pad_config(decoy), tuple(getattr(scenario, "decoy_offset_m")))
+        return cls(getattr(scenario, "camera", "thesis65"), pad, rng, **args)  # type: ignore[arg-type]
 
     # -- timing -------------------------------------------------------------------------------
     @property
