@@ -5,7 +5,9 @@ Each case is one world of separate processes on loopback, as a user runs them (c
 ``python -m sitl`` (the autopilot flavour, its world and camera), ``python -m companion`` with a
 flight record, and ``scripts/gcs land``.  Link faults go through a UDP proxy of this script's own
 between sitl's offboard link and the daemon (scripts/fault_proxy.py), camera faults through a
-frame-aware TCP proxy on the camera stream.  Random faults act from the accepted land command to
+frame-aware TCP proxy on the camera stream, the daemon's wall clock through
+scripts/fake_clock/sitecustomize.py (that process only), signing through a fresh key in a copy of
+the sitl preset, a decoy pad through a sitl scenario (e2e_arc_decoy).  Random faults act from the accepted land command to
 the end; timed ones ("mid-descent") start when the daemon announces DESCENT.  Randomness is from
 a numpy Generator seeded per case.
 
