@@ -83,9 +83,17 @@ class LinkFault:
     glitch_north_m: float = 0.0  # the target's GLOBAL_POSITION_INT moved north by this (triggered)
     fuzz_n: int = 0  # datagrams of random / mutated bytes injected into the daemon's port (armed)
     fuzz_rate_hz: float = 2000.0
+    # more of the daemon's ports fuzzed the same way (fuzz_n each, own thread and Generator): (name, port)
+    fuzz_extra: tuple[tuple[str, int], ...] = ()
     # commands injected into the daemon's port from the trigger on, as routed by the autopilot:
     # (source system id, command id, count, rate Hz); e.g. aborts from a system that is not a GCS
     inject: tuple[tuple[int, int, int, float], ...] = ()
+    # datagrams injected as they are into the daemon's port from the trigger on, at inject_raw_hz
+    # (e.g. commands unsigned or signed with another key), then each datagram of a GCS command
+    # (system 255, COMMAND_LONG) captured before the trigger, sent again inject_captured times (a replay)
+    inject_raw: tuple[bytes, ...] = ()
+    inject_captured: int = 0
+    inject_raw_hz: float = 20.0
 
 
 @dataclass
@@ -98,6 +106,7 @@ class ProxyStats:
     dropped_msgid: int = 0
     glitched: int = 0
     fuzzed: int = 0
+    fuzzed_to: dict = field(default_factory=dict)  # port name ("autopilot", fuzz_extra's) -> datagrams
     injected: int = 0
     # After the autopilot's heartbeat first shows a mode other than the one at the trigger (a pilot
     # switch, a failsafe) or after ``mark()`` (a restart): what the daemon still sent.
@@ -105,6 +114,9 @@ class ProxyStats:
     setpoints_after: int = 0
     mode_requests_after: int = 0
     acks_from_daemon: dict = field(default_factory=dict)  # MAV_RESULT -> count, for injected commands
+    injected_raw: int = 0  # fault.inject_raw datagrams sent
+    captured: int = 0  # GCS command datagrams captured before the trigger
+    replayed: int = 0  # ... and sent again after it
 
 
 def mav2_ids(data: bytes) -> list[tuple[int, int]]:
@@ -146,6 +158,7 @@ class UdpFaultProxy:
         self.t_mark: float | None = None  # control messages from the daemon after this are counted
         self.mark_grace_s = 0.25  # a datagram the daemon sent before it read the heartbeat may be in flight
         self._watch_codec: Any = None
+        self._captured: list[bytes] = []
 
     # -- control
     def start(self) -> "UdpFaultProxy":
@@ -156,13 +169,20 @@ class UdpFaultProxy:
     def arm(self, t: float | None = None) -> None:
         self.t_armed = time.monotonic() if t is None else t
         if self.fault.fuzz_n > 0:
-            th = threading.Thread(target=self._fuzz, name="udp-fuzz", daemon=True)
-            self._threads.append(th)
-            th.start()
+            # one thread and one Generator (seeded from the proxy's) per port: Generators are not thread-safe
+            for name, addr in [("autopilot", self.daemon_addr)] + [(n, (self.host, p)) for n, p in self.fault.fuzz_extra]:
+                rng = np.random.default_rng(int(self.rng.integers(0, 2**63)))
+                th = threading.Thread(target=self._fuzz, args=(name, addr, rng), name=f"udp-fuzz-{name}", daemon=True)
+                self._threads.append(th)
+                th.start()
 
     def trigger(self, t: float | None = None) -> None:
         self.t_triggered = time.monotonic() if t is None else t
         self._mode_at_trigger = self._last_mode
+        if self.fault.inject_raw or self.fault.inject_captured:
+            th = threading.Thread(target=self._inject_raw, name="udp-inject-raw", daemon=True)
+            self._threads.append(th)
+            th.start()
         if self.fault.inject:
             th = threading.Thread(target=self._inject, name="udp-inject", daemon=True)
             self._threads.append(th)
@@ -249,6 +269,10 @@ class UdpFaultProxy:
             self._watch(direction, data, now)
         except Exception:  # noqa: BLE001 - watching must never stop the forwarding
             pass
+        if (direction == 0 and f.inject_captured and self.t_triggered is None and len(self._captured) < 8
+                and (255, COMMAND_LONG_ID) in mav2_ids(data)):
+            self._captured.append(data)  # a GCS command as the router forwarded it (signature and all)
+            self.stats.captured += 1
         if self._in_trigger(now, f.burst_s):
             self.stats.lost += 1
             return
@@ -355,35 +379,98 @@ class UdpFaultProxy:
         finally:
             s.close()
 
-    def _fuzz(self) -> None:
-        """Random datagrams and mutated copies of real frames into the daemon's port, from a socket of
-        their own (a stranger on the network), at ``fuzz_rate_hz``."""
+    def _inject_raw(self) -> None:
+        """``fault.inject_raw`` then the captured GCS commands (each ``inject_captured`` times) into the
+        daemon's port, from a socket of their own, at ``inject_raw_hz``."""
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            period = 1.0 / self.fault.fuzz_rate_hz
-            t_next = time.monotonic()
-            template = bytes([MAVLINK2_MAGIC, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + bytes(9) + b"\x00\x00"
-            for k in range(self.fault.fuzz_n):
+            plan = [(d, False) for d in self.fault.inject_raw]
+            plan += [(d, True) for _ in range(self.fault.inject_captured) for d in list(self._captured)]
+            for data, replay in plan:
                 if self._stop.is_set():
                     return
-                if k % 2:
-                    data = self.rng.integers(0, 256, int(self.rng.integers(1, 300)), dtype=np.uint8).tobytes()
-                else:  # a plausible MAVLink 2 frame (heartbeat-sized, from the autopilot's ids) with bytes mutated
-                    b = bytearray(template)
-                    for _ in range(int(self.rng.integers(1, 6))):
-                        b[int(self.rng.integers(0, len(b)))] = int(self.rng.integers(0, 256))
-                    data = bytes(b)
                 try:
                     s.sendto(data, self.daemon_addr)
-                    self.stats.fuzzed += 1
+                    if replay:
+                        self.stats.replayed += 1
+                    else:
+                        self.stats.injected_raw += 1
                 except OSError:
                     pass
-                t_next += period
-                d = t_next - time.monotonic()
-                if d > 0:
-                    time.sleep(d)
+                time.sleep(1.0 / self.fault.inject_raw_hz)
         finally:
             s.close()
+
+    def _fuzz(self, name: str, addr: tuple[str, int], rng: np.random.Generator) -> None:
+        """Random datagrams and mutated copies of real frames into one of the daemon's ports from a
+        process of its own (a stranger on the network: its own socket, normal priority, not sharing
+        this process's interpreter lock with the proxy's forwarding), at ``fuzz_rate_hz``; this
+        thread only follows its count."""
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        sent = ctx.Value("q", 0, lock=False)
+        seed = int(rng.integers(0, 2**63))
+        p = ctx.Process(target=_fuzz_process, args=(addr, self.fault.fuzz_n, self.fault.fuzz_rate_hz, seed, sent),
+                        name=f"fuzz-{name}", daemon=True)
+        p.start()
+        try:
+            while p.is_alive() and not self._stop.is_set():
+                p.join(0.1)
+                self.stats.fuzzed_to[name] = int(sent.value)  # each thread writes its own key only
+                self.stats.fuzzed = sum(self.stats.fuzzed_to.values())
+        finally:
+            if p.is_alive():
+                p.terminate()
+                p.join(2.0)
+            self.stats.fuzzed_to[name] = int(sent.value)
+            self.stats.fuzzed = sum(self.stats.fuzzed_to.values())
+
+
+def _fuzz_process(addr: tuple[str, int], n: int, rate_hz: float, seed: int, sent: Any) -> None:
+    """The fuzzer (a child process): ``n`` datagrams to ``addr``, half random bytes of random length,
+    half a heartbeat-sized MAVLink 2 frame (the autopilot's ids) with 1-5 bytes changed."""
+    try:  # a stranger's program: normal priority, whatever the fault matrix runs at
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+    data = _fuzz_corpus(np.random.default_rng(seed), n)  # made first: the send loop only sends
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    period = 1.0 / rate_hz
+    t_next = time.monotonic()
+    try:
+        for d in data:
+            try:
+                s.sendto(d, addr)
+                sent.value += 1
+            except OSError:
+                pass
+            t_next += period
+            dt = t_next - time.monotonic()
+            if dt > 0:
+                time.sleep(dt)
+    finally:
+        s.close()
+
+
+def _fuzz_corpus(rng: np.random.Generator, n: int) -> list[bytes]:
+    """``n`` fuzz datagrams (vectorised): odd ones random bytes of length 1-299, even ones the
+    heartbeat-sized template with 1-5 random bytes set to random values."""
+    template = np.frombuffer(bytes([MAVLINK2_MAGIC, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + bytes(9) + b"\x00\x00", np.uint8)
+    n_mut, n_rand = (n + 1) // 2, n // 2
+    mut = np.tile(template, (n_mut, 1))
+    k = rng.integers(1, 6, n_mut)
+    for j in range(5):  # up to 5 changed bytes each (a position may repeat, as before)
+        rows = np.nonzero(k > j)[0]
+        mut[rows, rng.integers(0, len(template), len(rows))] = rng.integers(0, 256, len(rows), dtype=np.uint8)
+    lens = rng.integers(1, 300, n_rand)
+    blob = rng.integers(0, 256, int(lens.sum()), dtype=np.uint8).tobytes()
+    ends = np.cumsum(lens)
+    rand = [blob[e - ln:e] for e, ln in zip(ends.tolist(), lens.tolist())]
+    out: list[bytes] = []
+    for i in range(n):
+        out.append(mut[i // 2].tobytes() if i % 2 == 0 else rand[i // 2])
+    return out
 
 
 # ------------------------------------------------------------------ camera (TCP, frame-aware)

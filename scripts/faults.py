@@ -5,7 +5,9 @@ Each case is one world of separate processes on loopback, as a user runs them (c
 ``python -m sitl`` (the autopilot flavour, its world and camera), ``python -m companion`` with a
 flight record, and ``scripts/gcs land``.  Link faults go through a UDP proxy of this script's own
 between sitl's offboard link and the daemon (scripts/fault_proxy.py), camera faults through a
-frame-aware TCP proxy on the camera stream.  Random faults act from the accepted land command to
+frame-aware TCP proxy on the camera stream, the daemon's wall clock through
+scripts/fake_clock/sitecustomize.py (that process only), signing through a fresh key in a copy of
+the sitl preset, a decoy pad through a sitl scenario (e2e_arc_decoy).  Random faults act from the accepted land command to
 the end; timed ones ("mid-descent") start when the daemon announces DESCENT.  Randomness is from
 a numpy Generator seeded per case.
 
@@ -74,11 +76,19 @@ class Case:
     #   "sitl:LINE"     a line to sitl's console (a pilot's mode switch, the RC failsafe)
     #   "kill_restart"  SIGKILL the daemon, start it again as systemd would (Restart=on-failure)
     #   "disk_full"     the flight record's files may not grow any more (RLIMIT_FSIZE: EFBIG)
+    #   "clock_step"    the daemon's wall clock stepped +1 h, then -2 h 3 s later (scripts/fake_clock:
+    #                   time.time() & co. of that process only; its monotonic clock runs on)
     action: str = ""
     # The autopilot takes the vehicle (pilot / failsafe): once its heartbeat shows the new mode the
     # daemon must send no setpoint and no mode request; a touchdown after that is the autopilot's
     # own landing (judged soft, not on the pad).
     handover: bool = False
+    # MAVLink signing on (a key for the daemon and the GCS): commands unsigned, signed with another
+    # key and replayed are sent before the landing and at the trigger (see SIGNING_BAD_N)
+    signing: bool = False
+    # the daemon also listens on a direct GCS link (links.gcs, udpin): fuzz_all_ports fuzzes it too
+    gcs_link: bool = False
+    scenario: str = SCENARIO  # sitl's world (second_pad: e2e_arc with a decoy pad beside the real one)
 
 
 CASES: tuple[Case, ...] = (
@@ -124,6 +134,17 @@ CASES: tuple[Case, ...] = (
          LinkFault(inject=((77, fault_proxy.MAV_CMD_USER_2, 200, 100.0),))),
     Case("land_flood", "1000 land commands at 250 Hz mid-descent from the GCS", "landed",
          LinkFault(inject=((255, fault_proxy.MAV_CMD_NAV_LAND, 1000, 250.0),))),
+    # -- session 6
+    Case("clock_step", "the daemon's wall clock stepped +1 h at DESCENT, then to 1 h behind 3 s later", "landed",
+         action="clock_step"),
+    Case("signing", "signing on: 5 unsigned + 5 wrongly signed lands before the signed one; at DESCENT 10 unsigned "
+         "+ 10 wrongly signed aborts, 5 signed aborts recorded before the GCS session, the GCS's signed land "
+         "replayed 5 times", "landed", signing=True),
+    Case("fuzz_all_ports", "10^5 random / mutated datagrams into each port the daemon listens on (the autopilot "
+         "link and a direct GCS link) from the land command on", "landed",
+         LinkFault(fuzz_n=100_000, fuzz_rate_hz=6500.0), gcs_link=True),
+    Case("second_pad", "a decoy pad printed with tag ids 10-12 (not in the layout) 2.5 m beside the real pad, in "
+         "view from the start (scenario e2e_arc_decoy)", "landed", scenario="e2e_arc_decoy"),
 )
 
 
@@ -197,6 +218,131 @@ def _disk_full(comp: procs.Proc, rec_dir: Path) -> str:
     except (OSError, ValueError) as err:
         return f"could not limit the file size: {err}"
     return f"files limited to {limit} bytes"
+
+
+SIGNING_PRE_N = 5  # unsigned / wrongly signed land commands before the real one (each)
+SIGNING_BAD_N = 10  # unsigned / wrongly signed aborts at the trigger (each)
+SIGNING_RECORDED_N = 5  # aborts signed with the key before the GCS session began (older timestamps)
+SIGNING_REPLAYS = 5  # each captured datagram of the GCS's signed land sent again at the trigger
+
+
+@dataclass
+class _Signing:
+    key_path: Path
+    config: Path
+    recorded: list[bytes]
+
+
+def _signing_setup(workdir: Path, flavour: str) -> _Signing:
+    """A key file (0600) for the daemon and the GCS, the flavour's sitl preset with ``signing_key``,
+    and aborts signed with the key now, before the GCS session begins (a recording for later)."""
+    from companion.mavlink_codec import MavCodec, mavlink
+    from companion.signing import create_key_file
+
+    key_path = workdir / "signing.key"
+    key = create_key_file(key_path, overwrite=True)
+    cfg = workdir / f"sitl-{flavour}-signed.yaml"
+    cfg.write_text((ROOT / "config" / f"sitl-{flavour}.yaml").read_text() + f"\nsigning_key: {key_path}\n")
+    rec = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, signing_key=key)  # the GCS's stream (link 0)
+    abort = mavlink.MAVLink_command_long_message(1, 191, fault_proxy.MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)
+    return _Signing(key_path, cfg, [rec.encode(abort) for _ in range(SIGNING_RECORDED_N)])
+
+
+def _signing_bad(command: int, n: int) -> tuple[bytes, ...]:
+    """``n`` commands unsigned, then ``n`` signed with another key, from the GCS's ids."""
+    from companion.mavlink_codec import MavCodec, mavlink
+
+    msg = mavlink.MAVLink_command_long_message(1, 191, command, 0, 0, 2.0 if command == 21 else 0.0, 0, 0, 0, 0, 0)
+    unsigned = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    other = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, signing_key=bytes(range(32)))
+    return tuple(unsigned.encode(msg) for _ in range(n)) + tuple(other.encode(msg) for _ in range(n))
+
+
+def _signing_pre(daemon_port: int, comp: procs.Proc) -> str:
+    """Before the signed land: unsigned and wrongly signed land commands straight into the daemon's
+    port; none may start a landing."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for data in _signing_bad(fault_proxy.MAV_CMD_NAV_LAND, SIGNING_PRE_N):
+            s.sendto(data, ("127.0.0.1", daemon_port))
+            time.sleep(0.05)
+    n0 = len(comp.stderr)
+    time.sleep(2.5)  # two status lines
+    started = any("status " in ln and "landing=1" in ln for ln in comp.stderr[n0:])
+    return "a bad land started a landing" if started else ""
+
+
+def _refused_of(comp: procs.Proc) -> dict[str, int]:
+    """The daemon's own count of refused frames, from its last status line (refused=kind:n,...)."""
+    for ln in reversed(comp.stderr):
+        if "status " in ln and " refused=" in ln:
+            part = ln.split(" refused=", 1)[1].split()[0]
+            return {k: int(v) for k, v in (kv.split(":") for kv in part.split(","))}
+    return {}
+
+
+def _judge_signing(outcome: str, comp: procs.Proc, proxy: UdpFaultProxy, pre: str) -> str:
+    """What was sent of each kind against what the daemon says it refused (its status line)."""
+    time.sleep(1.5)  # the next status line after the last injected datagram
+    got = _refused_of(comp)
+    st = proxy.stats
+    sent = {"unsigned": SIGNING_PRE_N + SIGNING_BAD_N, "bad_signature": SIGNING_PRE_N + SIGNING_BAD_N,
+            "replayed": SIGNING_RECORDED_N + st.replayed}
+    if st.injected_raw != 2 * SIGNING_BAD_N + SIGNING_RECORDED_N or not st.replayed:
+        return (f"not run: injected {st.injected_raw} bad commands and {st.replayed} replays "
+                f"({st.captured} GCS commands captured) ({outcome})")
+    said = ", ".join(f"{k} {got.get(k, 0)}/{n}" for k, n in sent.items())
+    out = f"{outcome}; refused (daemon's count / sent): {said}"
+    if pre:
+        return f"UNSAFE: {pre}; " + out
+    if got != sent:
+        out += " -- NOT all counted"
+    return out
+
+
+FAKE_CLOCK_DIR = ROOT / "scripts" / "fake_clock"
+CLOCK_STEPS_S = (3600.0, -7200.0)  # +1 h at DESCENT, then to 1 h behind the real clock
+CLOCK_STEP_GAP_S = 3.0
+
+
+def _fake_clock_env() -> dict[str, str]:
+    """The daemon's environment for clock_step: scripts/fake_clock/sitecustomize.py in front, armed."""
+    pp = os.environ.get("PYTHONPATH", "")
+    return {"PYTHONPATH": str(FAKE_CLOCK_DIR) + (os.pathsep + pp if pp else ""), "PRECLAND_FAKE_CLOCK": "1",
+            "PRECLAND_FAKE_CLOCK_STEPS_S": ",".join(f"{d:g}" for d in CLOCK_STEPS_S)}
+
+
+def _clock_steps(comp: procs.Proc) -> str:
+    """Step the daemon's wall clock now and CLOCK_STEP_GAP_S later (SIGUSR1 each, see fake_clock)."""
+    import threading
+
+    def step() -> None:
+        try:
+            os.kill(comp.p.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+
+    step()
+    threading.Timer(CLOCK_STEP_GAP_S, step).start()
+    return "wall clock steps sent"
+
+
+def _judge_clock(outcome: str, comp: procs.Proc) -> str:
+    """The steps the daemon itself announced (its sitecustomize prints each) and how many of them came
+    before the landing ended: both must have come mid-landing for the case to count."""
+    t_end = time.monotonic() + CLOCK_STEP_GAP_S + 2.0
+    while sum("FAKE_CLOCK stepped" in ln for ln in comp.stderr) < len(CLOCK_STEPS_S) and time.monotonic() < t_end:
+        time.sleep(0.2)
+    lines = list(comp.stderr)
+    i_end = next((i for i, ln in enumerate(lines) if "msg=landing ended:" in ln), len(lines))
+    steps = [(i, ln.split("FAKE_CLOCK stepped ", 1)[1].split(" s:", 1)[0]) for i, ln in enumerate(lines)
+             if "FAKE_CLOCK stepped" in ln]
+    before = [d for i, d in steps if i < i_end]
+    said = f"wall clock stepped {' then '.join(d for _, d in steps) or 'never'} s in the daemon"
+    if not before:
+        return f"not run: no clock step reached the daemon before the landing ended ({outcome})"
+    if len(before) < len(CLOCK_STEPS_S):
+        said += f" ({len(before)} of {len(CLOCK_STEPS_S)} before the landing ended)"
+    return f"{outcome}; {said}"
 
 
 def _kill_restart(comp: procs.Proc, argv: list[str], proxy: UdpFaultProxy, workdir: Path) -> tuple[procs.Proc, str]:
@@ -306,7 +452,18 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     if fuzz_n is not None and link.fuzz_n:
         # all of them while the landing lasts (~20 s of it): the rate grows with the count
         link = LinkFault(**{**asdict(link), "fuzz_n": fuzz_n, "fuzz_rate_hz": max(link.fuzz_rate_hz, fuzz_n / 20.0)})
+    sign = _signing_setup(workdir, flavour) if case.signing else None
+    if sign is not None:
+        from dataclasses import replace
+
+        link = replace(link, inject_raw=_signing_bad(fault_proxy.MAV_CMD_USER_2, SIGNING_BAD_N) + tuple(sign.recorded),
+                       inject_captured=SIGNING_REPLAYS)
     daemon_port = procs.free_port()
+    gcs_port = procs.free_port() if case.gcs_link else None
+    if gcs_port is not None and link.fuzz_n:
+        from dataclasses import replace as _replace
+
+        link = _replace(link, fuzz_extra=(("gcs", gcs_port),))
     sitl_ports = procs.Ports()
     comp_ports = procs.Ports(offboard=daemon_port, gcs=sitl_ports.gcs, camera=sitl_ports.camera,
                              sitl_offboard_bind=sitl_ports.sitl_offboard_bind, sitl_gcs_bind=sitl_ports.sitl_gcs_bind)
@@ -321,17 +478,20 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
     res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
     sitl = comp = None
     try:
-        sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, SCENARIO, seed, sitl_ports), priority),
+        sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, case.scenario, seed, sitl_ports), priority),
                           nice=procs.REALTIME_NICE, stdin=case.action.startswith("sitl:"))
         comp_argv = _with_priority(procs.companion_argv(
-            f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url), priority)
-        comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE)
+            str(sign.config) if sign else f"config/sitl-{flavour}.yaml", comp_ports, record_dir=str(rec_dir), camera=camera_url)
+            + (["--gcs-url", f"udpin://127.0.0.1:{gcs_port}"] if gcs_port else []), priority)
+        comp = procs.Proc("companion", comp_argv, nice=procs.REALTIME_NICE,
+                          env=_fake_clock_env() if case.action == "clock_step" else None)
         if not procs.companion_ready(comp, 120.0):
             res.outcome = "not run: companion never ready (TIMESYNC + frames)"
             return res  # nothing flew: neither safe nor unsafe, listed under not_run
+        pre = _signing_pre(daemon_port, comp) if sign else ""
         accepted = False
         for _ in range(12):
-            r = procs.run_gcs("land", sitl_ports)
+            r = procs.run_gcs("land", sitl_ports, *(("--signing-key", str(sign.key_path)) if sign else ()))
             if r.returncode == 0:
                 accepted = True
                 break
@@ -353,10 +513,13 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.note = _disk_full(comp, rec_dir)
             elif case.action == "kill_restart":
                 comp, res.note = _kill_restart(comp, comp_argv, proxy, workdir)
+            elif case.action == "clock_step":
+                res.note = _clock_steps(comp)
         if case.action == "kill_restart" and res.triggered:
             _judge_restart(res, comp, sitl, proxy)
         else:
             line = comp.wait_line(ended, LAND_TIMEOUT_S)
+            fuzzed_in_landing = dict(proxy.stats.fuzzed_to)
             td = procs.touchdown_of(sitl, 6.0) if line is not None else None
             if td is None:
                 time.sleep(3.0)  # after a hand-back: does anything hit the ground?
@@ -390,6 +553,18 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.outcome += "; " + _tsync_after(comp, 30.0)
                 if "never" in res.outcome:
                     res.outcome = "UNSAFE: " + res.outcome
+            if case.action == "clock_step" and res.triggered and not res.outcome.startswith("UNSAFE"):
+                res.outcome = _judge_clock(res.outcome, comp)
+            if link.fuzz_n and line is not None:
+                res.outcome += "; fuzzed during the landing: " + ", ".join(
+                    f"{n} into the {k} port" for k, n in fuzzed_in_landing.items())
+                res.note = f"fuzzed by the end of the case: {dict(proxy.stats.fuzzed_to)}"
+            if case.scenario != SCENARIO and not res.outcome.startswith("UNSAFE"):  # second_pad: was the decoy drawn?
+                drawn = next((ln.split("with decoy pad ", 1)[1] for ln in sitl.stderr if "with decoy pad " in ln), None)
+                res.outcome = (f"{res.outcome}; sitl drew decoy pad {drawn}" if drawn
+                               else f"not run: sitl drew no decoy pad ({res.outcome})")
+            if sign is not None and res.triggered and not res.outcome.startswith("UNSAFE"):
+                res.outcome = _judge_signing(res.outcome, comp, proxy, pre)
             if case.link.inject:
                 acks = proxy.stats.acks_from_daemon
                 res.outcome += f"; injected {proxy.stats.injected}, acks {dict(sorted(acks.items()))}"
@@ -433,7 +608,7 @@ def _cut(r: "Result") -> str:
 def _timed(name: str) -> bool:
     c = next((c for c in CASES if c.name == name), None)
     return bool(c and (c.camera is not None or c.link.burst_s or c.link.drop_msgid is not None or c.link.glitch_north_m
-                       or c.action or c.link.inject))
+                       or c.action or c.link.inject or c.signing))
 
 
 def summarize(results: list[Result]) -> dict[str, Any]:
@@ -495,7 +670,9 @@ def main(argv: list[str] | None = None) -> int:
     print(table(results))
     summary = summarize(results)
     if args.out:
-        write_out(results, Path(args.out), f"`python scripts/faults.py --out {args.out} --json` (scenario {SCENARIO}, "
+        cmd = " ".join(["python scripts/faults.py", *(sys.argv[1:] if argv is None else argv)])
+        scen = sorted({c.scenario for c in CASES if c.name in names})
+        write_out(results, Path(args.out), f"`{cmd}` (scenario {', '.join(scen)}, "
                   f"seed {args.seed}, sitl and daemon at priority {args.priority}); real-time landings, load average "
                   f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end.")
     if args.json:

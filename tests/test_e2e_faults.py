@@ -13,10 +13,10 @@ import faults  # noqa: E402
 CASES = {c.name: c for c in faults.CASES}
 
 
-def _run(tmp_path, name, flavour="px4"):
+def _run(tmp_path, name, flavour="px4", priority="nice"):
     # nice -5 like the other e2e tests, not the unit's SCHED_FIFO: on a 2-core CI machine a real-time
     # process that falls behind would starve the pytest workers beside it.
-    r = faults.run_case(CASES[name], flavour, 1, tmp_path / name, fuzz_n=None, priority="nice")
+    r = faults.run_case(CASES[name], flavour, 1, tmp_path / name, fuzz_n=None, priority=priority)
     if r.outcome.startswith("not run"):
         pytest.fail(f"{name}: the landing never started: {r.outcome}")
     return r
@@ -67,3 +67,54 @@ def test_abort_flood_from_a_foreign_system_is_refused_and_the_landing_goes_on(tm
     _triggered(r)
     assert r.outcome.startswith("landed"), r.outcome
     assert r.proxy.get("injected") == 200 and r.proxy.get("acks_from_daemon") == {2: 200}, r.proxy
+
+
+def test_wall_clock_stepped_an_hour_each_way_mid_descent_changes_nothing(tmp_path):
+    """scripts/fake_clock in the daemon process: time.time() +1 h at DESCENT, 1 h behind 3 s later;
+    only the monotonic clock drives it, so it lands as it would have."""
+    r = _run(tmp_path, "clock_step")
+    _triggered(r)
+    assert r.outcome.startswith("landed") and "stepped +3600 then -7200 s" in r.outcome, r.outcome
+    assert "before the landing ended" not in r.outcome, r.outcome  # both steps came mid-landing
+    log = (tmp_path / "clock_step" / "companion.log").read_text()
+    assert "wall clock now -3600 s" in log  # the step reached the daemon's own clock
+    assert r.record_complete, r.replay
+
+
+def test_with_signing_bad_commands_are_refused_counted_by_kind_and_the_signed_land_lands(tmp_path):
+    """Signing on (daemon and GCS share a key): unsigned and wrongly signed lands before the signed one
+    start nothing; unsigned, wrongly signed, recorded and replayed commands at DESCENT change nothing;
+    the daemon's status line counts every one of them under its kind."""
+    r = _run(tmp_path, "signing")
+    _triggered(r)
+    # Landed; on a machine loaded by other real-time runs an "attitude stale" hand-back (the loop's own
+    # input watchdog) can happen in any case and is safe; a refused command may never end the landing.
+    assert r.outcome.startswith("landed") or (r.outcome.startswith("held") and "stale" in (r.end_reason or "")), r.outcome
+    assert "GCS abort" not in r.outcome
+    n = faults.SIGNING_PRE_N + faults.SIGNING_BAD_N
+    assert (f"unsigned {n}/{n}, bad_signature {n}/{n}, replayed {faults.SIGNING_RECORDED_N + faults.SIGNING_REPLAYS}/"
+            in r.outcome and "NOT all counted" not in r.outcome), r.outcome
+    assert r.proxy.get("replayed") == faults.SIGNING_REPLAYS, r.proxy  # the GCS's own signed land, sent again
+    assert r.record_complete, r.replay
+
+
+def test_1e5_fuzzed_datagrams_into_each_port_the_daemon_listens_on_during_a_landing(tmp_path):
+    """The issue's size: 10^5 random / mutated datagrams into the autopilot link's port and 10^5 into a
+    direct GCS link's port (the daemon listens on nothing else: the camera is a connection it makes),
+    all of them while the landing lasts; it lands.  At the unit's SCHED_FIFO (as faults.py and the
+    systemd unit run it): 16 000 datagrams/s of junk take most of a core from the daemon, and at nice -5
+    on a machine loaded by other work it falls behind and hands back on "attitude stale" (safe, but
+    not what this case is about)."""
+    r = _run(tmp_path, "fuzz_all_ports", priority="fifo")
+    assert r.outcome.startswith("landed"), r.outcome
+    assert "100000 into the autopilot port" in r.outcome and "100000 into the gcs port" in r.outcome, r.outcome
+    assert r.record_complete, r.replay
+
+
+def test_a_decoy_pad_beside_the_real_one_is_never_landed_on(tmp_path):
+    """sitl draws a second pad (tag ids 10-12, not in the companion's layout) 2.5 m beside the real one,
+    in view from the start: the landing ends on the real pad (sitl's touchdown judges it)."""
+    r = _run(tmp_path, "second_pad")
+    assert r.outcome.startswith("landed"), r.outcome
+    assert r.touchdown["on_pad"] and r.touchdown["error_m"] < 0.5, r.touchdown  # the real pad, not 2.5 m off
+    assert r.record_complete, r.replay
