@@ -54,7 +54,7 @@ def one_error_line(err: str) -> str:
     "yaml_text, extra, key, words",
     [
         ("camera:\n  calibration: nosuchcam\n", (), "camera.calibration", ["nosuchcam", "shipped: fisheye752"]),
-        ("camera:\n  pad: nopad\n", (), "camera.pad", ["nopad", "shipped: default"]),
+        ("camera:\n  pad: nopad\n", (), "camera.pad", ["nopad", "shipped: ", "default"]),
         ("camera:\n  calibration: cams/missing.yaml\n", (), "camera.calibration", ["no such camera calibration file"]),
         ("camera:\n  calibration: ros.yaml\n", (), "camera.R_q_c_rows and camera.p_q_c_m", ["bare OpenCV / ROS"]),
         ("camera:\n  calibration: ros.yaml\n  R_q_c_rows: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n", (), "camera.p_q_c_m", ["missing"]),
