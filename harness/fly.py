@@ -65,6 +65,12 @@ THESIS_TABLE_4_2 = {
 }
 
 
+#: How long a landing is flown on after the first contact: the Lander declares LANDED only on contact
+#: evidence (a stall of touchdown_stall_s 0.5 s at most, the autopilot's 1 s land detector), so the
+#: record shows the landing end, and a lift-off after contact would show too.
+POST_CONTACT_S = 1.5
+
+
 @dataclass(frozen=True)
 class LinkRates:
     """Rates of the streams a MAVLink link would give the companion (Hz)."""
@@ -117,6 +123,9 @@ class FlightResult:
     #: over it (m): the blind final's length and drift (nan without a touchdown)
     blind_time_s: float = float("nan")
     blind_drift_m: float = float("nan")
+    #: time from the first contact to the Lander's LANDED (its contact evidence), s; nan when it did
+    #: not declare LANDED within POST_CONTACT_S (it would keep pushing down, then re-acquire)
+    landed_after_contact_s: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -342,7 +351,7 @@ def fly(
                 break
         if world.touchdown is not None and t_touch is None:
             t_touch = t
-        if t_touch is not None and t - t_touch > 0.3:
+        if t_touch is not None and t - t_touch > POST_CONTACT_S:
             break
 
     wall = time.perf_counter() - wall0
@@ -562,6 +571,10 @@ class _Recorder:
         else:
             outcome = "timeout"
             reason = end_reason or f"no touchdown within {t_last:.0f} s (phase {L.phase.value})"
+        t_landed = next((tr[0] for tr in trs if tr[2] == Phase.LANDED.value), None)
+        landed_after = (t_landed - td.t_s) if (td is not None and t_landed is not None) else float("nan")
+        if td is not None and t_landed is None and not aborted:
+            reason += f" (no LANDED within {POST_CONTACT_S:.1f} s of contact)"
         success = td is not None and td.on_pad and not aborted
         tdd = dataclasses.asdict(td) if td is not None else None
         return FlightResult(
@@ -578,6 +591,7 @@ class _Recorder:
             time_offset_s=float(L.rel.time_offset_s) if L.cfg.relative.estimate_time_offset else float("nan"),
             time_offset_sigma_s=float(L.rel.time_offset_sigma_s),
             tilt_cmd_band_rms_deg=tilt_band, blind_time_s=blind_s, blind_drift_m=blind_m,
+            landed_after_contact_s=float(landed_after),
         )
 
     @staticmethod

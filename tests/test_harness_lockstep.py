@@ -31,6 +31,8 @@ def test_thesis_scenario_lands_on_the_pad(thesis_run):
     for ph in ("RENDEZVOUS", "ACQUISITION", "TRACKING", "DESCENT", "FINAL", "LANDED"):
         assert ph in stages, stages
     assert abs(r.touchdown_vz_mps) < 1.5  # a landing, not a crash
+    # the Lander ends the landing on contact evidence soon after the feet touch, never before
+    assert 0.0 <= r.landed_after_contact_s < 1.5, r.landed_after_contact_s  # measured 1.04 s (the nav climb rate settling)
 
 
 def test_result_is_json_and_has_the_table_4_2_layout(thesis_run):
