@@ -60,7 +60,11 @@ class TrackerConfig:
     track_prefilter_min_px: float = param(
         24.0, min=0.0, max=1000.0, unit="px",
         doc="pre-blur the window when the largest tag inside is at least this big after decimation")
-    track_flat_prefilter: bool = True  # a window not pre-blurred: blur its flat areas only (detector.flat_blur)
+    # a window not pre-blurred: blur its flat areas only (detector.flat_blur).  Off by default until a
+    # campaign re-fly validates it: bench_vision's windowed p99 5.4 -> 3.6 ms with it, same detection
+    # rates, corners within 0.15 px, but it moved a weaving-target landing (weave_mild seed 1) from
+    # 0.009 to 0.155 m in a spot check (docs/latency.md)
+    track_flat_prefilter: bool = False
     track_flat_max_decimate: float = param(
         1.5, min=1.0, max=8.0,
         doc="flat-area blur only up to this decimation: coarser, the window is cheap anyway, and the "
