@@ -143,50 +143,40 @@ class Probe:
         return Sample(h_m, hits >= self.need, hits, hits + misses, best)
 
 
+def _limit(probe: Probe, heights: list[float], tracking: bool, tol_m) -> tuple[Sample | None, bool]:
+    """Walk ``heights`` (from the far side) to the first detected one, then bisect between it and the
+    last miss before it until they are within ``tol_m(hit height)``.  Returns (the detected sample at the
+    limit, at_end); at_end = detected at the very first height (the limit lies beyond the grid)."""
+    miss: Sample | None = None
+    for h in heights:
+        hit = probe.sample(h, tracking=tracking)
+        if hit.detected:
+            break
+        miss = hit
+    else:
+        return None, False
+    if miss is None:
+        return hit, True
+    miss_h = miss.h_m
+    while abs(miss_h - hit.h_m) > tol_m(hit.h_m):
+        mid = probe.sample(0.5 * (hit.h_m + miss_h), tracking=tracking)
+        if mid.detected:
+            hit = mid
+        else:
+            miss_h = mid.h_m
+    return hit, False
+
+
 def highest(probe: Probe, grid=GRID_M, rel_tol: float = HIGH_REL_TOL) -> tuple[Sample | None, bool]:
     """The highest detected height by search: scan down the grid, then bisect to the first miss above.
     Returns (sample, capped); capped = detected at the top of the grid (the limit is higher)."""
-    above: Sample | None = None
-    for h in sorted(grid, reverse=True):
-        s = probe.sample(h, tracking=False)
-        if s.detected:
-            break
-        above = s
-    else:
-        return None, False
-    if above is None:
-        return s, True
-    lo, hi = s, above.h_m
-    while hi - lo.h_m > rel_tol * lo.h_m:
-        mid = probe.sample(0.5 * (lo.h_m + hi), tracking=False)
-        if mid.detected:
-            lo = mid
-        else:
-            hi = mid.h_m
-    return lo, False
+    return _limit(probe, sorted(grid, reverse=True), False, lambda h: rel_tol * h)
 
 
 def lowest(probe: Probe, grid=GRID_M, abs_tol_m: float = LOW_ABS_TOL_M) -> tuple[Sample | None, bool]:
     """The lowest detected height while tracking: scan up the grid, then bisect to the last miss below.
     Returns (sample, floored); floored = detected at the bottom of the grid (the limit is lower)."""
-    below: Sample | None = None
-    for h in sorted(grid):
-        s = probe.sample(h, tracking=True)
-        if s.detected:
-            break
-        below = s
-    else:
-        return None, False
-    if below is None:
-        return s, True
-    lo, hi = below.h_m, s
-    while hi.h_m - lo > abs_tol_m:
-        mid = probe.sample(0.5 * (lo + hi.h_m), tracking=True)
-        if mid.detected:
-            hi = mid
-        else:
-            lo = mid.h_m
-    return hi, False
+    return _limit(probe, sorted(grid), True, lambda h: abs_tol_m)
 
 
 def gaps(probe: Probe, low_m: float, high_m: float, grid=GRID_M, band: float = GAP_BAND) -> list[float]:

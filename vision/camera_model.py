@@ -14,7 +14,7 @@ import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, Sequence
 
 import cv2
 import numpy as np
@@ -26,6 +26,19 @@ from config.loader import ConfigError, from_dict, load_yaml, param, resolve
 _INTRINSIC_KEYS = ("name", "model", "width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "dist")
 _ZERO3 = np.zeros(3)
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+
+
+def _distort(d: Sequence[float], x: Any, y: Any) -> tuple[Any, Any]:
+    """(4.5)-(4.7): the distorted normalized coordinates of normalized (x, y), floats or arrays alike,
+    for the OpenCV coefficients ``d`` (k1, k2, p1, p2, k3[, k4, k5, k6])."""
+    k1, k2, p1, p2, k3 = d[:5]
+    r2 = x * x + y * y  # (4.5)
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    if len(d) >= 8:
+        radial = radial / (1 + d[5] * r2 + d[6] * r2**2 + d[7] * r2**3)
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)  # (4.6)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y  # (4.7)
+    return xd, yd
 
 
 @dataclass(frozen=True)
@@ -106,25 +119,11 @@ class CameraModel:
         return tuple(float(c) for c in self.D)
 
     def _distort_one(self, x: float, y: float) -> tuple[float, float]:
-        d = self._dist_coeffs
-        k1, k2, p1, p2, k3 = d[:5]
-        r2 = x * x + y * y  # (4.5)
-        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-        if len(d) >= 8:
-            radial = radial / (1 + d[5] * r2 + d[6] * r2**2 + d[7] * r2**3)
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)  # (4.6)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y  # (4.7)
+        xd, yd = _distort(self._dist_coeffs, x, y)
         return self.fx_px * xd + self.cx_px, self.fy_px * yd + self.cy_px  # (4.8), (4.9)
 
     def _distort_normalized(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        d = self.D
-        k1, k2, p1, p2, k3 = d[:5]
-        r2 = x * x + y * y  # (4.5)
-        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-        if len(d) >= 8:
-            radial = radial / (1 + d[5] * r2 + d[6] * r2**2 + d[7] * r2**3)
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)  # (4.6)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y  # (4.7)
+        xd, yd = _distort(self._dist_coeffs, x, y)
         return np.stack([self.fx_px * xd + self.cx_px, self.fy_px * yd + self.cy_px], axis=1)  # (4.8), (4.9)
 
     def undistort_points(self, uv: np.ndarray) -> np.ndarray:
