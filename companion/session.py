@@ -67,17 +67,12 @@ def lean_limit_reason(limit_deg: float | None, core: Any) -> str:
 
 def load_lander_cfg(cfg: CompanionConfig, source: str = "companion config") -> Any:
     """The LanderConfig named (or inlined) by the companion config; ConfigError if bad."""
-    from config.loader import ConfigError, from_dict, load_yaml_extending, merge_config, resolve
+    from config.loader import apply_extends, from_dict
     from guidance.params import LanderConfig, load_lander_config
 
     if cfg.lander_inline is not None:
-        data = dict(cfg.lander_inline)
-        base = data.pop("extends", None)
-        if base is not None:  # lander: {extends: lander_tuned, vehicle: {...}}: only what differs
-            path = resolve(str(base))
-            if not path.is_file():
-                raise ConfigError(source, "lander.extends", f"no such lander config {base!r}")
-            data = merge_config(load_yaml_extending(path), data)
+        # lander: {extends: lander_tuned, vehicle: {...}}: only what differs
+        data = apply_extends(cfg.lander_inline, Path.cwd(), source, key_prefix="lander.")
         return from_dict(LanderConfig, data, source=source, prefix="lander")
     return load_lander_config(cfg.lander)
 

@@ -270,29 +270,36 @@ def merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def load_yaml_extending(path: str | Path, subdir: str = "", _chain: tuple[str, ...] = ()) -> dict[str, Any]:
-    """:func:`load_yaml`, with a top-level ``extends: <name or path>`` resolved: the named file
-    (next to this one, else under ``config/<subdir>``) is loaded first and this file's keys merge over it,
-    section by section.  So a user's file says only what differs from, e.g., ``lander_tuned``.
-    A missing base or a cycle is a ConfigError naming the file and the ``extends`` key."""
+    """:func:`load_yaml`, with a top-level ``extends: <name or path>`` resolved (:func:`apply_extends`,
+    the base looked up next to this file first).  So a user's file says only what differs from, e.g.,
+    ``lander_tuned``."""
     p = Path(path)
-    src = str(path)
-    data = load_yaml(p)
+    return apply_extends(load_yaml(p), p.parent, str(path), subdir, _chain=_chain + (str(p.resolve()),))
+
+
+def apply_extends(data: dict[str, Any], base_dir: Path, src: str, subdir: str = "", key_prefix: str = "",
+                  _chain: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``data`` with its ``extends: <name or path>`` key resolved: the named file (in ``base_dir``, else
+    under ``config/<subdir>``) is loaded first (its own ``extends`` too) and ``data``'s keys merge over
+    it, section by section.  A missing base or a cycle is a ConfigError naming ``src`` and the
+    ``<key_prefix>extends`` key.  ``data`` without the key is returned as it is."""
+    data = dict(data)
     base_name = data.pop("extends", None)
     if base_name is None:
         return data
+    key = f"{key_prefix}extends"
     if not isinstance(base_name, str) or not base_name.strip():
-        raise ConfigError(src, "extends", f"expected the name or path of a config file, got {base_name!r}")
-    cand = p.parent / base_name
+        raise ConfigError(src, key, f"expected the name or path of a config file, got {base_name!r}")
+    cand = Path(base_dir) / base_name
     base = next((c for c in (cand, cand.with_name(cand.name + ".yaml")) if c.is_file()), None)
     if base is None:
         base = resolve(base_name, subdir)
     if not base.is_file():
         where = CONFIG_DIR / subdir if subdir else CONFIG_DIR
-        raise ConfigError(src, "extends", f"no such config file {base_name!r} (looked next to this file and in {where})")
-    key = str(base.resolve())
-    if key in _chain or key == str(p.resolve()):
-        raise ConfigError(src, "extends", f"{base_name!r} extends itself (a cycle through {base})")
-    return merge_config(load_yaml_extending(base, subdir, _chain + (str(p.resolve()),)), data)
+        raise ConfigError(src, key, f"no such config file {base_name!r} (looked in {base_dir} and in {where})")
+    if str(base.resolve()) in _chain:
+        raise ConfigError(src, key, f"{base_name!r} extends itself (a cycle through {base})")
+    return merge_config(load_yaml_extending(base, subdir, _chain), data)
 
 
 def load_config(path: str | Path, cls: type[T]) -> T:

@@ -807,6 +807,7 @@ class Lander:
         tr = self.cfg.tracking
         rng = self._range
         fresh_rng = rng is not None and rng.distance_m is not None and t_s - rng.t_s < 0.3
+        at_min = False  # 'contact': the rangefinder at its minimum (close, not proof of contact)
         if tr.touchdown_confirm == "predicted":
             if fresh_rng and float(rng.distance_m) < tr.touchdown_height_m + 0.05:
                 return f"rangefinder {float(rng.distance_m):.2f} m, predicted height {h:.2f} m"
@@ -814,8 +815,7 @@ class Lander:
                 return f"predicted height {h:.2f} m"
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and v_q[2] > -0.05 and self._dh_cmd < 0.0
-        at_min = False
-        if tr.touchdown_confirm == "contact":
+        else:
             # the autopilot's land detector (thrust low, not moving, for its own confirmation time: PX4
             # land_detector, ArduPilot land_complete), if it went to ON_GROUND during this FINAL and is fresh
             ap, since = self._ap_landed_state, self._ap_on_ground_since

@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from harness.campaign import ISSUE11_ROWS, LEGACY_LANDER
+
 
 @dataclass(frozen=True)
 class Goal:
@@ -47,16 +49,11 @@ _I12_WIND = Goal(12, 0.98, None, 0.6, True)
 _I12_FAST15 = Goal(12, 0.95, 0.15, 0.6, True)
 _I12_REPORTED = Goal(12, None, None, 0.6, True)  # 20 m/s: "reported as measured"
 
-_ISSUE11_SCENARIOS = ("stamp_early_50", "stamp_early_20", "stamp_late_20", "stamp_late_50",
-                      "weave_mild", "weave_hard", "accel_brake_mild", "accel_brake_hard", "stop_and_go_mild",
-                      "stop_and_go_hard", "zigzag_mild", "zigzag_hard", "random_mild", "random_hard")
-
-
 def goal_for(row_name: str) -> Goal | None:
     """The goal of a campaign grid row ("scenario" or "scenario@lander"), None if no issue sets one."""
     sc, _, lander = str(row_name).partition("@")
-    if sc in _ISSUE11_SCENARIOS:
-        return None if lander == "lander_tuned_legacy" else _ISSUE11  # the legacy rows are the baseline
+    if sc in ISSUE11_ROWS:
+        return None if lander == LEGACY_LANDER else _ISSUE11  # the legacy rows are the baseline
     if sc == "fast_car_15":
         return _I12_FAST15
     if sc == "fast_car_20":
