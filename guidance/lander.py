@@ -114,6 +114,7 @@ class Lander:
         #: changed to ON_GROUND (None = not on the ground since the last other state)
         self._ap_landed_state: LandedStateSample | None = None
         self._ap_on_ground_since: float | None = None
+        self._final_range_min = False  # the rangefinder read its minimum in this FINAL (no go-around after)
         self._last_imu: ImuSample | None = None
         #: (t_s, body rate resolved in Q0) per IMU sample, for the time-offset state's H_tau
         self._omega_q0: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
@@ -551,6 +552,7 @@ class Lander:
             if h < tr.blind_height_m and fresh and (tr.descent_gate != "contact" or gate_err < self._ramp.threshold(h)):
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 self._touch_s = None  # a stall timer from an earlier FINAL must not carry over
+                self._final_range_min = False  # nor the rangefinder's "surface under the feet"
                 ph = P.FINAL
         if ph == P.FINAL:
             # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
@@ -562,7 +564,7 @@ class Lander:
             if evidence:
                 self._sm.go(t_s, P.LANDED, f"touched down ({evidence})")
                 return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
-            why_ga = self._go_around_reason(rel, p_r, err, h)
+            why_ga = self._go_around_reason(t_s, rel, p_r, err, h)
             if why_ga:
                 return self._go_around(t_s, dt, psi, p_q, v_q, v_s, rel, h, why_ga)
             if self._sm.time_in_phase(t_s) > tr.final_timeout_s:
@@ -590,7 +592,7 @@ class Lander:
         climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
 
-    def _go_around_reason(self, rel: RelativeState, p_r: np.ndarray, err: float, h: float) -> str:
+    def _go_around_reason(self, t_s: float, rel: RelativeState, p_r: np.ndarray, err: float, h: float) -> str:
         """Why the blind final descent must not continue ('' = it may): the deck is not where it will land.
 
         - ``go_around_error_m``: |e| + k sigma above it, with e the estimated horizontal error now and
@@ -605,6 +607,14 @@ class Lander:
         tr = self.cfg.tracking
         if self._touch_s is not None:
             return ""
+        # Once the rangefinder has read its minimum in this FINAL, a surface is right under the feet: the
+        # vehicle is landing, and climbing away would lift it off the deck it may already sit on (a
+        # real-time landing climbed 1.6 m off the deck while the stall was not yet confirmed).  Latched:
+        # a dropped ping on the deck must not re-arm the go-around.
+        if self._range_at_min(t_s):
+            self._final_range_min = True
+        if self._final_range_min:
+            return ""
         if tr.go_around_error_m > 0.0:
             e = err
             sig = float(np.max(rel.pos_sigma_m[:2]))
@@ -615,6 +625,12 @@ class Lander:
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
             return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
         return ""
+
+    def _range_at_min(self, t_s: float) -> bool:
+        """Three rangefinder readings in a row at the sensor's minimum, the last fresh: a surface within min_m."""
+        rng = self._range
+        return (rng is not None and rng.distance_m is not None and self._range_low_n >= 3
+                and t_s - rng.t_s < 0.3 and float(rng.distance_m) <= rng.min_m + 0.02)
 
     def _go_around(self, t_s, dt, psi, p_q, v_q, v_s, rel, h: float, why: str) -> Setpoint:
         """FINAL -> DESCENT, climbing to max(h, blind height) + go_around_climb_m to re-align with the pad
@@ -826,7 +842,7 @@ class Lander:
                 d = float(rng.distance_m)
                 if d < tr.touchdown_height_m + 0.05 and d > rng.min_m + 0.02:
                     return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"  # it reads the landed CG itself
-                at_min = rng.min_m <= tr.rangefinder_contact_max_m and d <= rng.min_m + 0.02
+                at_min = rng.min_m <= tr.rangefinder_contact_max_m and self._range_at_min(t_s)
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and self._dh_cmd < 0.0 and (abs(float(v_q[2])) < 0.05 or abs(dh) < 0.05)
         if stalled:

@@ -343,3 +343,21 @@ def test_without_the_land_detector_the_stall_rule_still_lands() -> None:
     assert L.phase == Phase.LANDED and w.contact == "deck", L.transitions[-3:]
     assert "stopped descending" in _landed_reason(L), _landed_reason(L)  # ON_GROUND stuck since before FINAL never counts
     assert _t_landed(L) - w.contact_t >= 3.0
+
+
+def test_a_sonar_at_its_minimum_blocks_the_go_around_for_the_rest_of_final() -> None:
+    """On the deck, before the stall is confirmed, the prediction keeps descending below the deck; no
+    go-around may lift the vehicle off once the sonar has read its minimum in this FINAL (a surface is
+    right under the feet).  A real-time landing climbed 1.6 m off the deck here."""
+    import types
+
+    L = Lander(_tuned())
+    tr = L.cfg.tracking
+    rel = types.SimpleNamespace(pos_sigma_m=np.array([0.01, 0.01, 0.01]))
+    h_below = tr.touchdown_height_m - tr.touchdown_miss_m - 0.05
+    assert "no contact" in L._go_around_reason(10.0, rel, np.zeros(3), 0.0, h_below)  # nothing under it
+    for i in range(3):
+        L.on_range(RangeSample(9.85 + 0.05 * i, 0.2, min_m=0.2))
+    assert L._go_around_reason(10.0, rel, np.zeros(3), 0.0, h_below) == ""
+    L.on_range(RangeSample(10.05, None, min_m=0.2))  # a dropped ping on the deck
+    assert L._go_around_reason(10.5, rel, np.zeros(3), 0.5, h_below) == ""  # latched for this FINAL, any rule
