@@ -61,6 +61,9 @@ class CameraStats:
     too_old: int = 0  # older than max_age_s when read: skipped so a backlog cannot grow the latency
     frozen: int = 0  # the same image as the previous frame (a stuck driver): dropped
     errors: int = 0
+    # sightings of our tag ids rejected as not the pad (tracker: tilted, ambiguous copies, tags the
+    # rest of the layout disagreed with); copied from the tracker's counters after each frame
+    rejected_tags: int = 0
     backoffs: int = 0  # pauses after empty reads in a row (a source that fails at once on every read)
     t_last_frame_s: float | None = None  # companion clock, when the last frame was processed
     process_ms_last: float = 0.0
@@ -216,8 +219,11 @@ class CameraWorker:
         if R is None:
             self.stats.no_attitude += 1
         t0 = time.perf_counter()
-        result = self._tracker_obj().process(frame, R, pred)
+        tracker = self._tracker_obj()
+        result = tracker.process(frame, R, pred)
         self.stats.process_ms_last = (time.perf_counter() - t0) * 1e3
+        tstats = getattr(tracker, "stats", None)
+        self.stats.rejected_tags = int(getattr(tstats, "rejected", 0) or 0)
         self.stats.frames += 1
         if type(result).__name__ == "PadObservation":
             self.stats.detections += 1

@@ -168,7 +168,8 @@ class Daemon(SensorSide, LandingSession):
                           if not all(self.streams_ok.values()) else ("ok" if self.streams_ok else "?")),
             f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}"
             + (f"(old {cam.too_old})" if cam and cam.too_old else "")
-            + (f"(frozen {getattr(cam, 'frozen', 0)})" if cam and getattr(cam, "frozen", 0) else ""),
+            + (f"(frozen {getattr(cam, 'frozen', 0)})" if cam and getattr(cam, "frozen", 0) else "")
+            + (f"(rej {cam.rejected_tags})" if cam and cam.rejected_tags else ""),
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
             f"future={self.counters.future_samples}",

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -145,6 +146,9 @@ CASES: tuple[Case, ...] = (
          LinkFault(fuzz_n=100_000, fuzz_rate_hz=6500.0), gcs_link=True),
     Case("second_pad", "a decoy pad printed with tag ids 10-12 (not in the layout) 2.5 m beside the real pad, in "
          "view from the start (scenario e2e_arc_decoy)", "landed", scenario="e2e_arc_decoy"),
+    Case("impostor_tags", "an impostor pad printed with the layout's own tag ids at impossible sizes (ids 0 and 2 "
+         "swapped: 3x too small / too big) 2.5 m beside the real pad, in view from the start (scenario "
+         "e2e_arc_impostor); its sightings must be rejected and counted", "landed", scenario="e2e_arc_impostor"),
 )
 
 
@@ -278,6 +282,16 @@ def _refused_of(comp: procs.Proc) -> dict[str, int]:
             part = ln.split(" refused=", 1)[1].split()[0]
             return {k: int(v) for k, v in (kv.split(":") for kv in part.split(","))}
     return {}
+
+
+def _rejected_tags_of(comp: procs.Proc) -> int:
+    """The daemon's count of tag sightings rejected as not the pad, from its last status line
+    (``cam=D/F(rej N)``); 0 when the line shows none."""
+    for ln in reversed(comp.stderr):
+        if "status " in ln and " cam=" in ln:
+            m = re.search(r" cam=\S*\(rej (\d+)\)", ln)
+            return int(m.group(1)) if m else 0
+    return 0
 
 
 def _judge_signing(outcome: str, comp: procs.Proc, proxy: UdpFaultProxy, pre: str) -> str:
@@ -563,6 +577,11 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 drawn = next((ln.split("with decoy pad ", 1)[1] for ln in sitl.stderr if "with decoy pad " in ln), None)
                 res.outcome = (f"{res.outcome}; sitl drew decoy pad {drawn}" if drawn
                                else f"not run: sitl drew no decoy pad ({res.outcome})")
+                if case.name == "impostor_tags" and drawn:
+                    n_rej = _rejected_tags_of(comp)
+                    res.outcome += f"; the daemon rejected {n_rej} impostor sightings"
+                    if n_rej == 0:
+                        res.outcome += " -- NOT counted"
             if sign is not None and res.triggered and not res.outcome.startswith("UNSAFE"):
                 res.outcome = _judge_signing(res.outcome, comp, proxy, pre)
             if case.link.inject:

@@ -255,6 +255,9 @@ class Scenario:
     # origin (x, y) in the real pad's frame M, m.  None = no decoy (the rendering is unchanged).
     decoy_pad: Optional[str] = None
     decoy_offset_m: tuple[float, float] = (0.0, 2.5)
+    # The decoy is an impostor: it repeats the real pad's tag ids, printed at other sizes (the fault
+    # matrix's impostor_tags case; the companion must reject those sightings, never land on them).
+    decoy_same_ids: bool = False
     camera_rate_hz: float = param(20.0, min=1.0, max=200.0, unit="Hz")
     camera_delay_s: float = param(0.05, min=0.0, max=2.0, unit="s")
     camera_delay_jitter_s: float = param(0.005, min=0.0, max=1.0, unit="s")

@@ -118,3 +118,15 @@ def test_a_decoy_pad_beside_the_real_one_is_never_landed_on(tmp_path):
     assert r.outcome.startswith("landed"), r.outcome
     assert r.touchdown["on_pad"] and r.touchdown["error_m"] < 0.5, r.touchdown  # the real pad, not 2.5 m off
     assert r.record_complete, r.replay
+
+
+def test_an_impostor_with_our_tag_ids_at_impossible_sizes_is_rejected_counted_and_never_landed_on(tmp_path):
+    """sitl draws an impostor (the layout's ids 0-2, ids 0 and 2 at 3x the wrong size) 2.5 m beside the
+    real pad, in view from the start: the landing ends on the real pad, and the daemon's status line
+    counts the rejected sightings (cam=D/F(rej N), N > 0)."""
+    r = _run(tmp_path, "impostor_tags")
+    assert r.outcome.startswith("landed"), r.outcome
+    assert r.touchdown["on_pad"] and r.touchdown["error_m"] < 0.5, r.touchdown
+    n = int(r.outcome.split("the daemon rejected ", 1)[1].split()[0])
+    assert n > 0, r.outcome
+    assert r.record_complete, r.replay

@@ -17,6 +17,9 @@ inflated when the fit residual exceeds the assumed noise.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -27,6 +30,8 @@ from .detector import TagDetection
 from .pad_layout import PadLayout, R_m_t, tag_corners_m, tag_corners_t
 
 _I3 = np.eye(3)
+# ways of choosing one sighting per duplicated id tried before a frame is given up as ambiguous
+_MAX_ID_CHOICES = 16
 _MAX_NORMALIZED_R = 8.0  # ~83 deg off-axis: beyond it normalized coordinates are too ill-conditioned
 
 
@@ -40,6 +45,9 @@ class CameraPadPose:
     tag_ids: tuple[int, ...]
     reproj_rms_px: float
     corners_px: np.ndarray  # (4 n, 2) the corners used
+    # layout-id detections left out of this fit: a second sighting of an id (an impostor printed with
+    # our id) that the other tags disagree with, or a tag whose corners spoiled the joint fit
+    rejected_tags: int = 0
 
     @property
     def n_tags(self) -> int:
@@ -55,21 +63,47 @@ def solve_pad_pose(
     up_c: np.ndarray | None = None,
     ambiguity_ratio: float = 2.0,
 ) -> CameraPadPose | None:
-    """Pose of the pad from its detected tags, or None if no usable tag."""
-    best: dict[int, TagDetection] = {}
+    """Pose of the pad from its detected tags, or None if no usable tag.
+
+    A layout id detected twice in one frame (something printed with our ids: another pad, a poster)
+    has at most one real sighting.  Every way of taking one sighting per id is fitted; the one whose
+    tags agree (reprojection RMS within ``max(1 px, 4 sigma)``) is kept, the other sightings are
+    rejected (``rejected_tags``).  When no way agrees, or more than one does (a perfect copy, or a
+    single id seen twice with nothing else to ask), the frame gives no pose rather than a guess.
+    """
+    by_id: dict[int, list[TagDetection]] = {}
     for d in detections:
         if layout.tag(d.tag_id) is None:
             continue  # not ours (other pads, false decodes of foreign ids)
-        if d.tag_id not in best or d.margin > best[d.tag_id].margin:
-            best[d.tag_id] = d
-    if not best:
+        by_id.setdefault(d.tag_id, []).append(d)
+    if not by_id:
         return None
+    best = {i: ds[0] for i, ds in by_id.items() if len(ds) == 1}
+    rejected = 0
+    twice = sorted((i, ds) for i, ds in by_id.items() if len(ds) > 1)
+    if twice:
+        if math.prod(len(ds) for _, ds in twice) > _MAX_ID_CHOICES:
+            return None  # a sheet of copies: nothing here can say which is the pad
+        limit = max(1.0, 4.0 * sigma_px)
+        agree: list[tuple[float, dict[int, TagDetection]]] = []
+        for pick in itertools.product(*[[(i, d) for d in ds] for i, ds in twice]):
+            trial = {**best, **dict(pick)}
+            fit = _solve(camera, layout, trial, tuple(sorted(trial)), sigma_px, up_c, ambiguity_ratio)
+            if fit is not None and fit.reproj_rms_px <= limit:
+                agree.append((fit.reproj_rms_px, trial))
+        if len(agree) != 1:
+            return None
+        best = agree[0][1]
+        rejected = sum(len(ds) - 1 for _, ds in twice)
     pose = _solve(camera, layout, best, tuple(sorted(best)), sigma_px, up_c, ambiguity_ratio)
     # one bad tag (cut by an edge, blurred, mis-refined) spoils the joint fit: drop the worst one
     while pose is not None and pose.n_tags >= 2 and pose.reproj_rms_px > max(1.0, 4.0 * sigma_px):
         worst = max(pose.tag_ids, key=lambda i: _tag_residual(camera, layout.tag(i), best[i], pose))  # type: ignore[arg-type]
         keep = tuple(i for i in pose.tag_ids if i != worst)
+        rejected += 1
         pose = _solve(camera, layout, best, keep, sigma_px, up_c, ambiguity_ratio)
+    if pose is not None and rejected:
+        pose = dataclasses.replace(pose, rejected_tags=rejected)
     return pose
 
 

@@ -65,6 +65,12 @@ class TrackerConfig:
     # rates, corners within 0.15 px, but it moved a weaving-target landing (weave_mild seed 1) from
     # 0.009 to 0.155 m in a spot check (docs/latency.md)
     track_flat_prefilter: bool = False
+    # (issue 13) a pad is a deck, roof or landing plate: near level.  A pose whose deck normal is
+    # further than this from "up" (the attitude at capture) is something else printed with our ids
+    # (a poster on a wall, a tilted board) or a wrong IPPE branch: rejected and counted, never fused.
+    # 35 deg leaves a ship deck's roll (15-20 deg in a heavy sea) and the attitude error far inside.
+    max_pad_tilt_deg: float = param(35.0, min=5.0, max=90.0, unit="deg",
+                                    doc="reject a pad pose tilted more than this from level")
     track_flat_max_decimate: float = param(
         1.5, min=1.0, max=8.0,
         doc="flat-area blur only up to this decimation: coarser, the window is cheap anyway, and the "
@@ -83,6 +89,17 @@ class TrackerStats:
     dropped_no_attitude: int = 0
     dropped_bad_time: int = 0
     errors: int = 0
+    # (issue 13) sightings of our tag ids that were not the pad: a pose tilted past max_pad_tilt_deg,
+    # a frame whose duplicated ids the other tags could not tell apart, and single tags left out of a
+    # fit (a duplicate the others disagreed with, a tag spoiling the joint fit)
+    rejected_tilted: int = 0
+    rejected_ambiguous: int = 0
+    rejected_tags: int = 0
+
+    @property
+    def rejected(self) -> int:
+        """Frames or tags rejected as not being the pad (the status line's ``rej``)."""
+        return self.rejected_tilted + self.rejected_ambiguous + self.rejected_tags
 
 
 class PadTracker:
@@ -148,7 +165,8 @@ class PadTracker:
             dets = self.detector.detect(image, win.roi, dec, prefilter=blur,
                                         flat_prefilter=(not blur and self.cfg.track_flat_prefilter
                                                         and dec <= self.cfg.track_flat_max_decimate))
-            pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
+            pose = self._plausible(solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px,
+                                                  up_c=up_c), dets, up_c)
             if pose is not None or not self.cfg.search_on_window_miss:
                 self.last_detections = dets
                 self._count(pose)
@@ -162,8 +180,26 @@ class PadTracker:
         self.last_mode, self.last_window, self.last_decimate = "search", None, dec
         dets = self.detector.detect(image, None, dec, prefilter=dec > 1.0)
         self.last_detections = dets
-        pose = solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px, up_c=up_c)
+        pose = self._plausible(solve_pad_pose(self.camera, self.layout, dets, sigma_px=self.cfg.corner_sigma_px,
+                                              up_c=up_c), dets, up_c)
         self._count(pose)
+        return pose
+
+    def _plausible(self, pose: CameraPadPose | None, dets: list[TagDetection],
+                   up_c: np.ndarray | None) -> CameraPadPose | None:
+        """``pose`` if it can be the pad, else None; what was rejected is counted in ``stats``."""
+        if pose is None:
+            ids = [d.tag_id for d in dets if self.layout.tag(d.tag_id) is not None]
+            if len(ids) != len(set(ids)):
+                self.stats.rejected_ambiguous += 1  # our ids twice and nothing to choose by
+            return None
+        self.stats.rejected_tags += pose.rejected_tags
+        if up_c is not None:
+            # the deck normal (M's z, R_c_m[:, 2]) against "up" in C, both unit vectors
+            cos_tilt = float(pose.R_c_m[:, 2] @ up_c)
+            if cos_tilt < math.cos(math.radians(self.cfg.max_pad_tilt_deg)):
+                self.stats.rejected_tilted += 1
+                return None
         return pose
 
     def _count(self, pose: CameraPadPose | None) -> None:

@@ -118,12 +118,14 @@ class PadConfig:
     deck_m: tuple[float, float, float, float] = (-0.3, 0.3, -0.3, 0.3)
     deck_albedo: float = param(0.9, min=0.0, max=1.0)
     texel_m: float = param(0.001, min=0.0002, max=0.05, unit="m", doc="pad texture resolution")
+    # only a world with an impostor (with_decoy(..., same_ids=True)) prints an id twice
+    allow_duplicate_ids: bool = False
 
     def __post_init__(self) -> None:
         if not self.tags:
             raise ValueError("tags: at least one tag is required")
         ids = [t.id for t in self.tags]
-        if len(set(ids)) != len(ids):
+        if len(set(ids)) != len(ids) and not self.allow_duplicate_ids:
             raise ValueError(f"tags: duplicate tag ids {ids}")
         x0, x1, y0, y1 = self.deck_m
         if not (x1 > x0 and y1 > y0):
@@ -136,18 +138,23 @@ class PadConfig:
                 raise ValueError(f"tags: tag {t.id} (with its white border) does not fit on deck_m")
 
 
-def with_decoy(pad: PadConfig, decoy: PadConfig, offset_m: tuple[float, float]) -> PadConfig:
+def with_decoy(pad: PadConfig, decoy: PadConfig, offset_m: tuple[float, float], same_ids: bool = False) -> PadConfig:
     """``pad`` and a second pad ``decoy`` on one deck plane: ``decoy``'s tags moved by ``offset_m``
     (x, y in ``pad``'s frame M), the deck the rectangle around both (``pad``'s albedo and texel).
-    Tag ids must differ (a decoy carries ids the real layout lacks); ValueError otherwise."""
+    Tag ids must differ (a decoy carries ids the real layout lacks); ValueError otherwise.  With
+    ``same_ids`` the decoy is an impostor: it must repeat at least one of ``pad``'s ids (printed at
+    another size or place, what the companion has to reject); ValueError if it repeats none."""
     dx, dy = offset_m
     clash = {t.id for t in pad.tags} & {t.id for t in decoy.tags}
-    if clash:
+    if clash and not same_ids:
         raise ValueError(f"decoy pad {decoy.name!r} repeats tag ids {sorted(clash)} of pad {pad.name!r}")
+    if same_ids and not clash:
+        raise ValueError(f"impostor pad {decoy.name!r} repeats none of pad {pad.name!r}'s tag ids")
     moved = tuple(dataclasses.replace(t, x_m=t.x_m + dx, y_m=t.y_m + dy) for t in decoy.tags)
     a, b = pad.deck_m, decoy.deck_m
     deck = (min(a[0], b[0] + dx), max(a[1], b[1] + dx), min(a[2], b[2] + dy), max(a[3], b[3] + dy))
-    return dataclasses.replace(pad, name=f"{pad.name}+{decoy.name}", tags=pad.tags + moved, deck_m=deck)
+    return dataclasses.replace(pad, name=f"{pad.name}+{decoy.name}", tags=pad.tags + moved, deck_m=deck,
+                               allow_duplicate_ids=bool(clash))
 
 
 def load_camera_config(name_or_path: str | Path) -> CameraConfig:

@@ -248,7 +248,8 @@ class CameraSim:
         if decoy:  # a second pad beside the real one (only then: without it the pad is the named one)
             from .config import with_decoy
 
-            pad = with_decoy(load_pad_config(pad), load_pad_config(decoy), tuple(getattr(scenario, "decoy_offset_m")))
+            pad = with_decoy(load_pad_config(pad), load_pad_config(decoy), tuple(getattr(scenario, "decoy_offset_m")),
+                             same_ids=bool(getattr(scenario, "decoy_same_ids", False)))
         return cls(getattr(scenario, "camera", "thesis65"), pad, rng, **args)  # type: ignore[arg-type]
 
     # -- timing -------------------------------------------------------------------------------
