@@ -218,12 +218,18 @@ class FlightRecorder:
 
     @classmethod
     def create(cls, record_dir: str | Path, *, t_s: float, **kw: Any) -> "FlightRecorder":
-        """A new record under ``record_dir`` named ``landing-<UTC stamp>`` (never reuses one)."""
+        """A new record under ``record_dir`` named ``landing-<sequence>-<UTC stamp>`` (never reuses one).
+
+        The sequence number (one more than the highest in the directory) orders the records, not the
+        stamp: a wall clock stepped backwards (no RTC on a Pi before NTP, an operator's ``date``) must
+        not make the newest record look the oldest to :func:`prune_records`.  The stamp is for people.
+        """
         base = Path(record_dir)
         base.mkdir(parents=True, exist_ok=True)
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        seq = 1 + max((_record_key(d)[1] for d in list_records(base)), default=0)
         for i in range(1000):
-            d = base / (f"landing-{stamp}" + (f"-{i}" if i else ""))
+            d = base / f"landing-{seq + i:06d}-{stamp}"
             try:
                 d.mkdir()
                 return cls(d, t_s=t_s, **kw)
@@ -473,22 +479,29 @@ class RecordingLander:
 
 
 # ------------------------------------------------------------------ rotation
-_RECORD_NAME = re.compile(r"^landing-(\d{8}T\d{6}Z)(?:-(\d+))?$")
+# landing-<6-digit sequence>-<UTC stamp>; records written before the sequence number existed are
+# landing-<UTC stamp>[-N] and count as older than every numbered one
+_RECORD_NAME = re.compile(r"^landing-(?:(\d{6,})-)?(\d{8}T\d{6}Z)(?:-(\d+))?$")
+
+
+def _record_key(d: Path) -> tuple[int, int, str, int]:
+    """Sort key, oldest first: numbered after unnumbered, then by number; unnumbered by stamp."""
+    m = _RECORD_NAME.match(d.name)
+    assert m is not None
+    seq = m.group(1)
+    return (1 if seq else 0, int(seq or 0), m.group(2), int(m.group(3) or 0))
 
 
 def list_records(record_dir: str | Path) -> list[Path]:
-    """The ``landing-<UTC stamp>[-N]`` records of a directory, oldest first (nothing else there counts)."""
+    """The ``landing-*`` records of a directory, oldest first by sequence number (older, unnumbered
+    ``landing-<UTC stamp>[-N]`` records before them, by stamp); nothing else there counts."""
     base = Path(record_dir)
-    found = []
     try:
         entries = list(base.iterdir())
     except OSError:
         return []
-    for d in entries:
-        m = _RECORD_NAME.match(d.name)
-        if m and d.is_dir() and not d.is_symlink():
-            found.append(((m.group(1), int(m.group(2) or 0)), d))
-    return [d for _, d in sorted(found)]
+    found = [d for d in entries if _RECORD_NAME.match(d.name) and d.is_dir() and not d.is_symlink()]
+    return sorted(found, key=_record_key)
 
 
 def _size_bytes(d: Path) -> int:

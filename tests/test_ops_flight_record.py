@@ -252,3 +252,25 @@ def test_raw_datagrams_with_garbage_or_several_frames_keep_the_tlog_readable(tmp
         types.append(m.get_type())
     assert types == expected  # no BAD_DATA, nothing lost after a corrupt datagram
     assert [m.get_type() for _, m in read_tlog(tmp_path / "r")] == expected
+
+
+def test_records_are_ordered_by_sequence_so_a_clock_stepped_back_does_not_prune_the_newest(tmp_path, monkeypatch):
+    """Issue 13 (the system clock stepped by an hour): a record made after the wall clock went back an
+    hour has the earlier stamp, but it is the newest; pruning to one record keeps it."""
+    import time as _time
+
+    from companion.flight_record import list_records, prune_records
+
+    legacy = tmp_path / "landing-20200101T000000Z"  # a record from before the sequence number
+    legacy.mkdir()
+    first = FlightRecorder.create(tmp_path, t_s=0.0)
+    first.close()
+    real_gmtime, real_time = _time.gmtime, _time.time
+    monkeypatch.setattr(_time, "gmtime", lambda *a: real_gmtime(real_time() - 3600.0))  # the clock 1 h back
+    second = FlightRecorder.create(tmp_path, t_s=0.0)
+    second.close()
+    assert second.directory.name.split("-", 2)[2] < first.directory.name.split("-", 2)[2]  # stamp went back
+    assert list_records(tmp_path) == [legacy, first.directory, second.directory]
+    deleted = prune_records(tmp_path, max_total_bytes=10**9, max_count=1)
+    assert deleted == [legacy, first.directory]
+    assert list_records(tmp_path) == [second.directory]

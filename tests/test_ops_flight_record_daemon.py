@@ -9,7 +9,7 @@ import logging
 from pathlib import Path
 
 from companion.daemon import MAV_CMD_USER_1, MAV_CMD_USER_2, Daemon
-from companion.flight_record import read_events
+from companion.flight_record import list_records, read_events
 
 from test_companion_daemon import OFFBOARD, FakeAutopilot, _scenario, make_cfg, ready, run, wait_for
 
@@ -37,7 +37,7 @@ def test_records_are_on_by_default_and_the_oldest_are_rotated_out(tmp_path, monk
         assert first.parent == base
         d.prune_thread.join(5.0)
         # 3 old + this one, at most 2 kept: the two oldest went, the open record stays
-        assert sorted(base.glob("landing-*")) == [old[2], first]
+        assert list_records(base) == [old[2], first]
         fake.gcs_command(MAV_CMD_USER_1)
         await wait_for(lambda: fake.mode == OFFBOARD)
         await asyncio.sleep(0.3)
@@ -64,7 +64,7 @@ def test_records_beyond_the_size_limit_are_deleted_oldest_first(tmp_path) -> Non
         await wait_for(lambda: d.recorder is not None)
         d.prune_thread.join(5.0)
         # 1.8 MB of old records, 1 MB allowed: the two oldest go
-        assert sorted(tmp_path.glob("landing-*")) == [old[2], d.recorder.directory]
+        assert list_records(tmp_path) == [old[2], d.recorder.directory]
 
     cfg = dataclasses.replace(make_cfg(), record_dir=str(tmp_path), record_max_mb=1.0)
     run(_scenario(cfg, body))
