@@ -178,6 +178,9 @@ class CompanionConfig:
     stale: StaleConfig = field(default_factory=StaleConfig)
     ardupilot: ArduPilotConfig = field(default_factory=ArduPilotConfig)
     signing_key: str | None = param(None, doc="MAVLink 2 signing key file (mode 0600); null = no signing")
+    signing_state: str | None = param(RECORD_DIR_AUTO, doc="with signing on: the file keeping the signing timestamps "
+                                      "across restarts (replays refused after a restart too); auto = "
+                                      "<state directory>/signing-state.json (see default_state_dir); null = memory only")
     record_dir: str | None = param(RECORD_DIR_AUTO, doc="flight records (.tlog + .jsonl) per landing; auto = the "
                                    "state directory (see default_record_dir); null = none")
     record_max_mb: float = param(1000.0, min=1.0, max=1e7, unit="MB",
@@ -230,6 +233,8 @@ def _resolve_paths(cfg: CompanionConfig, base: Path, src: str, *, lander_given: 
         out = replace(out, signing_key=str(_under(base, cfg.signing_key)))
     if cfg.record_dir and cfg.record_dir != RECORD_DIR_AUTO:
         out = replace(out, record_dir=str(_under(base, cfg.record_dir)))
+    if cfg.signing_state and cfg.signing_state != RECORD_DIR_AUTO:
+        out = replace(out, signing_state=str(_under(base, cfg.signing_state)))
     return out
 
 
@@ -258,19 +263,31 @@ def resolve_name_or_path(value: str, subdir: str, base: Path, src: str, key: str
     raise ConfigError(src, key, f"no such {kind} {value!r}: no file {p} and no {where}{value}.yaml{known}")
 
 
-def default_record_dir(env: Mapping[str, str] | None = None) -> Path:
-    """Where ``record_dir: auto`` puts records.
-
-    Under systemd (``StateDirectory=precland``, which sets ``$STATE_DIRECTORY``):
-    ``/var/lib/precland/records``; otherwise ``$XDG_STATE_HOME/precland/records``
-    (``~/.local/state/precland/records``).
-    """
+def default_state_dir(env: Mapping[str, str] | None = None) -> Path:
+    """The daemon's state directory: under systemd (``StateDirectory=precland``, which sets
+    ``$STATE_DIRECTORY``) ``/var/lib/precland``; otherwise ``$XDG_STATE_HOME/precland``
+    (``~/.local/state/precland``)."""
     env = os.environ if env is None else env
     state = env.get("STATE_DIRECTORY", "").split(":")[0]
     if state:
-        return Path(state) / "records"
+        return Path(state)
     xdg = env.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(xdg) / "precland" / "records"
+    return Path(xdg) / "precland"
+
+
+def default_record_dir(env: Mapping[str, str] | None = None) -> Path:
+    """Where ``record_dir: auto`` puts records: ``<default_state_dir>/records``
+    (``/var/lib/precland/records`` under systemd, else ``~/.local/state/precland/records``)."""
+    return default_state_dir(env) / "records"
+
+
+def signing_state_path(cfg: CompanionConfig) -> Path | None:
+    """The signing-timestamp file of this config, or None (no signing, or ``signing_state: null``)."""
+    if not cfg.signing_key or not cfg.signing_state:
+        return None
+    if cfg.signing_state == RECORD_DIR_AUTO:
+        return default_state_dir() / "signing-state.json"
+    return Path(cfg.signing_state)
 
 
 def record_dir_path(cfg: CompanionConfig) -> Path | None:

@@ -132,6 +132,7 @@ class Daemon(SensorSide, LandingSession):
             log.warning("MAVLink signing: refused %s so far (unsigned / signed with another key / replayed)",
                         ", ".join(f"{n} {k}" for k, n in refused.items()))
         self._refused_said = refused
+        self.save_signing_state()
         st = self.status_line(t)
         log.info("%s", st)
         if self.notifier is not None:
@@ -232,6 +233,10 @@ class Daemon(SensorSide, LandingSession):
                 self.recorder.close(t, keep=self._core_flew)
             except Exception:  # noqa: BLE001
                 pass
+        try:
+            self.save_signing_state()
+        except Exception:  # noqa: BLE001 - shutting down: the state is a nicety, the hand-back above is not
+            log.exception("saving the signing state failed")
         for ep in self.endpoints:
             ep.close()
 

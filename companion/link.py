@@ -158,6 +158,49 @@ class LinkSide:
                 raise StartupError(f"cannot open {name} link {url}: {err.strerror or err}") from None
             self.endpoints.append(ep)
             log.info("link %s up: %s (local port %s)", name, url, ep.transport.local_port)
+        self._restore_signing_state()
+
+    # ------------------------------------------------------------ signing clock across restarts
+    def _restore_signing_state(self) -> None:
+        """With signing on, continue each link's signing clock from the stored one
+        (companion.signing_state: replays refused across a restart, our timestamps never go back)."""
+        from .config import signing_state_path
+        from .signing_state import load_signing_state
+
+        self._signing_state_file = signing_state_path(self.cfg) if self.signing_key else None
+        self._signing_saved: dict[str, Any] = {}
+        self._signing_save_warned = False
+        if self._signing_state_file is None:
+            return
+        stored = load_signing_state(self._signing_state_file)
+        for ep in self.endpoints:
+            if ep.name in stored:
+                ep.codec.restore_signing(stored[ep.name])
+        log.info("MAVLink signing state: %s (%s)", self._signing_state_file,
+                 "restored " + ", ".join(sorted(set(stored) & {ep.name for ep in self.endpoints}))
+                 if stored else "first start")
+        self.save_signing_state()
+
+    def save_signing_state(self) -> None:
+        """Store the links' signing clocks if they moved (1 Hz and at shutdown).  A write that fails
+        is warned about once; the landing never depends on it."""
+        path = getattr(self, "_signing_state_file", None)
+        if path is None:
+            return
+        from .signing_state import save_signing_state
+
+        now = {ep.name: ep.codec.signing_snapshot() for ep in self.endpoints}
+        if now == self._signing_saved:
+            return
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            save_signing_state(path, now)
+            self._signing_saved = now
+        except OSError as err:
+            if not self._signing_save_warned:
+                log.warning("MAVLink signing state %s cannot be written (%s): replays are refused only "
+                            "until the next restart", path, err.strerror or err)
+                self._signing_save_warned = True
 
     @property
     def autopilot_link(self) -> MavEndpoint:

@@ -18,9 +18,12 @@ os.environ["MAVLINK20"] = "1"
 
 import time  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
-from typing import Callable  # noqa: E402
+from typing import TYPE_CHECKING, Callable  # noqa: E402
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+if TYPE_CHECKING:
+    from companion.signing_state import SigningState
 
 MAVLinkMessage = mavlink.MAVLink_message
 MAVError = mavlink.MAVError
@@ -118,6 +121,23 @@ class MavCodec:
     @property
     def signing(self) -> bool:
         return self.mav.signing.secret_key is not None
+
+    def signing_snapshot(self) -> "SigningState":
+        """Our signing clock and each stream's last accepted timestamp (companion.signing_state)."""
+        from companion.signing_state import SigningState
+
+        s = self.mav.signing
+        return SigningState(int(s.timestamp), dict(s.stream_timestamps))
+
+    def restore_signing(self, state: "SigningState") -> None:
+        """Continue from a stored signing clock (a restart): our outgoing timestamp never goes back
+        behind what we already sent, even when the wall clock did (a Pi without RTC), and each known
+        stream must be newer than its last accepted frame, so a command recorded before the restart
+        is refused as replayed instead of passing the new-stream minute."""
+        s = self.mav.signing
+        s.timestamp = max(int(s.timestamp), int(state.timestamp) + 1)
+        for key, ts in state.streams.items():
+            s.stream_timestamps[key] = max(int(ts), s.stream_timestamps.get(key, 0))
 
     # ----------------------------------------------------------------- encode
     def encode(self, msg: MAVLinkMessage) -> bytes:
