@@ -246,7 +246,9 @@ def _signing_setup(workdir: Path, flavour: str) -> _Signing:
     key_path = workdir / "signing.key"
     key = create_key_file(key_path, overwrite=True)
     cfg = workdir / f"sitl-{flavour}-signed.yaml"
-    cfg.write_text((ROOT / "config" / f"sitl-{flavour}.yaml").read_text() + f"\nsigning_key: {key_path}\n")
+    cfg.write_text((ROOT / "config" / f"sitl-{flavour}.yaml").read_text() + f"\nsigning_key: {key_path}\n"
+                   # the case's own signing clock file, not the user's state directory
+                   f"signing_state: {workdir / 'signing-state.json'}\n")
     rec = MavCodec(255, mavlink.MAV_COMP_ID_MISSIONPLANNER, signing_key=key)  # the GCS's stream (link 0)
     abort = mavlink.MAVLink_command_long_message(1, 191, fault_proxy.MAV_CMD_USER_2, 0, 0, 0, 0, 0, 0, 0, 0)
     return _Signing(key_path, cfg, [rec.encode(abort) for _ in range(SIGNING_RECORDED_N)])
