@@ -234,7 +234,7 @@ class Daemon(SensorSide, LandingSession):
             except Exception:  # noqa: BLE001
                 pass
         try:
-            self.save_signing_state()
+            self.save_signing_state(wait=True)
         except Exception:  # noqa: BLE001 - shutting down: the state is a nicety, the hand-back above is not
             log.exception("saving the signing state failed")
         for ep in self.endpoints:

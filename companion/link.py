@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -179,24 +181,40 @@ class LinkSide:
         log.info("MAVLink signing state: %s (%s)", self._signing_state_file,
                  "restored " + ", ".join(sorted(set(stored) & {ep.name for ep in self.endpoints}))
                  if stored else "first start")
-        self.save_signing_state()
+        self.save_signing_state(wait=True)
 
-    def save_signing_state(self) -> None:
-        """Store the links' signing clocks if they moved (1 Hz and at shutdown).  A write that fails
-        is warned about once; the landing never depends on it."""
+    def save_signing_state(self, wait: bool = False) -> None:
+        """Store the links' signing clocks if they moved (1 Hz, and at shutdown with ``wait``).
+
+        The snapshot is taken here; the write (with its fsync: an SD card can take half a second
+        under load) runs in a thread, never on the control loop.  A write that fails is warned
+        about once; the landing never depends on it."""
         path = getattr(self, "_signing_state_file", None)
         if path is None:
             return
-        from .signing_state import save_signing_state
-
         now = {ep.name: ep.codec.signing_snapshot() for ep in self.endpoints}
         if now == self._signing_saved:
             return
+        busy = getattr(self, "_signing_writer", None)
+        if busy is not None and busy.is_alive():
+            if not wait:
+                return  # the last write is still going: the next tick writes the newer state
+            busy.join(5.0)
+        self._signing_saved = now
+        t = threading.Thread(target=self._write_signing_state, args=(path, now), name="signing-state", daemon=True)
+        self._signing_writer = t
+        t.start()
+        if wait:
+            t.join(5.0)
+
+    def _write_signing_state(self, path: Path, states: dict[str, Any]) -> None:
+        from .signing_state import save_signing_state
+
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            save_signing_state(path, now)
-            self._signing_saved = now
+            save_signing_state(path, states)
         except OSError as err:
+            self._signing_saved = {}  # try again next time
             if not self._signing_save_warned:
                 log.warning("MAVLink signing state %s cannot be written (%s): replays are refused only "
                             "until the next restart", path, err.strerror or err)
