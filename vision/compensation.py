@@ -10,6 +10,7 @@ capture instant* (the caller interpolates it from the attitude history).
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -35,14 +36,15 @@ def R_q0_q(R_e_q: Rotation | np.ndarray) -> np.ndarray:
 
 def compensate(
     R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, R_c_m: np.ndarray, t_c_m_m: np.ndarray,
-    cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0,
+    cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0, *, R_q0_q_m: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(2.26): camera-frame pad pose -> (P_r in Q0, R_Q0^M, cov of P_r in Q0).
 
     The covariance adds the effect of an attitude error of ``attitude_sigma_rad``
-    (per axis) on the lever arm: sigma^2 (|P|^2 I - P P^T).
+    (per axis) on the lever arm: sigma^2 (|P|^2 I - P P^T).  ``R_q0_q_m``: ``R_q0_q(R_e_q)`` when the
+    caller already has it (the tracker builds it once per frame for the window and this).
     """
-    Rq0q = R_q0_q(R_e_q)
+    Rq0q = R_q0_q(R_e_q) if R_q0_q_m is None else R_q0_q_m
     A = Rq0q @ np.asarray(R_q_c, float)
     p_rel = A @ np.asarray(t_c_m_m, float) + Rq0q @ np.asarray(p_q_c_m, float)
     R_q0_m = A @ np.asarray(R_c_m, float)
@@ -53,9 +55,11 @@ def compensate(
     return p_rel, R_q0_m, 0.5 * (cov + cov.T)
 
 
-def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray) -> np.ndarray:
-    """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame."""
-    p_q = R_q0_q(R_e_q).T @ np.asarray(p_rel_q0_m, float)
+def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray,
+                        *, R_q0_q_m: np.ndarray | None = None) -> np.ndarray:
+    """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame (``R_q0_q_m``: as in
+    :func:`compensate`)."""
+    p_q = (R_q0_q(R_e_q) if R_q0_q_m is None else R_q0_q_m).T @ np.asarray(p_rel_q0_m, float)
     return np.asarray(R_q_c, float).T @ (p_q - np.asarray(p_q_c_m, float))
 
 
@@ -77,6 +81,51 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
         s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
     return q / np.linalg.norm(q)
+
+
+def _scipy_unit_quat_rotation() -> "Callable[[np.ndarray], Rotation] | None":
+    """A constructor equal to ``Rotation.from_quat`` for ONE quaternion (x, y, z, w), at a seventh of its
+    cost, or None where this scipy cannot give one.
+
+    Why: ``Rotation.from_quat`` goes through scipy's array-API dispatch (~35 us per call here) before
+    its Cython backend normalises the quaternion; the tracker builds one Rotation per observation.
+    This calls that same backend function on the same (1, 4) array and fills the same four fields a
+    ``from_quat`` Rotation has (copied from one built the public way), so the result is the same
+    Rotation bit for bit.  The fields are scipy internals (1.15+): checked here, once, against
+    ``from_quat`` on a few quaternions; on any difference or error the caller keeps ``from_quat``."""
+    try:
+        ref = Rotation.from_quat(np.array([0.0, 0.0, 0.0, 1.0]))
+        fields = dict(vars(ref))
+        backend = fields["_backend"]
+        if set(fields) != {"_xp", "_single", "_backend", "_quat"} or fields["_single"] is not True:
+            return None
+
+        def make(q_xyzw: np.ndarray) -> Rotation:
+            rot = Rotation.__new__(Rotation)
+            rot._xp, rot._single, rot._backend = fields["_xp"], True, backend
+            rot._quat = backend.from_quat(np.asarray(q_xyzw, dtype=float).reshape(1, 4), normalize=True, copy=True,
+                                          scalar_first=False)
+            return rot
+
+        for q in ([0.1, -0.2, 0.3, 0.9], [0.7, 0.1, -0.7, 0.05], [0.0, 0.0, 0.0, 2.0], [-0.5, 0.5, 0.5, -0.5]):
+            a, b = make(np.array(q)), Rotation.from_quat(np.array(q))
+            if (a.as_quat().tobytes() != b.as_quat().tobytes() or a.as_matrix().tobytes() != b.as_matrix().tobytes()
+                    or a.single is not True or a._quat.shape != b._quat.shape):
+                return None
+        return make
+    except Exception:  # noqa: BLE001 - any other scipy: the public constructor
+        return None
+
+
+_unit_quat_rotation = _scipy_unit_quat_rotation()
+
+
+def rotation_from_quat_xyzw(q_xyzw: np.ndarray) -> Rotation:
+    """``Rotation.from_quat(q_xyzw)`` for one quaternion (x, y, z, w), the same result bit for bit, faster
+    (see :func:`_scipy_unit_quat_rotation`)."""
+    if _unit_quat_rotation is None:
+        return Rotation.from_quat(q_xyzw)
+    return _unit_quat_rotation(q_xyzw)
 
 
 def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:

@@ -182,13 +182,17 @@ class TagDetector:
         out: list[TagDetection] = []
         hh, ww = sub.shape[:2]
         m = self.cfg.edge_margin_px
+        offset = None
         for d in raw:
             if d["margin"] < self.cfg.min_margin:
                 continue
             c = np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[::-1]  # -> lt, rt, rb, lb = TL, TR, BR, BL
-            (xlo, ylo), (xhi, yhi) = c.min(axis=0), c.max(axis=0)
-            if xlo < m or ylo < m or xhi > ww - m or yhi > hh - m:
+            # the border test on Python floats: two numpy reductions per tag cost more than the test
+            xs, ys = c[:, 0].tolist(), c[:, 1].tolist()
+            if min(xs) < m or min(ys) < m or max(xs) > ww - m or max(ys) > hh - m:
                 continue
-            c = c + np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
+            if offset is None:
+                offset = np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
+            c = c + offset
             out.append(TagDetection(int(d["id"]), c, int(d["hamming"]), float(d["margin"])))
         return out

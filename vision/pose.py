@@ -18,6 +18,7 @@ inflated when the fit residual exceeds the assumed noise.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -27,7 +28,7 @@ import numpy as np
 
 from .camera_model import CameraModel
 from .detector import TagDetection
-from .pad_layout import PadLayout, R_m_t, tag_corners_m, tag_corners_t
+from .pad_layout import PadLayout, R_m_t, TagSpec, tag_corners_m, tag_corners_t
 
 _I3 = np.eye(3)
 # ways of choosing one sighting per duplicated id tried before a frame is given up as ambiguous
@@ -114,10 +115,12 @@ def _tag_residual(camera: CameraModel, tag, det: TagDetection, pose: "CameraPadP
 
 def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection], ids: tuple[int, ...],
            sigma_px: float, up_c: np.ndarray | None, ambiguity_ratio: float) -> "CameraPadPose | None":
-    obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
+    obj = _object_points(layout, ids)
     px = np.concatenate([best[i].corners_px for i in ids])
     norm = camera.undistort_points(px)
-    if not np.all(np.isfinite(norm)) or np.any(np.hypot(norm[:, 0], norm[:, 1]) > _MAX_NORMALIZED_R):
+    # ndarray methods, not np.all / np.any: the same reductions without numpy's dispatch layer (issue 13:
+    # the solve is ~20 small array operations per frame and their Python overhead was half its cost)
+    if not np.isfinite(norm).all() or (np.hypot(norm[:, 0], norm[:, 1]) > _MAX_NORMALIZED_R).any():
         return None
     cands = _candidates(layout, ids, obj, norm)
     if not cands:
@@ -133,13 +136,12 @@ def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection]
     rvec, tvec = cv2.solvePnPRefineLM(obj, norm.reshape(-1, 1, 2), _I3, None, rvec, t.reshape(3, 1).copy())
     R = cv2.Rodrigues(rvec)[0]
     t = tvec.reshape(3)
-    if t[2] <= 0 or not np.all(np.isfinite(t)):
+    if t[2] <= 0 or not np.isfinite(t).all():
         return None
     if camera.model == "pinhole":
         # one call gives both the reprojection (for the residual) and the pixel-space Jacobian
         proj, J = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.D)
-        e = proj.reshape(-1, 2) - px
-        rms = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+        rms = _rms(proj.reshape(-1, 2) - px)
         cov = _cov_from_jacobian(J[:, :6] / sigma_px, sigma_px, rms)
     else:
         rms = _reproj_rms(camera, obj, px, R, t)
@@ -154,11 +156,10 @@ def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: 
         if len(ids) == 1:
             tag = layout.tag(ids[0])
             assert tag is not None
+            corners_t, Rmt, o = _single_tag_frame(tag)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-                tag_corners_t(tag.size_m), norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+                corners_t, norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
-            Rmt = R_m_t(tag)
-            o = np.array([tag.x_m, tag.y_m, 0.0])
             for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs)):
                 R_c_t = cv2.Rodrigues(rv)[0]
                 R_c_m = R_c_t @ Rmt.T
@@ -168,15 +169,38 @@ def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: 
             out = [(float(e), cv2.Rodrigues(rv)[0], tv.reshape(3)) for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs))]
     except cv2.error:
         return []
-    return [(e, R, t) for e, R, t in out if np.all(np.isfinite(t)) and t[2] > 0 and np.isfinite(e)]
+    return [(e, R, t) for e, R, t in out if np.isfinite(t).all() and t[2] > 0 and math.isfinite(e)]
 
 
 def _reproj_rms(camera: CameraModel, obj: np.ndarray, px: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     proj = camera.project(obj @ R.T + t)
     e = proj - px
-    if not np.all(np.isfinite(e)):
+    if not np.isfinite(e).all():
         return float("inf")
-    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+    return _rms(e)
+
+
+def _rms(e: np.ndarray) -> float:
+    """RMS length of the rows of ``e`` (N, 2): ``sqrt(mean(sum(e * e, axis=1)))`` bit for bit (np.mean is
+    add.reduce over the rows divided by N, sqrt is correctly rounded either way) without np.mean's wrappers."""
+    return math.sqrt(float((e * e).sum(axis=1).sum()) / e.shape[0])
+
+
+@functools.lru_cache(maxsize=64)
+def _object_points(layout: PadLayout, ids: tuple[int, ...]) -> np.ndarray:
+    """The fitted tags' corners in M, stacked in ``ids`` order (4 n, 3); built once per tag set, read-only."""
+    obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
+    obj.setflags(write=False)
+    return obj
+
+
+@functools.lru_cache(maxsize=64)
+def _single_tag_frame(tag: TagSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One tag's IPPE_SQUARE corners in T, R_M^T and its centre in M (read-only, built once per tag)."""
+    out = (tag_corners_t(tag.size_m), R_m_t(tag), np.array([tag.x_m, tag.y_m, 0.0]))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def _covariance(camera: CameraModel, obj: np.ndarray, norm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,

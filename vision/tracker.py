@@ -28,7 +28,7 @@ from config.loader import param
 from estimation.measurements import FrameMiss, PadObservation
 
 from .camera_model import CameraModel
-from .compensation import compensate, matrix_to_quat_xyzw, predicted_in_camera
+from .compensation import R_q0_q, compensate, matrix_to_quat_xyzw, predicted_in_camera, rotation_from_quat_xyzw
 from .detector import BlankImage, DetectorConfig, TagDetection, TagDetector
 from .pad_layout import PadLayout
 from .pose import CameraPadPose, solve_pad_pose
@@ -123,6 +123,7 @@ class PadTracker:
         self.R_q_c = R_q_c.as_matrix() if isinstance(R_q_c, Rotation) else np.asarray(R_q_c, float).reshape(3, 3)
         self.p_q_c_m = np.array([0.06, 0.0, -0.09]) if p_q_c_m is None else np.asarray(p_q_c_m, float).reshape(3)
         self.detector = TagDetector(cfg.detector)
+        self._min_cov_m2 = (cfg.min_cov_m**2) * np.eye(3)  # the covariance floor added to every observation
         self.stats = TrackerStats()
         self._miss_streak = 0
         # diagnostics of the last processed frame (benchmarks, logs)
@@ -278,24 +279,26 @@ class PadTracker:
             return miss
         try:
             R_e_q = R_e_q_at_capture.as_matrix()  # once: the helpers below take matrices
+            Rq0q = None  # R_q0_q(R_e_q), built once for the prediction and the compensation
             p_c = None
             if predicted_p_rel_q0_m is not None:
                 pr = np.asarray(predicted_p_rel_q0_m, float).reshape(3)
-                if np.all(np.isfinite(pr)):
-                    p_c = predicted_in_camera(R_e_q, self.R_q_c, self.p_q_c_m, pr)  # (4.2)
+                if np.isfinite(pr).all():
+                    Rq0q = R_q0_q(R_e_q)
+                    p_c = predicted_in_camera(R_e_q, self.R_q_c, self.p_q_c_m, pr, R_q0_q_m=Rq0q)  # (4.2)
             pose = self.detect_camera(img, R_e_q, p_c)
             if pose is None:
                 self.stats.misses += 1
                 return miss
             p_rel, R_q0_m, cov = compensate(
                 R_e_q, self.R_q_c, self.p_q_c_m, pose.R_c_m, pose.t_c_m_m, pose.cov_c_m2,
-                self.cfg.attitude_sigma_rad,
+                self.cfg.attitude_sigma_rad, R_q0_q_m=Rq0q,
             )
-            cov = cov + (self.cfg.min_cov_m**2) * np.eye(3)
+            cov = cov + self._min_cov_m2
             self.stats.observations += 1
             return PadObservation(
-                t_capture_s=t, p_rel_q0_m=p_rel, cov_q0_m2=cov, R_q0_m=Rotation.from_quat(matrix_to_quat_xyzw(R_q0_m)),
-                n_tags=pose.n_tags, frame_id=fid,
+                t_capture_s=t, p_rel_q0_m=p_rel, cov_q0_m2=cov,
+                R_q0_m=rotation_from_quat_xyzw(matrix_to_quat_xyzw(R_q0_m)), n_tags=pose.n_tags, frame_id=fid,
             )
         except Exception:  # noqa: BLE001 - contract: a frame never crashes the caller; counted
             self.stats.errors += 1
