@@ -234,7 +234,8 @@ def _scheduler(clock, control_hz: float, step) -> tuple[Any, str]:
 
 
 def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
-                 warmup_s: float = 1.0, n_frames: int = 45) -> tuple[Samples, float, dict[str, Any]]:
+                 warmup_s: float = 1.0, n_frames: int = 45,
+                 detector_threads: int = 1) -> tuple[Samples, float, dict[str, Any]]:
     import socket
 
     import vision
@@ -252,7 +253,12 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
     images, model, extr = _render_frames(n_frames, height_m, seed)
     layout = vision.load_pad_layout("default")
-    tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
+    # the daemon's tracker has the default config (1 detector thread); --detector-threads N measures
+    # libapriltag's worker pool instead (its detections differ slightly with the thread count: docs/latency.md)
+    tcfg = None
+    if detector_threads != 1:
+        tcfg = vision.TrackerConfig(detector=vision.DetectorConfig(threads=detector_threads))
+    tracker = vision.PadTracker(model, layout, tcfg, extr.R_q_c, extr.p_q_c_m)
     clock = time.monotonic
     core = Lander(autopilot="px4")
     lock = threading.Lock()
@@ -264,7 +270,7 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         tracker.process(vision.Frame(k, float(k), img), R_level, None)
         s.isolated_ms.append((time.perf_counter() - t0) * 1e3)
         s.isolated_cpu_ms.append((time.thread_time() - c0) * 1e3)  # CPU only: what load cannot inflate
-    tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
+    tracker = vision.PadTracker(model, layout, tcfg, extr.R_q_c, extr.p_q_c_m)
     # frames fed, not yet used by a step: (t_capture, t_read, t_done, t_on_loop)
     pending: list[tuple[float, float, float, float]] = []
     measuring = [False]
@@ -700,7 +706,7 @@ def run_child(tree: Path, mode: str, args: argparse.Namespace, *, priority: str,
     argv = [sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--mode", mode, "--json",
             "--priority", priority, "--samples-out", str(raw), "--duration", str(args.duration),
             "--camera-hz", str(args.camera_hz), "--control-hz", str(args.control_hz), "--seed", str(args.seed),
-            "--frames", str(args.frames), *(extra or [])]
+            "--frames", str(args.frames), "--detector-threads", str(args.detector_threads), *(extra or [])]
     try:
         r = subprocess.run(argv, cwd=tree, capture_output=True, text=True, timeout=timeout_s)
         lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
@@ -886,6 +892,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--height", type=float, default=4.0, help="camera height above the pad (pipeline), m")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--frames", type=int, default=45, help="distinct frames rendered and cycled (pipeline)")
+    ap.add_argument("--detector-threads", type=int, default=1,
+                    help="libapriltag worker threads in the pipeline's tracker (the daemon runs 1; results differ "
+                         "slightly with the count, see docs/latency.md)")
     ap.add_argument("--record", help="flight record directory (record mode)")
     ap.add_argument("--pid", type=int, help="daemon pid to sample CPU from (record mode)")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
@@ -901,10 +910,10 @@ def main(argv: list[str] | None = None) -> int:
         info["priority"] = apply_priority(args.priority)
         sys.setswitchinterval(0.001)  # as companion.daemon.Daemon.run does (the camera thread vs the loop)
         s, cpu_pct, more = run_pipeline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
-                                        n_frames=max(1, args.frames))
+                                        n_frames=max(1, args.frames), detector_threads=max(1, args.detector_threads))
         info.update(more)
         info.update({"resolution": "752x480", "camera_hz": args.camera_hz, "control_hz": args.control_hz,
-                     "duration_s": args.duration})
+                     "duration_s": args.duration, "detector_threads": max(1, args.detector_threads)})
     elif args.mode == "demo":
         import tempfile
 

@@ -77,6 +77,17 @@ def test_pipeline_run_ends_with_the_json_contract():
         assert f"  {name} " in r.stdout, name
 
 
+def test_pipeline_detector_threads_runs_libapriltags_worker_pool():
+    """--detector-threads 2 (measuring the library's pool for the daemon, docs/latency.md): the tracker's
+    detection work moves to threads that are not Python's (the 'other' row), and the pad is still found."""
+    r = subprocess.run([sys.executable, str(SCRIPT), "--mode", "pipeline", "--duration", "1.5", "--frames", "6", "--json",
+                        "--detector-threads", "2"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["detector_threads"] == 2 and res["detections"] > 5
+    assert res["cpu_pct_threads"].get("other", 0.0) > 0.0  # libapriltag's workers did the detecting
+
+
 def test_record_mode_prints_no_load_average_and_a_goal_the_setpoint_latency_can_meet(tmp_path, capsys):
     """Issue 14 (13): today's load average says nothing about a recorded flight; the goal line must be
     one the schedule the docstring describes can meet (the step follows the frame, no tick wait)."""
