@@ -35,6 +35,9 @@ The single measurements (``--mode``):
     is the moment the source releases it.  CPU is this process's
     ``os.times()`` (user + system) over the measuring window, as % of one
     core: the camera + detection + core, without the MAVLink traffic.
+    ``--detector-threads N`` runs the tracker's libapriltag with N worker
+    threads instead of the daemon's 1 (to measure the pool on a quiet
+    machine; the detections then differ slightly: docs/latency.md).
 
 ``demo``
     The real thing: ``python -m sitl`` (rendering the camera, PX4 flavour) and
