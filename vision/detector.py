@@ -38,7 +38,11 @@ APRILTAG_TO_OPENCV_PX = -0.5
 @dataclass(frozen=True)
 class DetectorConfig:
     family: str = "tag36h11"
-    threads: int = param(1, min=1, max=64, doc="detector worker threads (bench: 1)")
+    threads: int = param(
+        1, min=1, max=64,
+        doc="libapriltag worker threads.  Keep 1 where results must repeat (lockstep landings, campaigns): the "
+            "library splits its work by thread count, and 2 or 3 threads give slightly different corners, or lose "
+            "a tag, on ~0.3 % of windows (docs/latency.md)")
     search_decimate: float = param(2.0, min=1.0, max=8.0, doc="quad decimation for full-frame search (at least)")
     search_width_px: int = param(
         400, min=0, max=8192, unit="px",
