@@ -16,6 +16,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
+_I3 = np.eye(3)
+_I3.setflags(write=False)
+
+
 def _mat(R: Rotation | np.ndarray) -> np.ndarray:
     return R.as_matrix() if isinstance(R, Rotation) else np.asarray(R, dtype=float)
 
@@ -46,12 +50,13 @@ def compensate(
     """
     Rq0q = R_q0_q(R_e_q) if R_q0_q_m is None else R_q0_q_m
     A = Rq0q @ np.asarray(R_q_c, float)
-    p_rel = A @ np.asarray(t_c_m_m, float) + Rq0q @ np.asarray(p_q_c_m, float)
+    r = A @ np.asarray(t_c_m_m, float)  # the camera-to-pad vector in Q0, used twice below
+    p_rel = r + Rq0q @ np.asarray(p_q_c_m, float)
     R_q0_m = A @ np.asarray(R_c_m, float)
     cov = A @ np.asarray(cov_c_m2, float) @ A.T
     if attitude_sigma_rad > 0.0:
-        r = A @ np.asarray(t_c_m_m, float)
-        cov = cov + attitude_sigma_rad**2 * (float(r @ r) * np.eye(3) - np.outer(r, r))
+        # r r^T as np.outer computes it (r[:, None] * r[None, :]), without its wrapper
+        cov = cov + attitude_sigma_rad**2 * (float(r @ r) * _I3 - r[:, None] * r[None, :])
     return p_rel, R_q0_m, 0.5 * (cov + cov.T)
 
 
