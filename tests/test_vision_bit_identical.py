@@ -8,37 +8,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import vision.compensation as comp
 from estimation.measurements import PadObservation
 from sitl.camera import CameraSim, load_camera_config
 from vision import Frame, PadTracker, load_camera, load_pad_layout, solve_pad_pose
-from vision.compensation import R_q0_q, compensate, matrix_to_quat_xyzw, predicted_in_camera, rotation_from_quat_xyzw
+from vision.compensation import R_q0_q, compensate, matrix_to_quat_xyzw, predicted_in_camera
 from vision.pose import _rms
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     a, b = np.asarray(a), np.asarray(b)
     return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
-
-
-def test_rotation_from_quat_equals_scipy_from_quat_bit_for_bit():
-    if comp._unit_quat_rotation is None:  # scipy changed its internals: the tracker uses from_quat itself
-        pytest.skip("no fast Rotation constructor in this scipy (rotation_from_quat_xyzw is Rotation.from_quat)")
-    rng = np.random.default_rng(4)
-    for q in [*rng.normal(size=(200, 4)), *(0.01 * rng.normal(size=(20, 4))), np.array([0.0, 0.0, 0.0, 3.0])]:
-        fast, ref = rotation_from_quat_xyzw(q), Rotation.from_quat(q)
-        assert _same(fast.as_quat(), ref.as_quat()) and _same(fast.as_matrix(), ref.as_matrix())
-        assert fast.single and len(fast.as_quat().shape) == 1
-        # it is a full Rotation: composes, inverts and pickles like one
-        other = Rotation.from_euler("zyx", rng.normal(size=3))
-        assert _same((fast * other).as_quat(), (ref * other).as_quat())
-        assert _same(fast.inv().as_matrix(), ref.inv().as_matrix())
-
-
-def test_rotation_from_quat_falls_back_to_scipy_without_the_fast_path(monkeypatch):
-    monkeypatch.setattr(comp, "_unit_quat_rotation", None)
-    q = np.array([0.3, -0.1, 0.2, 0.9])
-    assert _same(rotation_from_quat_xyzw(q).as_quat(), Rotation.from_quat(q).as_quat())
 
 
 def test_compensation_with_the_callers_R_q0_q_is_unchanged():

@@ -10,7 +10,6 @@ capture instant* (the caller interpolates it from the attitude history).
 from __future__ import annotations
 
 import math
-from typing import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -86,51 +85,6 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
         s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
     return q / np.linalg.norm(q)
-
-
-def _scipy_unit_quat_rotation() -> "Callable[[np.ndarray], Rotation] | None":
-    """A constructor equal to ``Rotation.from_quat`` for ONE quaternion (x, y, z, w), at a seventh of its
-    cost, or None where this scipy cannot give one.
-
-    Why: ``Rotation.from_quat`` goes through scipy's array-API dispatch (~35 us per call here) before
-    its Cython backend normalises the quaternion; the tracker builds one Rotation per observation.
-    This calls that same backend function on the same (1, 4) array and fills the same four fields a
-    ``from_quat`` Rotation has (copied from one built the public way), so the result is the same
-    Rotation bit for bit.  The fields are scipy internals (1.15+): checked here, once, against
-    ``from_quat`` on a few quaternions; on any difference or error the caller keeps ``from_quat``."""
-    try:
-        ref = Rotation.from_quat(np.array([0.0, 0.0, 0.0, 1.0]))
-        fields = dict(vars(ref))
-        backend = fields["_backend"]
-        if set(fields) != {"_xp", "_single", "_backend", "_quat"} or fields["_single"] is not True:
-            return None
-
-        def make(q_xyzw: np.ndarray) -> Rotation:
-            rot = Rotation.__new__(Rotation)
-            rot._xp, rot._single, rot._backend = fields["_xp"], True, backend
-            rot._quat = backend.from_quat(np.asarray(q_xyzw, dtype=float).reshape(1, 4), normalize=True, copy=True,
-                                          scalar_first=False)
-            return rot
-
-        for q in ([0.1, -0.2, 0.3, 0.9], [0.7, 0.1, -0.7, 0.05], [0.0, 0.0, 0.0, 2.0], [-0.5, 0.5, 0.5, -0.5]):
-            a, b = make(np.array(q)), Rotation.from_quat(np.array(q))
-            if (a.as_quat().tobytes() != b.as_quat().tobytes() or a.as_matrix().tobytes() != b.as_matrix().tobytes()
-                    or a.single is not True or a._quat.shape != b._quat.shape):
-                return None
-        return make
-    except Exception:  # noqa: BLE001 - any other scipy: the public constructor
-        return None
-
-
-_unit_quat_rotation = _scipy_unit_quat_rotation()
-
-
-def rotation_from_quat_xyzw(q_xyzw: np.ndarray) -> Rotation:
-    """``Rotation.from_quat(q_xyzw)`` for one quaternion (x, y, z, w), the same result bit for bit, faster
-    (see :func:`_scipy_unit_quat_rotation`)."""
-    if _unit_quat_rotation is None:
-        return Rotation.from_quat(q_xyzw)
-    return _unit_quat_rotation(q_xyzw)
 
 
 def euler_zyx(R: np.ndarray) -> tuple[float, float, float]:

@@ -28,7 +28,7 @@ from config.loader import param
 from estimation.measurements import FrameMiss, PadObservation
 
 from .camera_model import CameraModel
-from .compensation import R_q0_q, compensate, matrix_to_quat_xyzw, predicted_in_camera, rotation_from_quat_xyzw
+from .compensation import R_q0_q, compensate, matrix_to_quat_xyzw, predicted_in_camera
 from .detector import BlankImage, DetectorConfig, TagDetection, TagDetector
 from .pad_layout import PadLayout
 from .pose import CameraPadPose, solve_pad_pose
@@ -298,7 +298,7 @@ class PadTracker:
             self.stats.observations += 1
             return PadObservation(
                 t_capture_s=t, p_rel_q0_m=p_rel, cov_q0_m2=cov,
-                R_q0_m=rotation_from_quat_xyzw(matrix_to_quat_xyzw(R_q0_m)), n_tags=pose.n_tags, frame_id=fid,
+                R_q0_m=Rotation.from_quat(matrix_to_quat_xyzw(R_q0_m)), n_tags=pose.n_tags, frame_id=fid,
             )
         except Exception:  # noqa: BLE001 - contract: a frame never crashes the caller; counted
             self.stats.errors += 1
