@@ -503,6 +503,20 @@ class Lander:
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph == P.DESCENT and t_s < self._go_around_grace_until_s:
             lost = False  # climbing back from a go-around below the blind height: the pad returns on the way up
+        if (lost and ph == P.DESCENT and self._range_at_min(t_s) and self._range is not None
+                and self._range.min_m <= tr.rangefinder_contact_max_m):
+            # The pad left the view with a surface right under the feet (a short-range rangefinder at its
+            # minimum, whatever the height estimate says): the vehicle is at the deck, maybe on it (a gust,
+            # or a height estimate too high, took it down before the gate let it into FINAL).  Climbing 5 m
+            # to re-acquire would lift it off the deck it may sit on (campaign_strong_wind seed 3 did, 1 s
+            # after contact): finish as FINAL, whose touchdown evidence (or its timeout on a surface)
+            # decides, and whose go-around is off with the sonar at its minimum.
+            self._sm.go(t_s, P.FINAL, f"pad out of view at {h:.2f} m with the rangefinder at its minimum "
+                                      f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
+            self._touch_s = None
+            self._final_range_min = True
+            ph = P.FINAL
+            lost = False
         if lost and ph in (P.TRACKING, P.DESCENT):
             # Lost: back to acquisition.  Below the re-acquisition height climb there first (the
             # footprint is too small to find the pad again from low); a loss below
@@ -560,6 +574,8 @@ class Lander:
             # loop sag into the deck.
             self._h_cmd -= tr.final_descent_rate_mps * dt
             self._dh_cmd = -tr.final_descent_rate_mps
+            if self._range_at_min(t_s):
+                self._final_range_min = True  # latched for this FINAL (see _go_around_reason)
             evidence = self._touched_down(t_s, h, dh)
             if evidence:
                 self._sm.go(t_s, P.LANDED, f"touched down ({evidence})")
@@ -567,6 +583,13 @@ class Lander:
             why_ga = self._go_around_reason(t_s, rel, p_r, err, h)
             if why_ga:
                 return self._go_around(t_s, dt, psi, p_q, v_q, v_s, rel, h, why_ga)
+            if self._sm.time_in_phase(t_s) > tr.final_timeout_s and self._final_range_min:
+                # final_timeout_s of descending with a surface under the feet and no stall confirmed (a
+                # heaving deck, a climb-rate estimate that never settles): the vehicle is on it.  Climbing
+                # away to re-acquire would take off from the deck; cut as any touchdown.
+                self._sm.go(t_s, P.LANDED, f"touched down (final descent {tr.final_timeout_s:.0f} s with the "
+                                           f"rangefinder at its minimum, no stall confirmed; predicted height {h:.2f} m)")
+                return self._setpoint(t_s, 0.0, 0.0, 0.0, psi, self._sm.reason, thrust_override=0.0)
             if self._sm.time_in_phase(t_s) > tr.final_timeout_s:
                 self._retries += 1
                 if self._retries > tr.max_retries:

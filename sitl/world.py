@@ -174,6 +174,12 @@ class World:
         self.truth_log: TruthLog | None = None
         self.contact: str | None = None
         self._contact_rel: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # pad frame x, y, z, yaw
+        # The touchdown impact in the accelerometer: contact stops the body within one step (velocity
+        # snapped to the surface's), so the IMU sample of that IMU period reads the deceleration
+        # dv / T_imu on top of the normal force -- the spike a real IMU shows, and what lets an
+        # autopilot's velocity estimate stop at contact instead of coasting on at the descent rate.
+        self._impact_a_e: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._impact_until_s = -math.inf
         self._been_airborne = False
 
         st = sc.start
@@ -379,6 +385,7 @@ class World:
             if self.truth_log is not None:
                 self.truth_log.touchdown(self.touchdown)
         self.contact = "pad" if on_deck else "ground"
+        v_before = (b.v[0], b.v[1], b.v[2])
         yaw = quat_yaw(b.q)
         if on_deck:
             # stick to the deck where we touched (friction), feet on the deck plane
@@ -387,6 +394,11 @@ class World:
             self._contact_rel = (float(rel[0]), float(rel[1]), 0.0, yaw - ts.yaw_rad)
         else:
             self._contact_rel = (b.p[0], b.p[1], 0.0, yaw)
+        if record:  # an airborne body meeting a surface (not a world that starts on one)
+            v_surf = ts.pad_v_e_mps if on_deck else (0.0, 0.0, 0.0)
+            T = self._n_imu * self._h
+            self._impact_a_e = tuple((float(v_surf[i]) - v_before[i]) / T for i in range(3))  # type: ignore[assignment]
+            self._impact_until_s = t + (self._n_imu - 0.5) * self._h  # exactly one IMU sample carries it
         self._hold_on_surface(t, ts)
 
     def _hold_on_surface(self, t: float, ts: TargetState | None = None) -> None:
@@ -415,6 +427,10 @@ class World:
         R_ = quat_to_matrix(b.q)
         g = self._g
         b.sf_q[:] = [g * R_[2][0], g * R_[2][1], g * R_[2][2]]
+        if t < self._impact_until_s:  # the impact's deceleration, in body axes (R^T a)
+            a = self._impact_a_e
+            for i in range(3):
+                b.sf_q[i] += R_[0][i] * a[0] + R_[1][i] * a[1] + R_[2][i] * a[2]
 
     def _contact_update(self, t: float) -> None:
         b = self.body

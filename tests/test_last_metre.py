@@ -361,3 +361,42 @@ def test_a_sonar_at_its_minimum_blocks_the_go_around_for_the_rest_of_final() -> 
     assert L._go_around_reason(10.0, rel, np.zeros(3), 0.0, h_below) == ""
     L.on_range(RangeSample(10.05, None, min_m=0.2))  # a dropped ping on the deck
     assert L._go_around_reason(10.5, rel, np.zeros(3), 0.5, h_below) == ""  # latched for this FINAL, any rule
+
+
+def test_final_that_times_out_on_a_surface_lands_instead_of_climbing_off_it() -> None:
+    """A stall that is never confirmed (here: a 20 s stall rule, the sonar's shortcut off) used to end
+    FINAL after final_timeout_s with a 5 m climb to re-acquire -- a take-off from the deck the vehicle
+    sat on (sitl's ship row: a heaving deck never looks stalled).  With the rangefinder at its minimum
+    in that FINAL, the timeout is the touchdown."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]))
+    L = Lander(_tuned(rangefinder_contact_max_m=0.1, touchdown_stall_s=5.0, final_timeout_s=3.0))
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.contact == "deck", L.transitions[-3:]
+    assert L.phase == Phase.LANDED, L.transitions[-3:]
+    assert "rangefinder at its minimum, no stall confirmed" in _landed_reason(L), _landed_reason(L)
+    assert not any(tr[1] == Phase.FINAL and tr[2] != Phase.LANDED for tr in L.transitions), L.transitions
+
+
+def test_the_pad_lost_at_the_deck_in_descent_is_a_final_descent_not_a_climb_off_it() -> None:
+    """Vision says the pad is 0.8 m further than it is, so the vehicle meets the deck still in DESCENT
+    (estimated height ~0.9 m, above the blind height); the camera then loses the pad.  With the sonar at
+    its minimum that is not "pad lost low: climb 5 m to re-acquire" (a take-off from the deck,
+    campaign_strong_wind seed 3) but FINAL, which ends landed on the deck."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  vision_z_bias_m=-0.8)
+    L = Lander(_tuned(final_timeout_s=3.0))
+    step = L.step
+
+    def step_blind_on_the_deck(t):
+        if w.contact:
+            w.camera_ok = False  # the camera at the deck sees no whole tag
+        return step(t)
+
+    L.step = step_blind_on_the_deck
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.contact == "deck"
+    after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
+    assert after and after[0][1] == Phase.DESCENT and after[0][2] == Phase.FINAL, after
+    assert "with the rangefinder at its minimum" in after[0][3], after
+    assert not any(tr[2] == Phase.ACQUISITION for tr in after), after
+    assert L.phase == Phase.LANDED, after
