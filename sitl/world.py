@@ -102,6 +102,10 @@ def _rotation_from_q(q: list[float] | tuple[float, ...] | np.ndarray) -> Rotatio
     return rotation_from_quat_wxyz(q[0], q[1], q[2], q[3])  # = Rotation.from_quat([x, y, z, w]), cheaper
 
 
+# how long the touchdown's deceleration lasts in the accelerometer (gear and feet compressing)
+_IMPACT_S = 0.04
+
+
 class World:
     """One simulated world; see the module docstring for the API."""
 
@@ -175,9 +179,10 @@ class World:
         self.contact: str | None = None
         self._contact_rel: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # pad frame x, y, z, yaw
         # The touchdown impact in the accelerometer: contact stops the body within one step (velocity
-        # snapped to the surface's), so the IMU sample of that IMU period reads the deceleration
-        # dv / T_imu on top of the normal force -- the spike a real IMU shows, and what lets an
-        # autopilot's velocity estimate stop at contact instead of coasting on at the descent rate.
+        # snapped to the surface's), and the IMU samples of the next _IMPACT_S read the deceleration
+        # dv / _IMPACT_S on top of the normal force (gear and feet stop a multicopter in tens of ms) --
+        # the spike a real IMU shows, and what lets an autopilot's velocity estimate stop at contact
+        # instead of coasting on at the descent rate.
         self._impact_a_e: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._impact_until_s = -math.inf
         self._been_airborne = False
@@ -396,9 +401,12 @@ class World:
             self._contact_rel = (b.p[0], b.p[1], 0.0, yaw)
         if record:  # an airborne body meeting a surface (not a world that starts on one)
             v_surf = ts.pad_v_e_mps if on_deck else (0.0, 0.0, 0.0)
-            T = self._n_imu * self._h
+            # spread over _IMPACT_S in whole IMU periods: every IMU stream decimated to <= 50 Hz (what an
+            # autopilot sends a companion) then integrates the same dv, not one spike times its own period
+            n = self._n_imu * max(1, round(_IMPACT_S / (self._n_imu * self._h)))
+            T = n * self._h
             self._impact_a_e = tuple((float(v_surf[i]) - v_before[i]) / T for i in range(3))  # type: ignore[assignment]
-            self._impact_until_s = t + (self._n_imu - 0.5) * self._h  # exactly one IMU sample carries it
+            self._impact_until_s = t + (n - 0.5) * self._h
         self._hold_on_surface(t, ts)
 
     def _hold_on_surface(self, t: float, ts: TargetState | None = None) -> None:

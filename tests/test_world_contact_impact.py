@@ -1,5 +1,5 @@
-"""sitl's touchdown in the accelerometer: the IMU sample of the contact's IMU period reads the
-deceleration on top of the normal force, so its integral is the velocity the contact took away.
+"""sitl's touchdown in the accelerometer: the IMU samples of the 40 ms after contact read the
+deceleration on top of the normal force, so their integral is the velocity the contact took away.
 
 Without it the world stopped the body at contact but its IMU felt nothing, so the simulated
 autopilot's velocity estimate (accelerometer-driven, sitl/autopilot/nav.py) coasted on at the descent
@@ -41,14 +41,20 @@ def test_the_contact_shows_in_the_accelerometer_and_integrates_to_the_velocity_i
     g = 9.80665
     az = np.array([r.accel_q_mps2[2] for r in imu])
     t = np.array([r.t_s for r in imu])
-    spikes = np.flatnonzero(az - g > 5.0)
-    assert len(spikes) == 1, az  # one sample carries the impact
+    spikes = np.flatnonzero(az - g > 3.0)
     dt_imu = float(np.median(np.diff(t)))
-    # its excess over gravity, over one IMU period, is the velocity the contact stopped (+ IMU noise)
-    dv = (az[spikes[0]] - g) * dt_imu
-    assert abs(dv - (-vz_before)) < 0.02, (dv, vz_before)
+    # the impact lasts tens of ms (gear and feet), a whole number of IMU periods, right after contact
+    assert 1 <= len(spikes) and np.all(np.diff(spikes) == 1) and len(spikes) * dt_imu <= 0.05, (spikes, az)
+    # its excess over gravity integrates to the velocity the contact stopped (+ IMU noise)
+    dv = float(np.sum(az[spikes] - g)) * dt_imu
+    assert abs(dv - (-vz_before)) < 0.03, (dv, vz_before)
+    # an autopilot's 50 Hz stream of the same samples (every 5th at 250 Hz) integrates about the same
+    step = max(1, int(round(0.02 / dt_imu)))
+    picked = [i for i in range(0, len(az), step)]
+    dv50 = sum(az[i] - g for i in picked if spikes[0] <= i <= spikes[-1]) * step * dt_imu
+    assert abs(dv50 - (-vz_before)) < 0.5 * -vz_before, (dv50, vz_before)
     # after it: at rest, the normal force only (+ noise)
-    assert np.all(np.abs(az[spikes[0] + 1:] - g) < 0.5), az[spikes[0] + 1:]
+    assert np.all(np.abs(az[spikes[-1] + 1:] - g) < 0.5), az[spikes[-1] + 1:]
     # and before it, falling with the motors off: about 0 g
     assert np.all(np.abs(az[:spikes[0]]) < 0.5), az[:spikes[0]]
 
