@@ -406,6 +406,159 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
 
 
+# ------------------------------------------------------------------ offline mode
+def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
+                n_frames: int = 45, warmup_s: float = 1.0) -> dict[str, Any]:
+    """The pipeline's work without real time: the same core, tracker and inputs on a simulated clock,
+    each call's CPU time (``time.thread_time``) booked to the thread that runs it in the daemon.
+
+    Stamps jitter (normal, 0.3 ms) as a real link's do, so the per-dt caches behave as in real time
+    (a lockstep dt repeats; a real one never does).  The schedule: attitude 100 Hz, IMU 50 Hz, nav +
+    target GPS 10 Hz; a frame every 1 / camera_hz s, looked up (``attitude_at``,
+    ``predict_p_rel_q0``) and detected 1 ms after capture, fed to the core 5 ms after it and kicking a
+    step; steps on ``companion.control_clock.StepClock`` (the daemon's schedule).  The inputs do not
+    depend on the outputs (open loop), so two trees given the same seed see the same inputs: their
+    setpoint streams (``setpoint_sha256``) must agree to the bit when the core computes the same.
+    """
+    import hashlib
+    import heapq
+
+    import vision
+    from companion import telemetry as tm
+    from companion.control_clock import StepClock
+    from companion.daemon import MIN_STEP_GAP_FRACTION
+    from companion.mavlink_codec import MavCodec
+    from estimation.measurements import AttitudeSample, ImuSample, PadObservation, TargetGpsSample, VehicleNavSample
+    from guidance.lander import Lander
+
+    images, model, extr = _render_frames(n_frames, height_m, seed)
+    layout = vision.load_pad_layout("default")
+    tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
+    core = Lander(autopilot="px4")
+    codec = MavCodec(1, 191)
+    rng = np.random.default_rng(seed)
+    t0 = 1000.0
+    t_end = t0 + warmup_s + duration_s
+    jit = 0.0003
+    ev: list[tuple[float, int, str, Any]] = []  # (time, tie-break, kind, payload)
+    n = 0
+
+    def push(t: float, kind: str, payload: Any = None) -> None:
+        nonlocal n
+        heapq.heappush(ev, (t, n, kind, payload))
+        n += 1
+
+    k = 0
+    while t0 + k * 0.01 < t_end + 0.05:
+        t = t0 + k * 0.01 + float(rng.normal(0.0, jit))
+        push(t, "att", (k, float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01))))
+        if k % 2 == 0:
+            push(t + float(abs(rng.normal(0.0, jit))), "imu")
+        if k % 10 == 0:
+            push(t + 0.0005, "nav")
+        k += 1
+    fr = 0
+    while t0 + 0.6 + fr / camera_hz < t_end:
+        t_cap = t0 + 0.6 + fr / camera_hz + float(rng.normal(0.0, jit))
+        push(t_cap + 0.001, "frame", (fr, t_cap))
+        fr += 1
+    sched = StepClock(1.0 / control_hz, MIN_STEP_GAP_FRACTION / control_hz)
+    cpu = {"core_loop": 0.0, "core_camera": 0.0, "detector": 0.0, "encode": 0.0, "inputs": 0.0}
+    digest = hashlib.sha256()
+    setpoints: list[list[float]] = []
+    started = False
+    counts = {"steps": 0, "frames": 0, "detections": 0, "attitude": 0, "imu": 0}
+    clock = time.thread_time
+    t_meas = t0 + warmup_s
+
+    def book(key: str, c0: float, t: float) -> None:
+        if t >= t_meas:
+            cpu[key] += clock() - c0
+
+    def do_step(t: float, measured: bool) -> None:
+        nonlocal started
+        c0 = clock()
+        if not started and t - t0 > 0.3:
+            core.start(t)
+            started = True
+        sp = core.step(t)
+        book("core_loop", c0, t)
+        c0 = clock()
+        codec.encode(tm.set_attitude_target(sp, time_boot_ms=int(t * 1e3), target_system=1, target_component=1,
+                                            yaw_enu_rad=0.4))
+        book("encode", c0, t)
+        row = [t, sp.roll_rad, sp.pitch_rad, sp.yaw_rate_radps, sp.thrust_norm, float(measured)]
+        digest.update(np.asarray(row, dtype=float).tobytes())
+        digest.update(sp.phase.value.encode())
+        setpoints.append(row)
+        if t >= t_meas:
+            counts["steps"] += 1
+
+    first = sched.due(t0)
+    do_step(t0, False)
+    sched.stepped(first, t0)
+    while ev:
+        t, _, kind, payload = heapq.heappop(ev)
+        if t >= t_end:
+            break
+        # steps due before this event run first (StepClock: a kick now, else the control period)
+        while True:
+            due = sched.due(t)
+            if due.t_s >= t:
+                break
+            do_step(due.t_s, due.measured)
+            sched.stepped(due, due.t_s)
+        if kind == "att":
+            kk, roll, pitch = payload
+            c0 = clock()
+            R = Rotation.from_euler("ZYX", [0.4, pitch, roll])  # the link's work, not the core's
+            s = AttitudeSample(t, R, np.zeros(3))
+            book("inputs", c0, t)
+            c0 = clock()
+            core.on_attitude(s)
+            book("core_loop", c0, t)
+            counts["attitude"] += t >= t_meas
+        elif kind == "imu":
+            s = ImuSample(t, np.array([0.0, 0.0, 9.81]), np.zeros(3))
+            c0 = clock()
+            core.on_imu(s)
+            book("core_loop", c0, t)
+            counts["imu"] += t >= t_meas
+        elif kind == "nav":
+            c0 = clock()
+            core.on_nav(VehicleNavSample(t, np.array([0.0, 0.0, height_m]), np.zeros(3)))
+            core.on_target_gps(TargetGpsSample(t, np.zeros(3), np.zeros(3)))
+            book("core_loop", c0, t)
+        elif kind == "frame":
+            fr_i, t_cap = payload
+            c0 = clock()
+            R = core.attitude_at(t_cap)
+            pred = core.predict_p_rel_q0(t_cap)
+            book("core_camera", c0, t)
+            if pred is not None:
+                digest.update(np.asarray(pred, dtype=float).tobytes())
+            c0 = clock()
+            result = tracker.process(vision.Frame(fr_i + 1, t_cap, images[fr_i % len(images)]), R, pred)
+            book("detector", c0, t)
+            push(t_cap + 0.005, "deliver", result)
+            counts["frames"] += t >= t_meas
+        elif kind == "deliver":
+            c0 = clock()
+            core.on_frame_detections(payload)
+            book("core_loop", c0, t)
+            if isinstance(payload, PadObservation):
+                sched.kick(t)
+                counts["detections"] += t >= t_meas
+    pct = {k: round(100.0 * v / duration_s, 2) for k, v in cpu.items()}
+    loop_pct = pct["core_loop"] + pct["encode"]
+    cam_pct = pct["core_camera"] + pct["detector"]
+    return {"cpu_pct": pct, "core_pct_one_core": round(pct["core_loop"] + pct["core_camera"], 2),
+            "loop_thread_pct": round(loop_pct, 2), "camera_thread_pct": round(cam_pct, 2),
+            "cpu_pct_one_core": round(loop_pct + cam_pct, 2),
+            "setpoint_sha256": digest.hexdigest(), "phase": core.phase.value, "counts": counts,
+            "setpoints": setpoints}
+
+
 # ------------------------------------------------------------------ priority
 NICE = -5  # scripts/precland.service.in Nice=-5 (before issue 13 the unit's only priority setting)
 FIFO_PRIORITY = 10  # SCHED_FIFO priority of the "fifo" setting (the unit's CPUSchedulingPriority)
@@ -861,7 +1014,7 @@ def bench_table(summ: dict[tuple[str, str], dict[str, Any]], landings: dict[str,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench_latency.py", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
-    ap.add_argument("--mode", choices=("bench", "pipeline", "demo", "record"), default="bench")
+    ap.add_argument("--mode", choices=("bench", "pipeline", "offline", "demo", "record"), default="bench")
     ap.add_argument("--baseline", metavar="REF",
                     help="bench mode: also measure this commit (checked out in a temp git worktree), interleaved")
     ap.add_argument("--rounds", type=int, default=2, help="bench mode: interleaved rounds of quiet + loaded runs")
@@ -897,6 +1050,23 @@ def main(argv: list[str] | None = None) -> int:
         return run_bench(args)
     info: dict[str, Any] = {"mode": args.mode, "tree": str(TREE)}
     cpu_pct: float | None
+    if args.mode == "offline":
+        off = run_offline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
+                          n_frames=max(1, args.frames))
+        sps = off.pop("setpoints")
+        if args.samples_out:
+            Path(args.samples_out).write_text(json.dumps({"setpoints": sps}))
+        pc = off["cpu_pct"]
+        print(f"offline ({args.duration:g} s simulated, thread CPU time, % of one core): "
+              f"loop thread {off['loop_thread_pct']:.2f} (core {pc['core_loop']:.2f}, encode {pc['encode']:.2f}), "
+              f"camera thread {off['camera_thread_pct']:.2f} (core {pc['core_camera']:.2f}, "
+              f"detector {pc['detector']:.2f}); core total {off['core_pct_one_core']:.2f}; "
+              f"total {off['cpu_pct_one_core']:.2f}  [inputs built by the bench {pc['inputs']:.2f}, not counted]")
+        print(f"counts {off['counts']}, phase {off['phase']}, setpoints sha256 {off['setpoint_sha256'][:16]}")
+        if args.json:
+            print(json.dumps({**off, **info, "duration_s": args.duration, "camera_hz": args.camera_hz,
+                              "control_hz": args.control_hz, "load_avg_1min": os.getloadavg()[0]}))
+        return 0
     if args.mode == "pipeline":
         info["priority"] = apply_priority(args.priority)
         sys.setswitchinterval(0.001)  # as companion.daemon.Daemon.run does (the camera thread vs the loop)
