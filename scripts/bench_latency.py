@@ -408,7 +408,7 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
 # ------------------------------------------------------------------ offline mode
 def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
-                n_frames: int = 45, warmup_s: float = 1.0) -> dict[str, Any]:
+                n_frames: int = 45, warmup_s: float = 1.0, lander: str | None = None) -> dict[str, Any]:
     """The pipeline's work without real time: the same core, tracker and inputs on a simulated clock,
     each call's CPU time (``time.thread_time``) booked to the thread that runs it in the daemon.
 
@@ -419,6 +419,8 @@ def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m
     step; steps on ``companion.control_clock.StepClock`` (the daemon's schedule).  The inputs do not
     depend on the outputs (open loop), so two trees given the same seed see the same inputs: their
     setpoint streams (``setpoint_sha256``) must agree to the bit when the core computes the same.
+    ``lander``: a config/ lander name (``--lander``; the daemon's presets fly lander_tuned), else the
+    pipeline's ``Lander()`` defaults.
     """
     import hashlib
     import heapq
@@ -434,7 +436,12 @@ def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m
     images, model, extr = _render_frames(n_frames, height_m, seed)
     layout = vision.load_pad_layout("default")
     tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
-    core = Lander(autopilot="px4")
+    if lander:
+        from guidance.params import load_lander_config
+
+        core = Lander(load_lander_config(lander), autopilot="px4")
+    else:
+        core = Lander(autopilot="px4")
     codec = MavCodec(1, 191)
     rng = np.random.default_rng(seed)
     t0 = 1000.0
@@ -1041,6 +1048,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=45, help="distinct frames rendered and cycled (pipeline)")
     ap.add_argument("--record", help="flight record directory (record mode)")
     ap.add_argument("--pid", type=int, help="daemon pid to sample CPU from (record mode)")
+    ap.add_argument("--lander", help="offline mode: lander config (config/NAME.yaml; the daemon's presets fly "
+                                     "lander_tuned); default the pipeline's Lander() defaults")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
     args = ap.parse_args(argv)
 
@@ -1052,7 +1061,8 @@ def main(argv: list[str] | None = None) -> int:
     cpu_pct: float | None
     if args.mode == "offline":
         off = run_offline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
-                          n_frames=max(1, args.frames))
+                          n_frames=max(1, args.frames), lander=args.lander)
+        info["lander"] = args.lander or "Lander() defaults"
         sps = off.pop("setpoints")
         if args.samples_out:
             Path(args.samples_out).write_text(json.dumps({"setpoints": sps}))
