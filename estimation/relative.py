@@ -240,21 +240,40 @@ def _singer_axis(dt: float, q_white: float, cfg: RelativeEstimatorConfig) -> tup
     w1: the white relative acceleration (q_white); w2: density 2 sigma_m^2 / tau_m, so the
     manoeuvre acceleration has the stationary std sigma_m.
     """
-    # Closed form, not kalman.van_loan: delayed fusion splits steps at every capture time, so dt
-    # rarely repeats and a matrix exponential per step cost 10x the rest of a landing.
-    alpha = 1.0 / cfg.singer_tau_s
-    q_a = 2.0 * cfg.singer_sigma_mps2**2 * alpha
+    return _singer_F_axis(dt, cfg), _singer_Q_axis(dt, q_white, _singer_Q_manoeuvre(dt, cfg))
+
+
+# Closed forms, not kalman.van_loan: delayed fusion splits steps at every capture time, so dt
+# rarely repeats and a matrix exponential per step cost 10x the rest of a landing.  Split in three
+# because a step needs F once and the manoeuvre part of Q once for all three axes (they share alpha
+# and sigma_m; only the white part q_white differs): building each axis's (F, Q) whole cost four
+# quadratures per step for one's worth of numbers.  Same operations in the same order as the whole
+# (F, Q) of one axis, so the same bits.
+
+
+def _singer_F_axis(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
+    """Transition of one axis [p, v, a] over dt."""
     F = np.eye(3)
     F[0, 1] = dt
-    F[0, 2], F[1, 2], F[2, 2] = _singer_column(np.array([dt]), alpha)[:, 0]
-    # Q = q_a int_0^dt c(s) c(s)^T ds with c the transition's acceleration column (Gauss-Legendre,
-    # exact to round-off for this smooth integrand), plus the white relative acceleration on [p, v].
+    F[0, 2], F[1, 2], F[2, 2] = _singer_column(np.array([dt]), 1.0 / cfg.singer_tau_s)[:, 0]
+    return F
+
+
+def _singer_Q_manoeuvre(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
+    """q_a int_0^dt c(s) c(s)^T ds, c the transition's acceleration column (Gauss-Legendre, exact to
+    round-off for this smooth integrand): the manoeuvre acceleration's share of one axis's Q."""
+    alpha = 1.0 / cfg.singer_tau_s
+    q_a = 2.0 * cfg.singer_sigma_mps2**2 * alpha
     nodes, weights = _GL
-    sq = 0.5 * dt * (nodes + 1.0)
-    c = _singer_column(sq, alpha)
-    Q = q_a * (0.5 * dt) * (c * weights) @ c.T
+    c = _singer_column(0.5 * dt * (nodes + 1.0), alpha)
+    return q_a * (0.5 * dt) * (c * weights) @ c.T
+
+
+def _singer_Q_axis(dt: float, q_white: float, Q_manoeuvre: np.ndarray) -> np.ndarray:
+    """One axis's Q: the manoeuvre part plus the white relative acceleration on [p, v]."""
+    Q = Q_manoeuvre.copy()
     Q[:2, :2] += q_white * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
-    return F, kalman.symmetrise(Q)
+    return kalman.symmetrise(Q)
 
 
 _GL = np.polynomial.legendre.leggauss(8)
@@ -264,24 +283,28 @@ def _singer_column(s: np.ndarray, alpha: float) -> np.ndarray:
     """Third column of the Singer transition at times s (3 x len(s)): how an acceleration at 0 has
     moved [p, v, a] by s.  Series for small alpha s, where the closed form cancels."""
     x = alpha * s
-    e = np.exp(-x)
+    m = np.expm1(-x)  # alpha > 0: no division below can fail, both branches are evaluated
     small = x < 1e-3
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c0 = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + np.expm1(-x)) / (alpha * alpha))
-        c1 = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -np.expm1(-x) / alpha)
-    return np.vstack((c0, c1, e))
+    out = np.empty((3, x.shape[0]))
+    out[0] = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + m) / (alpha * alpha))
+    out[1] = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -m / alpha)
+    out[2] = np.exp(-x)
+    return out
 
 
 def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
-    q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
     if cfg.target_model == "singer":
         Q = np.zeros((cfg.n_states, cfg.n_states))
-        for i in range(3):
-            idx = [i, 3 + i, 6 + i]
-            Q[np.ix_(idx, idx)] = _singer_axis(dt, float(q[i]), cfg)[1]
+        Qm = _singer_Q_manoeuvre(dt, cfg)
+        Q_xy = _singer_Q_axis(dt, float(cfg.q_accel_xy), Qm)
+        # axis i is states [i, 3 + i, 6 + i]: the strided view is that 3x3 block
+        Q[0:9:3, 0:9:3] = Q_xy
+        Q[1:9:3, 1:9:3] = Q_xy
+        Q[2:9:3, 2:9:3] = _singer_Q_axis(dt, float(cfg.q_accel_z), Qm)
         if cfg.i_tau is not None:
             Q[cfg.i_tau, cfg.i_tau] = cfg.q_time_offset * dt
         return Q
+    q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
     Qcv = kalman.cv_process_noise(dt, q, 3)
     if cfg.estimate_time_offset:
         Qfull = np.zeros((cfg.n_states, cfg.n_states))
@@ -303,8 +326,7 @@ def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
         ]
     )
     for i in range(3):
-        idx = [i, 3 + i, 6 + i]
-        Q[np.ix_(idx, idx)] += blk
+        Q[i:9:3, i:9:3] += blk
     return Q
 
 
@@ -321,10 +343,9 @@ def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np
     if cfg.target_model == "singer" or cfg.estimate_time_offset:
         F, B = np.eye(n), np.zeros((n, 3))
         if cfg.target_model == "singer":
-            Fa = _singer_axis(dt, 1.0, cfg)[0]
+            Fa = _singer_F_axis(dt, cfg)
             for i in range(3):
-                idx = [i, 3 + i, 6 + i]
-                F[np.ix_(idx, idx)] = Fa
+                F[i:9:3, i:9:3] = Fa
             B[:6] = kalman.cv_input(dt, 3)
         else:
             F6, B6 = _transition(dt, _legacy_part(cfg))
