@@ -459,8 +459,9 @@ def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m
     while t0 + k * 0.01 < t_end + 0.05:
         t = t0 + k * 0.01 + float(rng.normal(0.0, jit))
         push(t, "att", (k, float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01))))
-        if k % 2 == 0:
-            push(t + float(abs(rng.normal(0.0, jit))), "imu")
+        if k % 2 == 0:  # sensor noise: a real yaw rate turns the state every step (rotate_state_blocks)
+            push(t + float(abs(rng.normal(0.0, jit))), "imu",
+                 (np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.02, 3)))
         if k % 10 == 0:
             push(t + 0.0005, "nav")
         k += 1
@@ -526,7 +527,7 @@ def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m
             book("core_loop", c0, t)
             counts["attitude"] += t >= t_meas
         elif kind == "imu":
-            s = ImuSample(t, np.array([0.0, 0.0, 9.81]), np.zeros(3))
+            s = ImuSample(t, *payload)
             c0 = clock()
             core.on_imu(s)
             book("core_loop", c0, t)
