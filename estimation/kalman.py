@@ -138,19 +138,20 @@ def chi2_band(dof: int, n: int, prob: float = 0.95) -> tuple[float, float]:
 
 def cv_transition(dt: float, dim: int = 1) -> np.ndarray:
     """F for a constant-velocity model (2.17) discretised over dt; state [pos(dim), vel(dim)]."""
-    # Written element-wise: np.block costs ~20 us a call and the filters build F at IMU rate.
+    # Written entry by entry: np.block costs ~20 us a call and the filters build F at IMU rate.
     F = np.eye(2 * dim)
-    i = np.arange(dim)
-    F[i, dim + i] = dt
+    for i in range(dim):
+        F[i, dim + i] = dt
     return F
 
 
 def cv_input(dt: float, dim: int = 1) -> np.ndarray:
     """B mapping a constant acceleration over dt into [pos, vel]."""
     B = np.zeros((2 * dim, dim))
-    i = np.arange(dim)
-    B[i, i] = 0.5 * dt * dt
-    B[dim + i, i] = dt
+    h = 0.5 * dt * dt
+    for i in range(dim):
+        B[i, i] = h
+        B[dim + i, i] = dt
     return B
 
 
@@ -161,16 +162,18 @@ def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarr
     (Van Loan) of the model (2.17) with D_r a white acceleration.  ``q`` may be
     a scalar or one value per axis.
     """
-    qv = np.broadcast_to(np.asarray(q, dtype=float), (dim,))
+    qv = np.broadcast_to(np.asarray(q, dtype=float), (dim,)).tolist()
     # The same products as [[dt^3/3 Qd, dt^2/2 Qd], [dt^2/2 Qd, dt Qd]] with Qd = diag(q), filled
-    # element-wise (np.block was the single largest cost of a lockstep landing's estimators).
+    # entry by entry on floats (np.block, then fancy indexing, were the estimators' largest cost:
+    # in real time every step has a new dt, so no cache of Q hits).
     Q = np.zeros((2 * dim, 2 * dim))
-    i = np.arange(dim)
-    c = dt**2 / 2.0 * qv
-    Q[i, i] = dt**3 / 3.0 * qv
-    Q[i, dim + i] = c
-    Q[dim + i, i] = c
-    Q[dim + i, dim + i] = dt * qv
+    a, b = dt**3 / 3.0, dt**2 / 2.0
+    for i, qi in enumerate(qv):
+        c = b * qi
+        Q[i, i] = a * qi
+        Q[i, dim + i] = c
+        Q[dim + i, i] = c
+        Q[dim + i, dim + i] = dt * qi
     return Q
 
 

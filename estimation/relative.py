@@ -255,7 +255,7 @@ def _singer_F_axis(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
     """Transition of one axis [p, v, a] over dt."""
     F = np.eye(3)
     F[0, 1] = dt
-    F[0, 2], F[1, 2], F[2, 2] = _singer_column(np.array([dt]), 1.0 / cfg.singer_tau_s)[:, 0]
+    F[0, 2], F[1, 2], F[2, 2] = _singer_column_at(dt, 1.0 / cfg.singer_tau_s)
     return F
 
 
@@ -272,7 +272,12 @@ def _singer_Q_manoeuvre(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
 def _singer_Q_axis(dt: float, q_white: float, Q_manoeuvre: np.ndarray) -> np.ndarray:
     """One axis's Q: the manoeuvre part plus the white relative acceleration on [p, v]."""
     Q = Q_manoeuvre.copy()
-    Q[:2, :2] += q_white * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    # Q[:2, :2] += q_white [[dt^3/3, dt^2/2], [dt^2/2, dt]], element by element (the same sums)
+    c = q_white * (dt**2 / 2.0)
+    Q[0, 0] += q_white * (dt**3 / 3.0)
+    Q[0, 1] += c
+    Q[1, 0] += c
+    Q[1, 1] += q_white * dt
     return kalman.symmetrise(Q)
 
 
@@ -283,13 +288,36 @@ def _singer_column(s: np.ndarray, alpha: float) -> np.ndarray:
     """Third column of the Singer transition at times s (3 x len(s)): how an acceleration at 0 has
     moved [p, v, a] by s.  Series for small alpha s, where the closed form cancels."""
     x = alpha * s
-    m = np.expm1(-x)  # alpha > 0: no division below can fail, both branches are evaluated
     small = x < 1e-3
     out = np.empty((3, x.shape[0]))
-    out[0] = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + m) / (alpha * alpha))
-    out[1] = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -m / alpha)
+    # alpha > 0: no division can fail.  Only the branch(es) some node needs are evaluated.
+    if small.all():
+        out[0] = s * s * (0.5 - x / 6.0 + x * x / 24.0)
+        out[1] = s * (1.0 - 0.5 * x + x * x / 6.0)
+    else:
+        m = np.expm1(-x)
+        if small.any():
+            out[0] = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + m) / (alpha * alpha))
+            out[1] = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -m / alpha)
+        else:
+            out[0] = (x + m) / (alpha * alpha)
+            out[1] = -m / alpha
     out[2] = np.exp(-x)
     return out
+
+
+def _singer_column_at(s: float, alpha: float) -> tuple[float, float, float]:
+    """:func:`_singer_column` at one time s, on floats: the same operations (numpy's exp / expm1 on a
+    scalar run the same loop as on an array), without the array machinery of a 1-element call."""
+    x = alpha * s
+    if x < 1e-3:
+        c0 = s * s * (0.5 - x / 6.0 + x * x / 24.0)
+        c1 = s * (1.0 - 0.5 * x + x * x / 6.0)
+    else:
+        m = float(np.expm1(-x))
+        c0 = (x + m) / (alpha * alpha)
+        c1 = -m / alpha
+    return c0, c1, float(np.exp(-x))
 
 
 def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
@@ -343,10 +371,16 @@ def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np
     if cfg.target_model == "singer" or cfg.estimate_time_offset:
         F, B = np.eye(n), np.zeros((n, 3))
         if cfg.target_model == "singer":
-            Fa = _singer_F_axis(dt, cfg)
+            # each axis [i, 3 + i, 6 + i] gets _singer_F_axis; B[:6] = kalman.cv_input(dt, 3): set entry by entry
+            c0, c1, e = _singer_column_at(dt, 1.0 / cfg.singer_tau_s)
+            h = 0.5 * dt * dt
             for i in range(3):
-                F[i:9:3, i:9:3] = Fa
-            B[:6] = kalman.cv_input(dt, 3)
+                F[i, 3 + i] = dt
+                F[i, 6 + i] = c0
+                F[3 + i, 6 + i] = c1
+                F[6 + i, 6 + i] = e
+                B[i, i] = h
+                B[3 + i, i] = dt
         else:
             F6, B6 = _transition(dt, _legacy_part(cfg))
             F[: cfg.n_vec, : cfg.n_vec] = F6
