@@ -68,7 +68,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -628,9 +628,13 @@ class RelativeEstimator:
             return math.sqrt(max(float(self._df.P[it, it]), 0.0))
         return math.sqrt(self._tau[1]) if self._tau is not None else self.cfg.time_offset_sigma_s
 
-    def on_observation(self, obs: PadObservation, v_rel_init_q0_mps: np.ndarray | None = None,
+    def on_observation(self, obs: PadObservation,
+                       v_rel_init_q0_mps: np.ndarray | Callable[[], np.ndarray | None] | None = None,
                        omega_q0_radps: np.ndarray | None = None, tau_used_s: float | None = None) -> FusionOutcome:
         """Fuse one pad measurement at its capture time (replaying if late).
+
+        ``v_rel_init_q0_mps`` (the 3.4 velocity prior, used only when the filter (re-)initialises)
+        may be a function returning it, called only then (the Lander's costs a target prediction).
 
         With the time-offset state, ``obs.t_capture_s`` is the time it is fused at (the stamp +
         ``tau_used_s``; the Lander re-stamps and re-de-rotates it), and ``omega_q0_radps`` the body
@@ -641,7 +645,13 @@ class RelativeEstimator:
             self.n_invalid += 1
             return FusionOutcome("invalid")
         z, R = clean
-        v0 = None if v_rel_init_q0_mps is None else np.asarray(v_rel_init_q0_mps, dtype=float).reshape(3)
+        v0_memo: list[np.ndarray | None] = []
+
+        def v0_now() -> np.ndarray | None:
+            if not v0_memo:
+                v = v_rel_init_q0_mps() if callable(v_rel_init_q0_mps) else v_rel_init_q0_mps
+                v0_memo.append(None if v is None else np.asarray(v, dtype=float).reshape(3))
+            return v0_memo[0]
         cfg = self.cfg
         reinit = self._consecutive_rejections + 1 >= cfg.reinit_after_rejections
         it = cfg.i_tau
@@ -658,7 +668,7 @@ class RelativeEstimator:
 
         def upd(x, P):
             if x is None:
-                x0, P0 = init(v0, None, None)
+                x0, P0 = init(v0_now(), None, None)
                 return x0, P0, True, ("initialised", float("nan"))
             if it is None:
                 res = relative_update(x, P, z, R, cfg.nis_gate)
@@ -668,6 +678,7 @@ class RelativeEstimator:
                 return res.x, res.P, True, ("accepted", res.nis)
             if reinit:
                 # Keep the velocity estimate (best we have) but restart position and bias.
+                v0 = v0_now()
                 x0, P0 = init(x[3:6] if v0 is None else v0, x, P)
                 return x0, P0, True, ("reinitialised", res.nis)
             return x, P, False, ("rejected", res.nis)

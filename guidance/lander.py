@@ -22,7 +22,6 @@ holds, then hands back (``Setpoint.active`` False).
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -234,16 +233,21 @@ class Lander:
             return
         if not _finite_time(obs.t_capture_s):
             return
-        v0 = None
-        R = self._att.matrix_at(obs.t_capture_s)
-        if R is None and self._last_att is not None:
-            R = self._last_att.R_e_q
-        if R is not None and self._veh.t_s is not None and self._tgt.t_s is not None:
-            _, vq = self._veh.at(obs.t_capture_s)
-            _, vt = self._target_at(obs.t_capture_s)
-            v0 = relative_velocity_init_q0(yaw_of(R), vt, vq)  # 3.4 initialisation
         if self.rel.t_s is None:
             return  # no IMU yet: nothing to propagate with
+        t_cap = obs.t_capture_s
+
+        def v0() -> np.ndarray | None:
+            """3.4 initialisation of the velocity states: only an (re-)initialisation reads it, so it
+            is worked out then (the target filter's prediction is most of a frame's intake)."""
+            R = self._att.matrix_at(t_cap)
+            if R is None and self._last_att is not None:
+                R = self._last_att.R_e_q
+            if R is None or self._veh.t_s is None or self._tgt.t_s is None:
+                return None
+            _, vq = self._veh.at(t_cap)
+            _, vt = self._target_at(t_cap)
+            return relative_velocity_init_q0(yaw_of(R), vt, vq)
         if self._tau_on:
             tau = self.rel.time_offset_s
             obs = self._restamp(obs, tau)
@@ -261,18 +265,21 @@ class Lander:
         The tracker de-rotated the body-frame measurement with the attitude at the stamp t_s (the
         only time it knows); undo that and apply the tilt at t_s + tau, so a wrong stamp does not
         turn every measurement of a rocking vehicle by omega * error (thesis 4.2.3's rocking test).
+
+        The restamped observation only feeds the relative and height filters here (it never leaves
+        ``on_frame_detections``), which read its time, position and covariance: the pad's orientation
+        ``R_q0_m`` is not re-de-rotated but dropped (None), since turning it (scipy ``from_matrix``
+        and a product) cost more than the rest of the restamp and nothing read the result.  A future
+        reader gets None, not an orientation de-rotated at the wrong instant.
         """
         t_f = float(obs.t_capture_s) + tau_s
         Ra, Rb = self._att.matrix_at(float(obs.t_capture_s)), self._att.matrix_at(t_f)
         if Ra is None or Rb is None:
-            return dataclasses.replace(obs, t_capture_s=t_f)
+            return PadObservation(t_f, obs.p_rel_q0_m, obs.cov_q0_m2, None, obs.n_tags, obs.frame_id)
         M = _tilt(Rb) @ _tilt(Ra).T  # Q0(t_s) tilt undone, Q0(t_f) tilt applied
         p = M @ np.asarray(obs.p_rel_q0_m, dtype=float)
         cov = M @ np.asarray(obs.cov_q0_m2, dtype=float) @ M.T
-        R_q0_m = obs.R_q0_m
-        if R_q0_m is not None:
-            R_q0_m = Rotation.from_matrix(M) * R_q0_m
-        return dataclasses.replace(obs, t_capture_s=t_f, p_rel_q0_m=p, cov_q0_m2=cov, R_q0_m=R_q0_m)
+        return PadObservation(t_f, p, cov, None, obs.n_tags, obs.frame_id)
 
     def _omega_at(self, t_s: float) -> np.ndarray | None:
         """Body rate in Q0 from the IMU sample nearest ``t_s`` (None without one within 0.1 s)."""
