@@ -40,7 +40,6 @@ caught up with the bad stamp.  A filter driven by its measurements alone
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -97,6 +96,7 @@ class DelayedFusion:
         self.last_u: Any = None
         self._events: list[_Event] = []
         self.n_out_of_order_inputs = 0
+        self._peek_memo: tuple | None = None
 
     def set_state(self, x: np.ndarray | None, P: np.ndarray | None) -> None:
         """Overwrite the current state (e.g. a re-initialisation)."""
@@ -105,6 +105,7 @@ class DelayedFusion:
         # Older snapshots belong to a different estimate: forget them so no
         # late measurement is fused into a state it does not belong to.
         self._events = []
+        self._peek_memo = None
 
     # -- recording primitives ------------------------------------------------
 
@@ -119,7 +120,11 @@ class DelayedFusion:
     def _do_step(self, t1: float, u: Any) -> None:
         self._events.append(_Event("step", self.t, t1, u, None, self.x, self.P))
         if self.x is not None:
-            self.x, self.P = self._step_fn(self.x, self.P, t1 - self.t, u)
+            m = self._peek_memo
+            if m is not None and m[0] == t1 and m[1] == self.t and m[2] is self.x and m[3] is self.P and m[4] is u:
+                self.x, self.P = m[5], m[6]  # this very step was peeked (see peek)
+            else:
+                self.x, self.P = self._step_fn(self.x, self.P, t1 - self.t, u)
         self.t = t1
 
     def _do_update(self, fn: UpdateFn) -> tuple[bool, Any]:
@@ -156,10 +161,21 @@ class DelayedFusion:
         """State predicted to ``t_s`` (>= t) with the last input held; nothing changes."""
         if self.x is None or self.t is None:
             return None, None
-        dt = float(t_s) - self.t
+        t_s = float(t_s)
+        dt = t_s - self.t
         if dt <= _EPS_S:
             return self.x.copy(), self.P.copy()
-        return self._step_fn(self.x, self.P, dt, self.last_u)
+        # Remembered with what it was computed from (the state's identity: every step and update
+        # makes new arrays): a frame's prediction at its capture time is, more often than not, the
+        # very step its fusion then takes (propagate to the capture time with the same input), and
+        # a repeated query of an unchanged filter is answered again.  Same function, same inputs:
+        # the same bits.  Copies out, so a caller's changes cannot reach the memo.
+        m = self._peek_memo
+        if not (m is not None and m[0] == t_s and m[1] == self.t and m[2] is self.x and m[3] is self.P
+                and m[4] is self.last_u):
+            x, P = self._step_fn(self.x, self.P, dt, self.last_u)
+            m = self._peek_memo = (t_s, self.t, self.x, self.P, self.last_u, x, P)
+        return m[5].copy(), m[6].copy()
 
     def fuse_at(self, t_capture_s: float, update_fn: UpdateFn) -> FuseStatus:
         """Fuse a measurement taken at ``t_capture_s``; replays history if it is late.

@@ -470,8 +470,12 @@ def time_offset_jacobian(x: np.ndarray, omega_q0_radps: np.ndarray | None) -> np
     the error (omega_t = omega - psi_dot z, the de-rotation at the wrong instant): together
     V_r - omega x P_r with omega the body rate resolved in Q0.
     """
-    w = np.zeros(3) if omega_q0_radps is None else np.asarray(omega_q0_radps, dtype=float)
-    return x[3:6] - np.cross(w, x[:3])
+    if omega_q0_radps is None:
+        return x[3:6] - np.zeros(3)  # (a new array, as with a rate)
+    w0, w1, w2 = np.asarray(omega_q0_radps, dtype=float).tolist()
+    p0, p1, p2 = x[:3].tolist()
+    # omega x P_r written out, in np.cross's own order (a1 b2 - a2 b1, ...): the same bits, ~15x cheaper
+    return x[3:6] - np.array([w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0])
 
 
 def relative_update_timed(

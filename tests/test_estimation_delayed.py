@@ -153,3 +153,46 @@ def test_relative_and_height_filters_refuse_future_camera_stamps():
     assert h.on_camera_height(0.1 + 5.0, 10.0, 0.01).status == "too_new"
     h.propagate(0.2, 0.0)
     assert h.on_camera_height(0.2, 10.0, 0.01).status != "too_new"
+
+
+@pytest.mark.parametrize("late", [False, True])
+def test_a_peek_then_fusing_at_that_instant_equals_fusing_without_the_peek(late):
+    """The camera asks for the prediction at a frame's capture time, then the frame is fused there:
+    the fusion may reuse that prediction's step (peek's memo), and must give the same state to the
+    bit as a filter never asked; a caller changing the peeked arrays must not reach the filter."""
+    calls = []
+
+    def counted(x, P, dt, u):
+        calls.append(dt)
+        return _step(x, P, dt, u)
+
+    rng = np.random.default_rng(3)
+    plain, memo = DelayedFusion(_step, 0.5), DelayedFusion(counted, 0.5)
+    for f in (plain, memo):
+        f.propagate(0.0, 0.0)
+        f.fuse_at(0.0, _upd(0.0, [1.0, 0.0]))
+    t, fused = 0.0, 0
+    for k in range(1, 60):
+        t = round(k * 0.02 + rng.uniform(-0.003, 0.003), 6)
+        u = float(rng.normal())
+        for f in (plain, memo):
+            f.propagate(t, u)
+        tc = t + 0.007  # ahead of the filter: fused on time, propagating to it first
+        x_p, P_p = memo.peek(tc)
+        x_p += 100.0  # the caller's arrays are its own
+        P_p *= 3.0
+        if late:  # an input arrives between the peek and the frame: the frame is late, replayed, and
+            t_next = tc + 0.005  # its step to tc holds this new input, not the one the peek held
+            u2 = float(rng.normal())
+            for f in (plain, memo):
+                f.propagate(t_next, u2)
+        n0 = len(calls)
+        z = float(rng.normal())
+        for f in (plain, memo):
+            assert f.fuse_at(tc, _upd(z, [1.0, 0.0])).accepted
+        fused += 1
+        if not late:  # the fusion's step to tc is the one the peek took: not run again
+            assert len(calls) == n0
+        assert np.array_equal(plain.x, memo.x) and np.array_equal(plain.P, memo.P)
+        assert np.array_equal(*(f.peek(t + 0.013)[0] for f in (plain, memo)))
+    assert fused == 59
