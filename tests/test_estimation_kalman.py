@@ -155,3 +155,33 @@ def test_rotation_helpers_equal_scipy():
         M = ref.as_matrix()
         assert as_matrix(M) is M and np.array_equal(as_matrix(ref), M)
         assert yaw_from_matrix(M) == pytest.approx(ref.as_euler("ZYX")[0], abs=1e-12)
+
+
+# dt / tau_s <= 4: beyond, van_loan's matrix exponential (of exp(+dt / tau_s) terms) loses the digits
+@pytest.mark.parametrize("dt, tau_s", [(1e-4, 2.0), (0.0137, 2.0), (0.2, 2.0), (1.5, 2.0), (1e-4, 0.05),
+                                       (0.0137, 0.05), (0.2, 0.05)])
+def test_singer_model_with_time_offset_equals_van_loan(dt, tau_s):
+    """The relative filter's Singer (F, Q) (3.15 with a manoeuvring target, issue 11), built per step
+    from one shared manoeuvre term: equal to the exact discretisation of the continuous model, per
+    axis [p, v, a] with its own white relative acceleration, tau a random walk, nothing coupled."""
+    from estimation.relative import _model
+
+    cfg = RelativeEstimatorConfig(q_accel_xy=0.4, q_accel_z=0.1, target_model="singer", singer_sigma_mps2=1.5,
+                                  singer_tau_s=tau_s, estimate_time_offset=True, q_time_offset=1e-6)
+    F, B, Q = _model(dt, cfg)
+    alpha = 1.0 / tau_s
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -alpha]])
+    for i, q_white in enumerate((0.4, 0.4, 0.1)):
+        Qc = np.diag([0.0, q_white, 2.0 * 1.5**2 * alpha])
+        Fa, Qa = kalman.van_loan(A, np.eye(3), Qc, dt)
+        idx = np.ix_([i, 3 + i, 6 + i], [i, 3 + i, 6 + i])
+        assert np.allclose(F[idx], Fa, rtol=1e-9, atol=1e-15)
+        assert np.allclose(Q[idx], Qa, rtol=1e-8, atol=1e-18)
+    Fz, Qz = F.copy(), Q.copy()
+    for i in range(3):
+        Fz[np.ix_([i, 3 + i, 6 + i], [i, 3 + i, 6 + i])] = 0.0
+        Qz[np.ix_([i, 3 + i, 6 + i], [i, 3 + i, 6 + i])] = 0.0
+    assert Fz[9, 9] == 1.0 and Qz[9, 9] == pytest.approx(1e-6 * dt, rel=1e-12)
+    Fz[9, 9] = Qz[9, 9] = 0.0
+    assert not Fz.any() and not Qz.any()  # no coupling between axes or with tau
+    assert np.array_equal(B[:6], kalman.cv_input(dt, 3)) and not B[6:].any()
