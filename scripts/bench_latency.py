@@ -36,6 +36,19 @@ The single measurements (``--mode``):
     ``os.times()`` (user + system) over the measuring window, as % of one
     core: the camera + detection + core, without the MAVLink traffic.
 
+``offline``
+    The pipeline's work without real time, for CPU figures a loaded machine cannot blur: the
+    same core, tracker and encoder fed the same streams (attitude 100 Hz, IMU 50 Hz with noise,
+    nav + target GPS 10 Hz, frames at the camera rate, steps on the daemon's
+    ``StepClock``) on a simulated clock with jittered stamps (real-time dts never repeat, so the
+    per-dt caches must not hit more than in flight).  Each call's CPU (``time.thread_time``) is
+    booked to the daemon thread that runs it: loop (core intake + steps, encode) and camera
+    (core lookups, detector); % of one core per simulated second.  Open loop, so two trees given
+    the same seed see the same inputs and ``setpoint_sha256`` (every setpoint and prediction)
+    must match when their cores compute the same bits.  ``--lander NAME`` measures a config/
+    lander (the daemon's presets fly lander_tuned; default ``Lander()``, as ``pipeline``).
+    Compare trees with ``--tree DIR``, e.g. ``--tree /work/main``.
+
 ``demo``
     The real thing: ``python -m sitl`` (rendering the camera, PX4 flavour) and
     ``python -m companion`` as separate processes on free loopback ports,
@@ -234,7 +247,8 @@ def _scheduler(clock, control_hz: float, step) -> tuple[Any, str]:
 
 
 def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
-                 warmup_s: float = 1.0, n_frames: int = 45) -> tuple[Samples, float, dict[str, Any]]:
+                 warmup_s: float = 1.0, n_frames: int = 45, lander: str | None = None
+                 ) -> tuple[Samples, float, dict[str, Any]]:
     import socket
 
     import vision
@@ -248,13 +262,12 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         TargetGpsSample,
         VehicleNavSample,
     )
-    from guidance.lander import Lander
 
     images, model, extr = _render_frames(n_frames, height_m, seed)
     layout = vision.load_pad_layout("default")
     tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
     clock = time.monotonic
-    core = Lander(autopilot="px4")
+    core = _make_lander(lander)
     lock = threading.Lock()
     s = Samples()
     # the detector alone, one frame after another on an idle loop (full-frame search): its intrinsic cost
@@ -406,6 +419,18 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
 
 
 
+def _make_lander(name: str | None) -> Any:
+    """The measured core: ``Lander()`` defaults (the pipeline's since issue 13), or a config/ lander
+    by name (``--lander``; the daemon's presets fly lander_tuned)."""
+    from guidance.lander import Lander
+
+    if not name:
+        return Lander(autopilot="px4")
+    from guidance.params import load_lander_config
+
+    return Lander(load_lander_config(name), autopilot="px4")
+
+
 # ------------------------------------------------------------------ offline mode
 def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
                 n_frames: int = 45, warmup_s: float = 1.0, lander: str | None = None) -> dict[str, Any]:
@@ -431,17 +456,11 @@ def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m
     from companion.daemon import MIN_STEP_GAP_FRACTION
     from companion.mavlink_codec import MavCodec
     from estimation.measurements import AttitudeSample, ImuSample, PadObservation, TargetGpsSample, VehicleNavSample
-    from guidance.lander import Lander
 
     images, model, extr = _render_frames(n_frames, height_m, seed)
     layout = vision.load_pad_layout("default")
     tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
-    if lander:
-        from guidance.params import load_lander_config
-
-        core = Lander(load_lander_config(lander), autopilot="px4")
-    else:
-        core = Lander(autopilot="px4")
+    core = _make_lander(lander)
     codec = MavCodec(1, 191)
     rng = np.random.default_rng(seed)
     t0 = 1000.0
@@ -861,7 +880,7 @@ def run_child(tree: Path, mode: str, args: argparse.Namespace, *, priority: str,
     argv = [sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--mode", mode, "--json",
             "--priority", priority, "--samples-out", str(raw), "--duration", str(args.duration),
             "--camera-hz", str(args.camera_hz), "--control-hz", str(args.control_hz), "--seed", str(args.seed),
-            "--frames", str(args.frames), *(extra or [])]
+            "--frames", str(args.frames), *(["--lander", args.lander] if args.lander else []), *(extra or [])]
     try:
         r = subprocess.run(argv, cwd=tree, capture_output=True, text=True, timeout=timeout_s)
         lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
@@ -1049,8 +1068,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=45, help="distinct frames rendered and cycled (pipeline)")
     ap.add_argument("--record", help="flight record directory (record mode)")
     ap.add_argument("--pid", type=int, help="daemon pid to sample CPU from (record mode)")
-    ap.add_argument("--lander", help="offline mode: lander config (config/NAME.yaml; the daemon's presets fly "
-                                     "lander_tuned); default the pipeline's Lander() defaults")
+    ap.add_argument("--lander", help="pipeline / offline (and bench, passed on): lander config (config/NAME.yaml; "
+                                     "the daemon's presets fly lander_tuned); default Lander() defaults")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
     args = ap.parse_args(argv)
 
@@ -1082,8 +1101,10 @@ def main(argv: list[str] | None = None) -> int:
         info["priority"] = apply_priority(args.priority)
         sys.setswitchinterval(0.001)  # as companion.daemon.Daemon.run does (the camera thread vs the loop)
         s, cpu_pct, more = run_pipeline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
-                                        n_frames=max(1, args.frames))
+                                        n_frames=max(1, args.frames), lander=args.lander)
         info.update(more)
+        if args.lander:
+            info["lander"] = args.lander
         info.update({"resolution": "752x480", "camera_hz": args.camera_hz, "control_hz": args.control_hz,
                      "duration_s": args.duration})
     elif args.mode == "demo":

@@ -124,3 +124,24 @@ def test_cpu_hog_is_busy_at_normal_priority_and_always_killed():
         assert all(os.sched_getscheduler(pid) == os.SCHED_OTHER for pid in pids)
     for pid in pids:  # reaped and gone, long before their 30 s
         assert not Path(f"/proc/{pid}").exists()
+
+
+def test_offline_mode_books_cpu_per_thread_and_its_setpoint_stream_is_reproducible():
+    """--mode offline: the pipeline's work on a simulated clock; the same seed gives the same setpoint
+    stream to the bit (what lets two trees be compared), the core tracks the pad, CPU is split by thread."""
+    def run():
+        r = subprocess.run([sys.executable, str(SCRIPT), "--mode", "offline", "--duration", "1.5", "--frames", "4",
+                            "--lander", "lander_tuned", "--json"], capture_output=True, text=True, timeout=180)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    a, b = run(), run()
+    assert a["setpoint_sha256"] == b["setpoint_sha256"] and len(a["setpoint_sha256"]) == 64
+    assert a["lander"] == "lander_tuned" and a["phase"] in ("TRACKING", "DESCENT")
+    n = a["counts"]
+    assert n["steps"] >= 85 and n["frames"] == 45 and n["detections"] > 30 and n["imu"] == 75
+    pc = a["cpu_pct"]
+    assert pc["core_loop"] > 0 and pc["core_camera"] > 0 and pc["detector"] > 0
+    assert a["loop_thread_pct"] == round(pc["core_loop"] + pc["encode"], 2)
+    assert a["camera_thread_pct"] == round(pc["core_camera"] + pc["detector"], 2)
+    assert a["cpu_pct_one_core"] == round(a["loop_thread_pct"] + a["camera_thread_pct"], 2)
