@@ -162,7 +162,11 @@ def cv_process_noise(dt: float, q: float | np.ndarray, dim: int = 1) -> np.ndarr
     (Van Loan) of the model (2.17) with D_r a white acceleration.  ``q`` may be
     a scalar or one value per axis.
     """
-    qv = np.broadcast_to(np.asarray(q, dtype=float), (dim,)).tolist()
+    if isinstance(q, (int, float)):  # (np.float64 is a float) the filters' usual call: no array round trip
+        qv = [float(q)] * dim
+    else:
+        qa = np.asarray(q, dtype=float)
+        qv = (qa if qa.shape == (dim,) else np.broadcast_to(qa, (dim,))).tolist()
     # The same products as [[dt^3/3 Qd, dt^2/2 Qd], [dt^2/2 Qd, dt Qd]] with Qd = diag(q), filled
     # entry by entry on floats (np.block, then fancy indexing, were the estimators' largest cost:
     # in real time every step has a new dt, so no cache of Q hits).

@@ -290,13 +290,15 @@ def _singer_column(s: np.ndarray, alpha: float) -> np.ndarray:
     x = alpha * s
     small = x < 1e-3
     out = np.empty((3, x.shape[0]))
-    # alpha > 0: no division can fail.  Only the branch(es) some node needs are evaluated.
-    if small.all():
+    # alpha > 0: no division can fail.  Only the branch(es) some node needs are evaluated (the
+    # any / all on a list: numpy's reductions cost more than these few nodes).
+    flags = small.tolist()
+    if all(flags):
         out[0] = s * s * (0.5 - x / 6.0 + x * x / 24.0)
         out[1] = s * (1.0 - 0.5 * x + x * x / 6.0)
     else:
         m = np.expm1(-x)
-        if small.any():
+        if any(flags):
             out[0] = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + m) / (alpha * alpha))
             out[1] = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -m / alpha)
         else:
