@@ -132,6 +132,7 @@ class Daemon(SensorSide, LandingSession):
             log.warning("MAVLink signing: refused %s so far (unsigned / signed with another key / replayed)",
                         ", ".join(f"{n} {k}" for k, n in refused.items()))
         self._refused_said = refused
+        self.save_signing_state()
         st = self.status_line(t)
         log.info("%s", st)
         if self.notifier is not None:
@@ -168,7 +169,8 @@ class Daemon(SensorSide, LandingSession):
                           if not all(self.streams_ok.values()) else ("ok" if self.streams_ok else "?")),
             f"cam={('%d/%d' % (cam.detections, cam.frames)) if cam else 'none'}"
             + (f"(old {cam.too_old})" if cam and cam.too_old else "")
-            + (f"(frozen {getattr(cam, 'frozen', 0)})" if cam and getattr(cam, "frozen", 0) else ""),
+            + (f"(frozen {getattr(cam, 'frozen', 0)})" if cam and getattr(cam, "frozen", 0) else "")
+            + (f"(rej {cam.rejected_tags})" if cam and cam.rejected_tags else ""),
             f"sp={self.counters.setpoints}",
             f"rej={self.counters.rejected_samples}",
             f"future={self.counters.future_samples}",
@@ -231,6 +233,10 @@ class Daemon(SensorSide, LandingSession):
                 self.recorder.close(t, keep=self._core_flew)
             except Exception:  # noqa: BLE001
                 pass
+        try:
+            self.save_signing_state(wait=True)
+        except Exception:  # noqa: BLE001 - shutting down: the state is a nicety, the hand-back above is not
+            log.exception("saving the signing state failed")
         for ep in self.endpoints:
             ep.close()
 

@@ -15,6 +15,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
+_I3 = np.eye(3)
+_I3.setflags(write=False)
+
+
 def _mat(R: Rotation | np.ndarray) -> np.ndarray:
     return R.as_matrix() if isinstance(R, Rotation) else np.asarray(R, dtype=float)
 
@@ -35,27 +39,31 @@ def R_q0_q(R_e_q: Rotation | np.ndarray) -> np.ndarray:
 
 def compensate(
     R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, R_c_m: np.ndarray, t_c_m_m: np.ndarray,
-    cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0,
+    cov_c_m2: np.ndarray, attitude_sigma_rad: float = 0.0, *, R_q0_q_m: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(2.26): camera-frame pad pose -> (P_r in Q0, R_Q0^M, cov of P_r in Q0).
 
     The covariance adds the effect of an attitude error of ``attitude_sigma_rad``
-    (per axis) on the lever arm: sigma^2 (|P|^2 I - P P^T).
+    (per axis) on the lever arm: sigma^2 (|P|^2 I - P P^T).  ``R_q0_q_m``: ``R_q0_q(R_e_q)`` when the
+    caller already has it (the tracker builds it once per frame for the window and this).
     """
-    Rq0q = R_q0_q(R_e_q)
+    Rq0q = R_q0_q(R_e_q) if R_q0_q_m is None else R_q0_q_m
     A = Rq0q @ np.asarray(R_q_c, float)
-    p_rel = A @ np.asarray(t_c_m_m, float) + Rq0q @ np.asarray(p_q_c_m, float)
+    r = A @ np.asarray(t_c_m_m, float)  # the camera-to-pad vector in Q0, used twice below
+    p_rel = r + Rq0q @ np.asarray(p_q_c_m, float)
     R_q0_m = A @ np.asarray(R_c_m, float)
     cov = A @ np.asarray(cov_c_m2, float) @ A.T
     if attitude_sigma_rad > 0.0:
-        r = A @ np.asarray(t_c_m_m, float)
-        cov = cov + attitude_sigma_rad**2 * (float(r @ r) * np.eye(3) - np.outer(r, r))
+        # r r^T as np.outer computes it (r[:, None] * r[None, :]), without its wrapper
+        cov = cov + attitude_sigma_rad**2 * (float(r @ r) * _I3 - r[:, None] * r[None, :])
     return p_rel, R_q0_m, 0.5 * (cov + cov.T)
 
 
-def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray) -> np.ndarray:
-    """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame."""
-    p_q = R_q0_q(R_e_q).T @ np.asarray(p_rel_q0_m, float)
+def predicted_in_camera(R_e_q: Rotation | np.ndarray, R_q_c: np.ndarray, p_q_c_m: np.ndarray, p_rel_q0_m: np.ndarray,
+                        *, R_q0_q_m: np.ndarray | None = None) -> np.ndarray:
+    """(4.2): P_r,C = T_Q^C T_Q0^Q P_r — the predicted pad centre in the camera frame (``R_q0_q_m``: as in
+    :func:`compensate`)."""
+    p_q = (R_q0_q(R_e_q) if R_q0_q_m is None else R_q0_q_m).T @ np.asarray(p_rel_q0_m, float)
     return np.asarray(R_q_c, float).T @ (p_q - np.asarray(p_q_c_m, float))
 
 

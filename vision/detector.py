@@ -38,7 +38,11 @@ APRILTAG_TO_OPENCV_PX = -0.5
 @dataclass(frozen=True)
 class DetectorConfig:
     family: str = "tag36h11"
-    threads: int = param(1, min=1, max=64, doc="detector worker threads (bench: 1)")
+    threads: int = param(
+        1, min=1, max=64,
+        doc="libapriltag worker threads.  Keep 1 where results must repeat (lockstep landings, campaigns): the "
+            "library splits its work by thread count, and 2 or 3 threads give slightly different corners, or lose "
+            "a tag, on ~0.3 % of windows (docs/latency.md)")
     search_decimate: float = param(2.0, min=1.0, max=8.0, doc="quad decimation for full-frame search (at least)")
     search_width_px: int = param(
         400, min=0, max=8192, unit="px",
@@ -182,13 +186,17 @@ class TagDetector:
         out: list[TagDetection] = []
         hh, ww = sub.shape[:2]
         m = self.cfg.edge_margin_px
+        offset = None
         for d in raw:
             if d["margin"] < self.cfg.min_margin:
                 continue
             c = np.asarray(d["lb-rb-rt-lt"], dtype=np.float64)[::-1]  # -> lt, rt, rb, lb = TL, TR, BR, BL
-            (xlo, ylo), (xhi, yhi) = c.min(axis=0), c.max(axis=0)
-            if xlo < m or ylo < m or xhi > ww - m or yhi > hh - m:
+            # the border test on Python floats: two numpy reductions per tag cost more than the test
+            xs, ys = c[:, 0].tolist(), c[:, 1].tolist()
+            if min(xs) < m or min(ys) < m or max(xs) > ww - m or max(ys) > hh - m:
                 continue
-            c = c + np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
+            if offset is None:
+                offset = np.array([x0 + APRILTAG_TO_OPENCV_PX, y0 + APRILTAG_TO_OPENCV_PX])
+            c = c + offset
             out.append(TagDetection(int(d["id"]), c, int(d["hamming"]), float(d["margin"])))
         return out

@@ -17,6 +17,10 @@ inflated when the fit residual exceeds the assumed noise.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import itertools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -24,9 +28,11 @@ import numpy as np
 
 from .camera_model import CameraModel
 from .detector import TagDetection
-from .pad_layout import PadLayout, R_m_t, tag_corners_m, tag_corners_t
+from .pad_layout import PadLayout, R_m_t, TagSpec, tag_corners_m, tag_corners_t
 
 _I3 = np.eye(3)
+# ways of choosing one sighting per duplicated id tried before a frame is given up as ambiguous
+_MAX_ID_CHOICES = 16
 _MAX_NORMALIZED_R = 8.0  # ~83 deg off-axis: beyond it normalized coordinates are too ill-conditioned
 
 
@@ -40,6 +46,9 @@ class CameraPadPose:
     tag_ids: tuple[int, ...]
     reproj_rms_px: float
     corners_px: np.ndarray  # (4 n, 2) the corners used
+    # layout-id detections left out of this fit: a second sighting of an id (an impostor printed with
+    # our id) that the other tags disagree with, or a tag whose corners spoiled the joint fit
+    rejected_tags: int = 0
 
     @property
     def n_tags(self) -> int:
@@ -55,21 +64,47 @@ def solve_pad_pose(
     up_c: np.ndarray | None = None,
     ambiguity_ratio: float = 2.0,
 ) -> CameraPadPose | None:
-    """Pose of the pad from its detected tags, or None if no usable tag."""
-    best: dict[int, TagDetection] = {}
+    """Pose of the pad from its detected tags, or None if no usable tag.
+
+    A layout id detected twice in one frame (something printed with our ids: another pad, a poster)
+    has at most one real sighting.  Every way of taking one sighting per id is fitted; the one whose
+    tags agree (reprojection RMS within ``max(1 px, 4 sigma)``) is kept, the other sightings are
+    rejected (``rejected_tags``).  When no way agrees, or more than one does (a perfect copy, or a
+    single id seen twice with nothing else to ask), the frame gives no pose rather than a guess.
+    """
+    by_id: dict[int, list[TagDetection]] = {}
     for d in detections:
         if layout.tag(d.tag_id) is None:
             continue  # not ours (other pads, false decodes of foreign ids)
-        if d.tag_id not in best or d.margin > best[d.tag_id].margin:
-            best[d.tag_id] = d
-    if not best:
+        by_id.setdefault(d.tag_id, []).append(d)
+    if not by_id:
         return None
+    best = {i: ds[0] for i, ds in by_id.items() if len(ds) == 1}
+    rejected = 0
+    twice = sorted((i, ds) for i, ds in by_id.items() if len(ds) > 1)
+    if twice:
+        if math.prod(len(ds) for _, ds in twice) > _MAX_ID_CHOICES:
+            return None  # a sheet of copies: nothing here can say which is the pad
+        limit = max(1.0, 4.0 * sigma_px)
+        agree: list[tuple[float, dict[int, TagDetection]]] = []
+        for pick in itertools.product(*[[(i, d) for d in ds] for i, ds in twice]):
+            trial = {**best, **dict(pick)}
+            fit = _solve(camera, layout, trial, tuple(sorted(trial)), sigma_px, up_c, ambiguity_ratio)
+            if fit is not None and fit.reproj_rms_px <= limit:
+                agree.append((fit.reproj_rms_px, trial))
+        if len(agree) != 1:
+            return None
+        best = agree[0][1]
+        rejected = sum(len(ds) - 1 for _, ds in twice)
     pose = _solve(camera, layout, best, tuple(sorted(best)), sigma_px, up_c, ambiguity_ratio)
     # one bad tag (cut by an edge, blurred, mis-refined) spoils the joint fit: drop the worst one
     while pose is not None and pose.n_tags >= 2 and pose.reproj_rms_px > max(1.0, 4.0 * sigma_px):
         worst = max(pose.tag_ids, key=lambda i: _tag_residual(camera, layout.tag(i), best[i], pose))  # type: ignore[arg-type]
         keep = tuple(i for i in pose.tag_ids if i != worst)
+        rejected += 1
         pose = _solve(camera, layout, best, keep, sigma_px, up_c, ambiguity_ratio)
+    if pose is not None and rejected:
+        pose = dataclasses.replace(pose, rejected_tags=rejected)
     return pose
 
 
@@ -80,10 +115,12 @@ def _tag_residual(camera: CameraModel, tag, det: TagDetection, pose: "CameraPadP
 
 def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection], ids: tuple[int, ...],
            sigma_px: float, up_c: np.ndarray | None, ambiguity_ratio: float) -> "CameraPadPose | None":
-    obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
+    obj = _object_points(layout, ids)
     px = np.concatenate([best[i].corners_px for i in ids])
     norm = camera.undistort_points(px)
-    if not np.all(np.isfinite(norm)) or np.any(np.hypot(norm[:, 0], norm[:, 1]) > _MAX_NORMALIZED_R):
+    # ndarray methods, not np.all / np.any: the same reductions without numpy's dispatch layer (issue 13:
+    # the solve is ~20 small array operations per frame and their Python overhead was half its cost)
+    if not np.isfinite(norm).all() or (np.hypot(norm[:, 0], norm[:, 1]) > _MAX_NORMALIZED_R).any():
         return None
     cands = _candidates(layout, ids, obj, norm)
     if not cands:
@@ -99,13 +136,12 @@ def _solve(camera: CameraModel, layout: PadLayout, best: dict[int, TagDetection]
     rvec, tvec = cv2.solvePnPRefineLM(obj, norm.reshape(-1, 1, 2), _I3, None, rvec, t.reshape(3, 1).copy())
     R = cv2.Rodrigues(rvec)[0]
     t = tvec.reshape(3)
-    if t[2] <= 0 or not np.all(np.isfinite(t)):
+    if t[2] <= 0 or not np.isfinite(t).all():
         return None
     if camera.model == "pinhole":
         # one call gives both the reprojection (for the residual) and the pixel-space Jacobian
         proj, J = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.D)
-        e = proj.reshape(-1, 2) - px
-        rms = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+        rms = _rms(proj.reshape(-1, 2) - px)
         cov = _cov_from_jacobian(J[:, :6] / sigma_px, sigma_px, rms)
     else:
         rms = _reproj_rms(camera, obj, px, R, t)
@@ -120,11 +156,10 @@ def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: 
         if len(ids) == 1:
             tag = layout.tag(ids[0])
             assert tag is not None
+            corners_t, Rmt, o = _single_tag_frame(tag)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-                tag_corners_t(tag.size_m), norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+                corners_t, norm.reshape(-1, 1, 2), _I3, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
-            Rmt = R_m_t(tag)
-            o = np.array([tag.x_m, tag.y_m, 0.0])
             for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs)):
                 R_c_t = cv2.Rodrigues(rv)[0]
                 R_c_m = R_c_t @ Rmt.T
@@ -134,15 +169,38 @@ def _candidates(layout: PadLayout, ids: tuple[int, ...], obj: np.ndarray, norm: 
             out = [(float(e), cv2.Rodrigues(rv)[0], tv.reshape(3)) for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs))]
     except cv2.error:
         return []
-    return [(e, R, t) for e, R, t in out if np.all(np.isfinite(t)) and t[2] > 0 and np.isfinite(e)]
+    return [(e, R, t) for e, R, t in out if np.isfinite(t).all() and t[2] > 0 and math.isfinite(e)]
 
 
 def _reproj_rms(camera: CameraModel, obj: np.ndarray, px: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     proj = camera.project(obj @ R.T + t)
     e = proj - px
-    if not np.all(np.isfinite(e)):
+    if not np.isfinite(e).all():
         return float("inf")
-    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+    return _rms(e)
+
+
+def _rms(e: np.ndarray) -> float:
+    """RMS length of the rows of ``e`` (N, 2): ``sqrt(mean(sum(e * e, axis=1)))`` bit for bit (np.mean is
+    add.reduce over the rows divided by N, sqrt is correctly rounded either way) without np.mean's wrappers."""
+    return math.sqrt(float((e * e).sum(axis=1).sum()) / e.shape[0])
+
+
+@functools.lru_cache(maxsize=64)
+def _object_points(layout: PadLayout, ids: tuple[int, ...]) -> np.ndarray:
+    """The fitted tags' corners in M, stacked in ``ids`` order (4 n, 3); built once per tag set, read-only."""
+    obj = np.concatenate([tag_corners_m(layout.tag(i)) for i in ids])  # type: ignore[arg-type]
+    obj.setflags(write=False)
+    return obj
+
+
+@functools.lru_cache(maxsize=64)
+def _single_tag_frame(tag: TagSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One tag's IPPE_SQUARE corners in T, R_M^T and its centre in M (read-only, built once per tag)."""
+    out = (tag_corners_t(tag.size_m), R_m_t(tag), np.array([tag.x_m, tag.y_m, 0.0]))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def _covariance(camera: CameraModel, obj: np.ndarray, norm: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
