@@ -68,7 +68,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -240,21 +240,45 @@ def _singer_axis(dt: float, q_white: float, cfg: RelativeEstimatorConfig) -> tup
     w1: the white relative acceleration (q_white); w2: density 2 sigma_m^2 / tau_m, so the
     manoeuvre acceleration has the stationary std sigma_m.
     """
-    # Closed form, not kalman.van_loan: delayed fusion splits steps at every capture time, so dt
-    # rarely repeats and a matrix exponential per step cost 10x the rest of a landing.
-    alpha = 1.0 / cfg.singer_tau_s
-    q_a = 2.0 * cfg.singer_sigma_mps2**2 * alpha
+    return _singer_F_axis(dt, cfg), _singer_Q_axis(dt, q_white, _singer_Q_manoeuvre(dt, cfg))
+
+
+# Closed forms, not kalman.van_loan: delayed fusion splits steps at every capture time, so dt
+# rarely repeats and a matrix exponential per step cost 10x the rest of a landing.  Split in three
+# because a step needs F once and the manoeuvre part of Q once for all three axes (they share alpha
+# and sigma_m; only the white part q_white differs): building each axis's (F, Q) whole cost four
+# quadratures per step for one's worth of numbers.  Same operations in the same order as the whole
+# (F, Q) of one axis, so the same bits.
+
+
+def _singer_F_axis(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
+    """Transition of one axis [p, v, a] over dt."""
     F = np.eye(3)
     F[0, 1] = dt
-    F[0, 2], F[1, 2], F[2, 2] = _singer_column(np.array([dt]), alpha)[:, 0]
-    # Q = q_a int_0^dt c(s) c(s)^T ds with c the transition's acceleration column (Gauss-Legendre,
-    # exact to round-off for this smooth integrand), plus the white relative acceleration on [p, v].
+    F[0, 2], F[1, 2], F[2, 2] = _singer_column_at(dt, 1.0 / cfg.singer_tau_s)
+    return F
+
+
+def _singer_Q_manoeuvre(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
+    """q_a int_0^dt c(s) c(s)^T ds, c the transition's acceleration column (Gauss-Legendre, exact to
+    round-off for this smooth integrand): the manoeuvre acceleration's share of one axis's Q."""
+    alpha = 1.0 / cfg.singer_tau_s
+    q_a = 2.0 * cfg.singer_sigma_mps2**2 * alpha
     nodes, weights = _GL
-    sq = 0.5 * dt * (nodes + 1.0)
-    c = _singer_column(sq, alpha)
-    Q = q_a * (0.5 * dt) * (c * weights) @ c.T
-    Q[:2, :2] += q_white * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
-    return F, kalman.symmetrise(Q)
+    c = _singer_column(0.5 * dt * (nodes + 1.0), alpha)
+    return q_a * (0.5 * dt) * (c * weights) @ c.T
+
+
+def _singer_Q_axis(dt: float, q_white: float, Q_manoeuvre: np.ndarray) -> np.ndarray:
+    """One axis's Q: the manoeuvre part plus the white relative acceleration on [p, v]."""
+    Q = Q_manoeuvre.copy()
+    # Q[:2, :2] += q_white [[dt^3/3, dt^2/2], [dt^2/2, dt]], element by element (the same sums)
+    c = q_white * (dt**2 / 2.0)
+    Q[0, 0] += q_white * (dt**3 / 3.0)
+    Q[0, 1] += c
+    Q[1, 0] += c
+    Q[1, 1] += q_white * dt
+    return kalman.symmetrise(Q)
 
 
 _GL = np.polynomial.legendre.leggauss(8)
@@ -264,24 +288,53 @@ def _singer_column(s: np.ndarray, alpha: float) -> np.ndarray:
     """Third column of the Singer transition at times s (3 x len(s)): how an acceleration at 0 has
     moved [p, v, a] by s.  Series for small alpha s, where the closed form cancels."""
     x = alpha * s
-    e = np.exp(-x)
     small = x < 1e-3
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c0 = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + np.expm1(-x)) / (alpha * alpha))
-        c1 = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -np.expm1(-x) / alpha)
-    return np.vstack((c0, c1, e))
+    out = np.empty((3, x.shape[0]))
+    # alpha > 0: no division can fail.  Only the branch(es) some node needs are evaluated (the
+    # any / all on a list: numpy's reductions cost more than these few nodes).
+    flags = small.tolist()
+    if all(flags):
+        out[0] = s * s * (0.5 - x / 6.0 + x * x / 24.0)
+        out[1] = s * (1.0 - 0.5 * x + x * x / 6.0)
+    else:
+        m = np.expm1(-x)
+        if any(flags):
+            out[0] = np.where(small, s * s * (0.5 - x / 6.0 + x * x / 24.0), (x + m) / (alpha * alpha))
+            out[1] = np.where(small, s * (1.0 - 0.5 * x + x * x / 6.0), -m / alpha)
+        else:
+            out[0] = (x + m) / (alpha * alpha)
+            out[1] = -m / alpha
+    out[2] = np.exp(-x)
+    return out
+
+
+def _singer_column_at(s: float, alpha: float) -> tuple[float, float, float]:
+    """:func:`_singer_column` at one time s, on floats: the same operations (numpy's exp / expm1 on a
+    scalar run the same loop as on an array), without the array machinery of a 1-element call."""
+    x = alpha * s
+    if x < 1e-3:
+        c0 = s * s * (0.5 - x / 6.0 + x * x / 24.0)
+        c1 = s * (1.0 - 0.5 * x + x * x / 6.0)
+    else:
+        m = float(np.expm1(-x))
+        c0 = (x + m) / (alpha * alpha)
+        c1 = -m / alpha
+    return c0, c1, float(np.exp(-x))
 
 
 def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
-    q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
     if cfg.target_model == "singer":
         Q = np.zeros((cfg.n_states, cfg.n_states))
-        for i in range(3):
-            idx = [i, 3 + i, 6 + i]
-            Q[np.ix_(idx, idx)] = _singer_axis(dt, float(q[i]), cfg)[1]
+        Qm = _singer_Q_manoeuvre(dt, cfg)
+        Q_xy = _singer_Q_axis(dt, float(cfg.q_accel_xy), Qm)
+        # axis i is states [i, 3 + i, 6 + i]: the strided view is that 3x3 block
+        Q[0:9:3, 0:9:3] = Q_xy
+        Q[1:9:3, 1:9:3] = Q_xy
+        Q[2:9:3, 2:9:3] = _singer_Q_axis(dt, float(cfg.q_accel_z), Qm)
         if cfg.i_tau is not None:
             Q[cfg.i_tau, cfg.i_tau] = cfg.q_time_offset * dt
         return Q
+    q = np.array([cfg.q_accel_xy, cfg.q_accel_xy, cfg.q_accel_z])
     Qcv = kalman.cv_process_noise(dt, q, 3)
     if cfg.estimate_time_offset:
         Qfull = np.zeros((cfg.n_states, cfg.n_states))
@@ -303,8 +356,7 @@ def _process_noise(dt: float, cfg: RelativeEstimatorConfig) -> np.ndarray:
         ]
     )
     for i in range(3):
-        idx = [i, 3 + i, 6 + i]
-        Q[np.ix_(idx, idx)] += blk
+        Q[i:9:3, i:9:3] += blk
     return Q
 
 
@@ -321,11 +373,16 @@ def _transition(dt: float, cfg: RelativeEstimatorConfig) -> tuple[np.ndarray, np
     if cfg.target_model == "singer" or cfg.estimate_time_offset:
         F, B = np.eye(n), np.zeros((n, 3))
         if cfg.target_model == "singer":
-            Fa = _singer_axis(dt, 1.0, cfg)[0]
+            # each axis [i, 3 + i, 6 + i] gets _singer_F_axis; B[:6] = kalman.cv_input(dt, 3): set entry by entry
+            c0, c1, e = _singer_column_at(dt, 1.0 / cfg.singer_tau_s)
+            h = 0.5 * dt * dt
             for i in range(3):
-                idx = [i, 3 + i, 6 + i]
-                F[np.ix_(idx, idx)] = Fa
-            B[:6] = kalman.cv_input(dt, 3)
+                F[i, 3 + i] = dt
+                F[i, 6 + i] = c0
+                F[3 + i, 6 + i] = c1
+                F[6 + i, 6 + i] = e
+                B[i, i] = h
+                B[3 + i, i] = dt
         else:
             F6, B6 = _transition(dt, _legacy_part(cfg))
             F[: cfg.n_vec, : cfg.n_vec] = F6
@@ -415,8 +472,12 @@ def time_offset_jacobian(x: np.ndarray, omega_q0_radps: np.ndarray | None) -> np
     the error (omega_t = omega - psi_dot z, the de-rotation at the wrong instant): together
     V_r - omega x P_r with omega the body rate resolved in Q0.
     """
-    w = np.zeros(3) if omega_q0_radps is None else np.asarray(omega_q0_radps, dtype=float)
-    return x[3:6] - np.cross(w, x[:3])
+    if omega_q0_radps is None:
+        return x[3:6] - np.zeros(3)  # (a new array, as with a rate)
+    w0, w1, w2 = np.asarray(omega_q0_radps, dtype=float).tolist()
+    p0, p1, p2 = x[:3].tolist()
+    # omega x P_r written out, in np.cross's own order (a1 b2 - a2 b1, ...): the same bits, ~15x cheaper
+    return x[3:6] - np.array([w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0])
 
 
 def relative_update_timed(
@@ -573,9 +634,13 @@ class RelativeEstimator:
             return math.sqrt(max(float(self._df.P[it, it]), 0.0))
         return math.sqrt(self._tau[1]) if self._tau is not None else self.cfg.time_offset_sigma_s
 
-    def on_observation(self, obs: PadObservation, v_rel_init_q0_mps: np.ndarray | None = None,
+    def on_observation(self, obs: PadObservation,
+                       v_rel_init_q0_mps: np.ndarray | Callable[[], np.ndarray | None] | None = None,
                        omega_q0_radps: np.ndarray | None = None, tau_used_s: float | None = None) -> FusionOutcome:
         """Fuse one pad measurement at its capture time (replaying if late).
+
+        ``v_rel_init_q0_mps`` (the 3.4 velocity prior, used only when the filter (re-)initialises)
+        may be a function returning it, called only then (the Lander's costs a target prediction).
 
         With the time-offset state, ``obs.t_capture_s`` is the time it is fused at (the stamp +
         ``tau_used_s``; the Lander re-stamps and re-de-rotates it), and ``omega_q0_radps`` the body
@@ -586,7 +651,13 @@ class RelativeEstimator:
             self.n_invalid += 1
             return FusionOutcome("invalid")
         z, R = clean
-        v0 = None if v_rel_init_q0_mps is None else np.asarray(v_rel_init_q0_mps, dtype=float).reshape(3)
+        v0_memo: list[np.ndarray | None] = []
+
+        def v0_now() -> np.ndarray | None:
+            if not v0_memo:
+                v = v_rel_init_q0_mps() if callable(v_rel_init_q0_mps) else v_rel_init_q0_mps
+                v0_memo.append(None if v is None else np.asarray(v, dtype=float).reshape(3))
+            return v0_memo[0]
         cfg = self.cfg
         reinit = self._consecutive_rejections + 1 >= cfg.reinit_after_rejections
         it = cfg.i_tau
@@ -603,7 +674,7 @@ class RelativeEstimator:
 
         def upd(x, P):
             if x is None:
-                x0, P0 = init(v0, None, None)
+                x0, P0 = init(v0_now(), None, None)
                 return x0, P0, True, ("initialised", float("nan"))
             if it is None:
                 res = relative_update(x, P, z, R, cfg.nis_gate)
@@ -613,6 +684,7 @@ class RelativeEstimator:
                 return res.x, res.P, True, ("accepted", res.nis)
             if reinit:
                 # Keep the velocity estimate (best we have) but restart position and bias.
+                v0 = v0_now()
                 x0, P0 = init(x[3:6] if v0 is None else v0, x, P)
                 return x0, P0, True, ("reinitialised", res.nis)
             return x, P, False, ("rejected", res.nis)

@@ -39,6 +39,19 @@ The single measurements (``--mode``):
     threads instead of the daemon's 1 (to measure the pool on a quiet
     machine; the detections then differ slightly: docs/latency.md).
 
+``offline``
+    The pipeline's work without real time, for CPU figures a loaded machine cannot blur: the
+    same core, tracker and encoder fed the same streams (attitude 100 Hz, IMU 50 Hz with noise,
+    nav + target GPS 10 Hz, frames at the camera rate, steps on the daemon's
+    ``StepClock``) on a simulated clock with jittered stamps (real-time dts never repeat, so the
+    per-dt caches must not hit more than in flight).  Each call's CPU (``time.thread_time``) is
+    booked to the daemon thread that runs it: loop (core intake + steps, encode) and camera
+    (core lookups, detector); % of one core per simulated second.  Open loop, so two trees given
+    the same seed see the same inputs and ``setpoint_sha256`` (every setpoint and prediction)
+    must match when their cores compute the same bits.  ``--lander NAME`` measures a config/
+    lander (the daemon's presets fly lander_tuned; default ``Lander()``, as ``pipeline``).
+    Compare trees with ``--tree DIR``, e.g. ``--tree /work/main``.
+
 ``demo``
     The real thing: ``python -m sitl`` (rendering the camera, PX4 flavour) and
     ``python -m companion`` as separate processes on free loopback ports,
@@ -237,8 +250,8 @@ def _scheduler(clock, control_hz: float, step) -> tuple[Any, str]:
 
 
 def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
-                 warmup_s: float = 1.0, n_frames: int = 45,
-                 detector_threads: int = 1) -> tuple[Samples, float, dict[str, Any]]:
+                 warmup_s: float = 1.0, n_frames: int = 45, detector_threads: int = 1,
+                 lander: str | None = None) -> tuple[Samples, float, dict[str, Any]]:
     import socket
 
     import vision
@@ -252,7 +265,6 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         TargetGpsSample,
         VehicleNavSample,
     )
-    from guidance.lander import Lander
 
     images, model, extr = _render_frames(n_frames, height_m, seed)
     layout = vision.load_pad_layout("default")
@@ -263,7 +275,7 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         tcfg = vision.TrackerConfig(detector=vision.DetectorConfig(threads=detector_threads))
     tracker = vision.PadTracker(model, layout, tcfg, extr.R_q_c, extr.p_q_c_m)
     clock = time.monotonic
-    core = Lander(autopilot="px4")
+    core = _make_lander(lander)
     lock = threading.Lock()
     s = Samples()
     # the detector alone, one frame after another on an idle loop (full-frame search): its intrinsic cost
@@ -413,6 +425,173 @@ def run_pipeline(duration_s: float, camera_hz: float, control_hz: float, height_
         out.close()
     return s, cpu_pct, info
 
+
+
+def _make_lander(name: str | None) -> Any:
+    """The measured core: ``Lander()`` defaults (the pipeline's since issue 13), or a config/ lander
+    by name (``--lander``; the daemon's presets fly lander_tuned)."""
+    from guidance.lander import Lander
+
+    if not name:
+        return Lander(autopilot="px4")
+    from guidance.params import load_lander_config
+
+    return Lander(load_lander_config(name), autopilot="px4")
+
+
+# ------------------------------------------------------------------ offline mode
+def run_offline(duration_s: float, camera_hz: float, control_hz: float, height_m: float, seed: int,
+                n_frames: int = 45, warmup_s: float = 1.0, lander: str | None = None) -> dict[str, Any]:
+    """The pipeline's work without real time: the same core, tracker and inputs on a simulated clock,
+    each call's CPU time (``time.thread_time``) booked to the thread that runs it in the daemon.
+
+    Stamps jitter (normal, 0.3 ms) as a real link's do, so the per-dt caches behave as in real time
+    (a lockstep dt repeats; a real one never does).  The schedule: attitude 100 Hz, IMU 50 Hz, nav +
+    target GPS 10 Hz; a frame every 1 / camera_hz s, looked up (``attitude_at``,
+    ``predict_p_rel_q0``) and detected 1 ms after capture, fed to the core 5 ms after it and kicking a
+    step; steps on ``companion.control_clock.StepClock`` (the daemon's schedule).  The inputs do not
+    depend on the outputs (open loop), so two trees given the same seed see the same inputs: their
+    setpoint streams (``setpoint_sha256``) must agree to the bit when the core computes the same.
+    ``lander``: a config/ lander name (``--lander``; the daemon's presets fly lander_tuned), else the
+    pipeline's ``Lander()`` defaults.
+    """
+    import hashlib
+    import heapq
+
+    import vision
+    from companion import telemetry as tm
+    from companion.control_clock import StepClock
+    from companion.daemon import MIN_STEP_GAP_FRACTION
+    from companion.mavlink_codec import MavCodec
+    from estimation.measurements import AttitudeSample, ImuSample, PadObservation, TargetGpsSample, VehicleNavSample
+
+    images, model, extr = _render_frames(n_frames, height_m, seed)
+    layout = vision.load_pad_layout("default")
+    tracker = vision.PadTracker(model, layout, None, extr.R_q_c, extr.p_q_c_m)
+    core = _make_lander(lander)
+    codec = MavCodec(1, 191)
+    rng = np.random.default_rng(seed)
+    t0 = 1000.0
+    t_end = t0 + warmup_s + duration_s
+    jit = 0.0003
+    ev: list[tuple[float, int, str, Any]] = []  # (time, tie-break, kind, payload)
+    n = 0
+
+    def push(t: float, kind: str, payload: Any = None) -> None:
+        nonlocal n
+        heapq.heappush(ev, (t, n, kind, payload))
+        n += 1
+
+    k = 0
+    while t0 + k * 0.01 < t_end + 0.05:
+        t = t0 + k * 0.01 + float(rng.normal(0.0, jit))
+        push(t, "att", (k, float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01))))
+        if k % 2 == 0:  # sensor noise: a real yaw rate turns the state every step (rotate_state_blocks)
+            push(t + float(abs(rng.normal(0.0, jit))), "imu",
+                 (np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.02, 3)))
+        if k % 10 == 0:
+            push(t + 0.0005, "nav")
+        k += 1
+    fr = 0
+    while t0 + 0.6 + fr / camera_hz < t_end:
+        t_cap = t0 + 0.6 + fr / camera_hz + float(rng.normal(0.0, jit))
+        push(t_cap + 0.001, "frame", (fr, t_cap))
+        fr += 1
+    sched = StepClock(1.0 / control_hz, MIN_STEP_GAP_FRACTION / control_hz)
+    cpu = {"core_loop": 0.0, "core_camera": 0.0, "detector": 0.0, "encode": 0.0, "inputs": 0.0}
+    digest = hashlib.sha256()
+    setpoints: list[list[float]] = []
+    started = False
+    counts = {"steps": 0, "frames": 0, "detections": 0, "attitude": 0, "imu": 0}
+    clock = time.thread_time
+    t_meas = t0 + warmup_s
+
+    def book(key: str, c0: float, t: float) -> None:
+        if t >= t_meas:
+            cpu[key] += clock() - c0
+
+    def do_step(t: float, measured: bool) -> None:
+        nonlocal started
+        c0 = clock()
+        if not started and t - t0 > 0.3:
+            core.start(t)
+            started = True
+        sp = core.step(t)
+        book("core_loop", c0, t)
+        c0 = clock()
+        codec.encode(tm.set_attitude_target(sp, time_boot_ms=int(t * 1e3), target_system=1, target_component=1,
+                                            yaw_enu_rad=0.4))
+        book("encode", c0, t)
+        row = [t, sp.roll_rad, sp.pitch_rad, sp.yaw_rate_radps, sp.thrust_norm, float(measured)]
+        digest.update(np.asarray(row, dtype=float).tobytes())
+        digest.update(sp.phase.value.encode())
+        setpoints.append(row)
+        if t >= t_meas:
+            counts["steps"] += 1
+
+    first = sched.due(t0)
+    do_step(t0, False)
+    sched.stepped(first, t0)
+    while ev:
+        t, _, kind, payload = heapq.heappop(ev)
+        if t >= t_end:
+            break
+        # steps due before this event run first (StepClock: a kick now, else the control period)
+        while True:
+            due = sched.due(t)
+            if due.t_s >= t:
+                break
+            do_step(due.t_s, due.measured)
+            sched.stepped(due, due.t_s)
+        if kind == "att":
+            kk, roll, pitch = payload
+            c0 = clock()
+            R = Rotation.from_euler("ZYX", [0.4, pitch, roll])  # the link's work, not the core's
+            s = AttitudeSample(t, R, np.zeros(3))
+            book("inputs", c0, t)
+            c0 = clock()
+            core.on_attitude(s)
+            book("core_loop", c0, t)
+            counts["attitude"] += t >= t_meas
+        elif kind == "imu":
+            s = ImuSample(t, *payload)
+            c0 = clock()
+            core.on_imu(s)
+            book("core_loop", c0, t)
+            counts["imu"] += t >= t_meas
+        elif kind == "nav":
+            c0 = clock()
+            core.on_nav(VehicleNavSample(t, np.array([0.0, 0.0, height_m]), np.zeros(3)))
+            core.on_target_gps(TargetGpsSample(t, np.zeros(3), np.zeros(3)))
+            book("core_loop", c0, t)
+        elif kind == "frame":
+            fr_i, t_cap = payload
+            c0 = clock()
+            R = core.attitude_at(t_cap)
+            pred = core.predict_p_rel_q0(t_cap)
+            book("core_camera", c0, t)
+            if pred is not None:
+                digest.update(np.asarray(pred, dtype=float).tobytes())
+            c0 = clock()
+            result = tracker.process(vision.Frame(fr_i + 1, t_cap, images[fr_i % len(images)]), R, pred)
+            book("detector", c0, t)
+            push(t_cap + 0.005, "deliver", result)
+            counts["frames"] += t >= t_meas
+        elif kind == "deliver":
+            c0 = clock()
+            core.on_frame_detections(payload)
+            book("core_loop", c0, t)
+            if isinstance(payload, PadObservation):
+                sched.kick(t)
+                counts["detections"] += t >= t_meas
+    pct = {k: round(100.0 * v / duration_s, 2) for k, v in cpu.items()}
+    loop_pct = pct["core_loop"] + pct["encode"]
+    cam_pct = pct["core_camera"] + pct["detector"]
+    return {"cpu_pct": pct, "core_pct_one_core": round(pct["core_loop"] + pct["core_camera"], 2),
+            "loop_thread_pct": round(loop_pct, 2), "camera_thread_pct": round(cam_pct, 2),
+            "cpu_pct_one_core": round(loop_pct + cam_pct, 2),
+            "setpoint_sha256": digest.hexdigest(), "phase": core.phase.value, "counts": counts,
+            "setpoints": setpoints}
 
 
 # ------------------------------------------------------------------ priority
@@ -709,7 +888,8 @@ def run_child(tree: Path, mode: str, args: argparse.Namespace, *, priority: str,
     argv = [sys.executable, str(Path(__file__).resolve()), "--tree", str(tree), "--mode", mode, "--json",
             "--priority", priority, "--samples-out", str(raw), "--duration", str(args.duration),
             "--camera-hz", str(args.camera_hz), "--control-hz", str(args.control_hz), "--seed", str(args.seed),
-            "--frames", str(args.frames), "--detector-threads", str(args.detector_threads), *(extra or [])]
+            "--frames", str(args.frames), "--detector-threads", str(args.detector_threads),
+            *(["--lander", args.lander] if args.lander else []), *(extra or [])]
     try:
         r = subprocess.run(argv, cwd=tree, capture_output=True, text=True, timeout=timeout_s)
         lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
@@ -870,7 +1050,7 @@ def bench_table(summ: dict[tuple[str, str], dict[str, Any]], landings: dict[str,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench_latency.py", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
-    ap.add_argument("--mode", choices=("bench", "pipeline", "demo", "record"), default="bench")
+    ap.add_argument("--mode", choices=("bench", "pipeline", "offline", "demo", "record"), default="bench")
     ap.add_argument("--baseline", metavar="REF",
                     help="bench mode: also measure this commit (checked out in a temp git worktree), interleaved")
     ap.add_argument("--rounds", type=int, default=2, help="bench mode: interleaved rounds of quiet + loaded runs")
@@ -900,6 +1080,8 @@ def main(argv: list[str] | None = None) -> int:
                          "slightly with the count, see docs/latency.md)")
     ap.add_argument("--record", help="flight record directory (record mode)")
     ap.add_argument("--pid", type=int, help="daemon pid to sample CPU from (record mode)")
+    ap.add_argument("--lander", help="pipeline / offline (and bench, passed on): lander config (config/NAME.yaml; "
+                                     "the daemon's presets fly lander_tuned); default Lander() defaults")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
     args = ap.parse_args(argv)
 
@@ -909,12 +1091,33 @@ def main(argv: list[str] | None = None) -> int:
         return run_bench(args)
     info: dict[str, Any] = {"mode": args.mode, "tree": str(TREE)}
     cpu_pct: float | None
+    if args.mode == "offline":
+        off = run_offline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
+                          n_frames=max(1, args.frames), lander=args.lander)
+        info["lander"] = args.lander or "Lander() defaults"
+        sps = off.pop("setpoints")
+        if args.samples_out:
+            Path(args.samples_out).write_text(json.dumps({"setpoints": sps}))
+        pc = off["cpu_pct"]
+        print(f"offline ({args.duration:g} s simulated, thread CPU time, % of one core): "
+              f"loop thread {off['loop_thread_pct']:.2f} (core {pc['core_loop']:.2f}, encode {pc['encode']:.2f}), "
+              f"camera thread {off['camera_thread_pct']:.2f} (core {pc['core_camera']:.2f}, "
+              f"detector {pc['detector']:.2f}); core total {off['core_pct_one_core']:.2f}; "
+              f"total {off['cpu_pct_one_core']:.2f}  [inputs built by the bench {pc['inputs']:.2f}, not counted]")
+        print(f"counts {off['counts']}, phase {off['phase']}, setpoints sha256 {off['setpoint_sha256'][:16]}")
+        if args.json:
+            print(json.dumps({**off, **info, "duration_s": args.duration, "camera_hz": args.camera_hz,
+                              "control_hz": args.control_hz, "load_avg_1min": os.getloadavg()[0]}))
+        return 0
     if args.mode == "pipeline":
         info["priority"] = apply_priority(args.priority)
         sys.setswitchinterval(0.001)  # as companion.daemon.Daemon.run does (the camera thread vs the loop)
         s, cpu_pct, more = run_pipeline(args.duration, args.camera_hz, args.control_hz, args.height, args.seed,
-                                        n_frames=max(1, args.frames), detector_threads=max(1, args.detector_threads))
+                                        n_frames=max(1, args.frames), detector_threads=max(1, args.detector_threads),
+                                        lander=args.lander)
         info.update(more)
+        if args.lander:
+            info["lander"] = args.lander
         info.update({"resolution": "752x480", "camera_hz": args.camera_hz, "control_hz": args.control_hz,
                      "duration_s": args.duration, "detector_threads": max(1, args.detector_threads)})
     elif args.mode == "demo":
