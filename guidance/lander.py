@@ -74,6 +74,8 @@ P = Phase
 
 #: 'contact' touchdown: how long a vehicle must have stopped descending with the rangefinder at its
 #: minimum (close to a surface) to count as on it; without the rangefinder, touchdown_stall_s.
+# the rangefinder at its minimum this long in DESCENT: on the surface (or right over it), go FINAL
+_ON_SURFACE_S = 0.3
 _RANGE_STALL_S = 0.1
 
 
@@ -109,6 +111,7 @@ class Lander:
         self._baro: BaroSample | None = None
         self._range: RangeSample | None = None
         self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
+        self._range_low_since_s: float | None = None  # when that streak began
         #: the autopilot's land detector (EXTENDED_SYS_STATE): its last state, and when it last
         #: changed to ON_GROUND (None = not on the ground since the last other state)
         self._ap_landed_state: LandedStateSample | None = None
@@ -210,6 +213,10 @@ class Lander:
             low = d is not None and math.isfinite(d) and (
                 d <= s.min_m + 0.02 or d < self.cfg.tracking.touchdown_height_m + 0.05)
             self._range_low_n = self._range_low_n + 1 if low else 0
+            if not low:
+                self._range_low_since_s = None
+            elif self._range_low_since_s is None:
+                self._range_low_since_s = float(s.t_s)
             self._range = s
             if self.height.initialised:
                 self.height.on_range(s, self._att.matrix_at(s.t_s))
@@ -510,15 +517,21 @@ class Lander:
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph == P.DESCENT and t_s < self._go_around_grace_until_s:
             lost = False  # climbing back from a go-around below the blind height: the pad returns on the way up
-        if (lost and ph == P.DESCENT and self._range_at_min(t_s) and self._range is not None
-                and self._range.min_m <= tr.rangefinder_contact_max_m):
+        on_surface = (ph == P.DESCENT and self._range_at_min(t_s) and self._range is not None
+                      and self._range.min_m <= tr.rangefinder_contact_max_m)
+        # at the minimum for _ON_SURFACE_S: longer than a descent takes through the sonar's last few cm
+        # (at the minimum the feet are within ~8 cm of the surface): on it, or hovering right over it
+        long_on_surface = (on_surface and self._range_low_since_s is not None
+                           and t_s - self._range_low_since_s >= _ON_SURFACE_S)
+        if on_surface and (lost or long_on_surface):
             # The pad left the view with a surface right under the feet (a short-range rangefinder at its
             # minimum, whatever the height estimate says): the vehicle is at the deck, maybe on it (a gust,
             # or a height estimate too high, took it down before the gate let it into FINAL).  Climbing 5 m
             # to re-acquire would lift it off the deck it may sit on (campaign_strong_wind seed 3 did, 1 s
             # after contact): finish as FINAL, whose touchdown evidence (or its timeout on a surface)
             # decides, and whose go-around is off with the sonar at its minimum.
-            self._sm.go(t_s, P.FINAL, f"pad out of view at {h:.2f} m with the rangefinder at its minimum "
+            what = f"pad out of view at {h:.2f} m" if lost else f"in DESCENT at {h:.2f} m"
+            self._sm.go(t_s, P.FINAL, f"{what} with the rangefinder at its minimum "
                                       f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
             self._touch_s = None
             self._final_range_min = True

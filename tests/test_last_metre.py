@@ -378,12 +378,12 @@ def test_final_that_times_out_on_a_surface_lands_instead_of_climbing_off_it() ->
 
 
 def test_the_pad_lost_at_the_deck_in_descent_is_a_final_descent_not_a_climb_off_it() -> None:
-    """Vision says the pad is 0.8 m further than it is, so the vehicle meets the deck still in DESCENT
-    (estimated height ~0.9 m, above the blind height); the camera then loses the pad.  With the sonar at
+    """Vision says the pad is 1.5 m further than it is, so the vehicle meets the deck still in DESCENT
+    (estimated height ~1.6 m, above the blind height); the camera then loses the pad.  With the sonar at
     its minimum that is not "pad lost low: climb 5 m to re-acquire" (a take-off from the deck,
     campaign_strong_wind seed 3) but FINAL, which ends landed on the deck."""
     w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                  vision_z_bias_m=-0.8)
+                  vision_z_bias_m=-1.5)
     L = Lander(_tuned(final_timeout_s=3.0))
     step = L.step
 
@@ -395,8 +395,27 @@ def test_the_pad_lost_at_the_deck_in_descent_is_a_final_descent_not_a_climb_off_
     L.step = step_blind_on_the_deck
     w.fly_until_landed(L, t_end=90.0)
     assert w.contact == "deck"
+    to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
+    assert to_final and "with the rangefinder at its minimum" in to_final[-1][3], to_final
+    assert -0.3 <= to_final[-1][0] - w.contact_t < 2.5, (to_final, w.contact_t)
     after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
-    assert after and after[0][1] == Phase.DESCENT and after[0][2] == Phase.FINAL, after
-    assert "with the rangefinder at its minimum" in after[0][3], after
     assert not any(tr[2] == Phase.ACQUISITION for tr in after), after
     assert L.phase == Phase.LANDED, after
+
+
+def test_on_the_deck_in_descent_with_the_pad_still_in_view_it_goes_final_not_back_up() -> None:
+    """A height estimate 1.5 m too high (above the blind height at the deck), the camera still seeing the pad on the deck: DESCENT's height
+    loop, commanding a height the estimate says is below, would lift the vehicle off the deck
+    (mismatch_drag_double seed 1 rose 0.3 m, 1 s after contact).  The sonar at its minimum for 0.3 s
+    in DESCENT is FINAL."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  vision_z_bias_m=-1.5)
+    L = Lander(_tuned(final_timeout_s=3.0))
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.contact == "deck"
+    to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
+    assert to_final and "in DESCENT at" in to_final[-1][3] and "rangefinder at its minimum" in to_final[-1][3], to_final
+    # the sonar reads its minimum from ~8 cm above the feet: the rule fires about at contact, within 1 s
+    assert -0.3 <= to_final[-1][0] - w.contact_t < 1.0, (to_final, w.contact_t)
+    after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
+    assert L.phase == Phase.LANDED and not any(tr[2] == Phase.ACQUISITION for tr in after), after
