@@ -99,6 +99,11 @@ class RateMeter:
 
 
 
+# how often the signing clocks are stored while running (a replay of a command sent in the last
+# few seconds before a crash stays possible; at a clean shutdown nothing is lost)
+_SIGNING_SAVE_PERIOD_S = 5.0
+
+
 class LinkSide:
     """Link state and message handlers (a base of :class:`companion.daemon.Daemon`)."""
 
@@ -184,7 +189,8 @@ class LinkSide:
         self.save_signing_state(wait=True)
 
     def save_signing_state(self, wait: bool = False) -> None:
-        """Store the links' signing clocks if they moved (1 Hz, and at shutdown with ``wait``).
+        """Store the links' signing clocks if they moved (every _SIGNING_SAVE_PERIOD_S, and at start-up and
+        shutdown with ``wait``, fsynced).
 
         The snapshot is taken here; the write (with its fsync: an SD card can take half a second
         under load) runs in a thread, never on the control loop.  A write that fails is warned
@@ -195,24 +201,28 @@ class LinkSide:
         now = {ep.name: ep.codec.signing_snapshot() for ep in self.endpoints}
         if now == self._signing_saved:
             return
+        t_now = self.clock()
+        if not wait and t_now - getattr(self, "_signing_saved_t", -math.inf) < _SIGNING_SAVE_PERIOD_S:
+            return
+        self._signing_saved_t = t_now
         busy = getattr(self, "_signing_writer", None)
         if busy is not None and busy.is_alive():
             if not wait:
                 return  # the last write is still going: the next tick writes the newer state
             busy.join(5.0)
         self._signing_saved = now
-        t = threading.Thread(target=self._write_signing_state, args=(path, now), name="signing-state", daemon=True)
+        t = threading.Thread(target=self._write_signing_state, args=(path, now, wait), name="signing-state", daemon=True)
         self._signing_writer = t
         t.start()
         if wait:
             t.join(5.0)
 
-    def _write_signing_state(self, path: Path, states: dict[str, Any]) -> None:
+    def _write_signing_state(self, path: Path, states: dict[str, Any], fsync: bool = False) -> None:
         from .signing_state import save_signing_state
 
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            save_signing_state(path, states)
+            save_signing_state(path, states, fsync=fsync)
         except OSError as err:
             self._signing_saved = {}  # try again next time
             if not self._signing_save_warned:

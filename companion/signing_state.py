@@ -75,8 +75,13 @@ def load_signing_state(path: str | Path) -> dict[str, SigningState]:
         return {}
 
 
-def save_signing_state(path: str | Path, states: dict[str, SigningState]) -> None:
-    """Write ``states`` atomically with mode 0600 (the file tells nothing secret, but it is ours)."""
+def save_signing_state(path: str | Path, states: dict[str, SigningState], *, fsync: bool = False) -> None:
+    """Write ``states`` atomically with mode 0600 (the file tells nothing secret, but it is ours).
+
+    ``fsync`` only at shutdown: on ext4 an fsync commits the journal with every dirty page of the
+    file system (the flight record's), and a periodic one stalled sitl and the daemon for a second
+    in a real-time landing.  Without it a power cut can leave the previous state (or a torn file,
+    which the loader names and ignores)."""
     p = Path(path)
     body = {name: {"timestamp": int(s.timestamp),
                    "streams": {f"{k[0]},{k[1]},{k[2]}": int(v) for k, v in sorted(s.streams.items())}}
@@ -87,7 +92,8 @@ def save_signing_state(path: str | Path, states: dict[str, SigningState]) -> Non
             json.dump(body, f, sort_keys=True)
             f.write("\n")
             f.flush()
-            os.fsync(f.fileno())
+            if fsync:
+                os.fsync(f.fileno())
         os.chmod(tmp, 0o600)
         os.replace(tmp, p)
     except BaseException:
