@@ -180,9 +180,9 @@ class CompanionConfig:
     signing_key: str | None = param(None, doc="MAVLink 2 signing key file (mode 0600); null = no signing")
     signing_state: str | None = param(RECORD_DIR_AUTO, doc="with signing on: the file keeping the signing timestamps "
                                       "across restarts (replays refused after a restart too); auto = "
-                                      "<state directory>/signing-state.json (see default_state_dir); null = memory only")
+                                      "<state directory>/signing-state.json (see default_state_dir); null (or none / off) = memory only")
     record_dir: str | None = param(RECORD_DIR_AUTO, doc="flight records (.tlog + .jsonl) per landing; auto = the "
-                                   "state directory (see default_record_dir); null = none")
+                                   "state directory (see default_record_dir); null (or none / off) = no records")
     record_max_mb: float = param(1000.0, min=1.0, max=1e7, unit="MB",
                                  doc="records beyond this total size are deleted, oldest first")
     record_max_count: int = param(200, min=1, max=1_000_000, doc="at most this many records are kept, oldest deleted first")
@@ -231,11 +231,23 @@ def _resolve_paths(cfg: CompanionConfig, base: Path, src: str, *, lander_given: 
         out = replace(out, lander=resolve_name_or_path(cfg.lander, "", base, src, "lander"))
     if cfg.signing_key:
         out = replace(out, signing_key=str(_under(base, cfg.signing_key)))
-    if cfg.record_dir and cfg.record_dir != RECORD_DIR_AUTO:
+    # "none" / "off" mean off, as on the command line: YAML reads them as strings, and a directory
+    # literally named "none" beside the config (records written where nobody looks) is never meant.
+    if _means_off(cfg.record_dir):
+        out = replace(out, record_dir=None)
+    elif cfg.record_dir and cfg.record_dir != RECORD_DIR_AUTO:
         out = replace(out, record_dir=str(_under(base, cfg.record_dir)))
-    if cfg.signing_state and cfg.signing_state != RECORD_DIR_AUTO:
+    if _means_off(cfg.signing_state):
+        out = replace(out, signing_state=None)
+    elif cfg.signing_state and cfg.signing_state != RECORD_DIR_AUTO:
         out = replace(out, signing_state=str(_under(base, cfg.signing_state)))
     return out
+
+
+def _means_off(value: str | None) -> bool:
+    """``none`` / ``off`` (any case, quoted: YAML reads a bare ``off`` as a boolean, which the loader
+    refuses with an error naming the key) for a path key: the feature off."""
+    return isinstance(value, str) and value.strip().lower() in ("none", "off")
 
 
 def _under(base: Path, value: str) -> Path:

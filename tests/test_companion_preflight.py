@@ -184,3 +184,21 @@ def test_example_vehicle_configs_pass_check(tmp_path, capsys, flavour) -> None:
     assert c.links.autopilot.startswith("serial:///dev/") and c.camera.source.startswith("/dev/video")
     assert c.autopilot == flavour and c.signing_key == str(tmp_path / "signing.key")
     assert c.camera.calibration == str(tmp_path / "camera-ros.yaml") and c.record_dir == "auto"
+
+
+@pytest.mark.parametrize("word", ["none", "None", "'off'"])
+def test_record_dir_none_in_the_file_means_no_records_not_a_directory_named_none(tmp_path, capsys, word) -> None:
+    """YAML reads ``record_dir: none`` as the string "none": it must turn records off, as ``--record-dir
+    none`` does, not write records into a directory called "none" beside the config."""
+    from companion.config import load_companion_config as load_config
+
+    (tmp_path / "cams").mkdir()
+    (tmp_path / "cams" / "ros.yaml").write_text(ROS)
+    cfg = tmp_path / "vehicle.yaml"
+    cfg.write_text(f"record_dir: {word}\nsigning_state: {word}\ncamera:\n  calibration: cams/ros.yaml\n{MOUNT}")
+    loaded = load_config(cfg)
+    assert loaded.record_dir is None and loaded.signing_state is None
+    rc, out, err = check(capsys, "--config", str(cfg))
+    assert rc == 0, err
+    assert "flight records: off" in out
+    assert not list(tmp_path.glob("*none*")) and not list(tmp_path.glob("*off*"))
