@@ -665,6 +665,16 @@ class Lander:
                 e += tr.go_around_sigma_k * sig if math.isfinite(sig) else math.inf  # no sigma: assume the worst
             if e > tr.go_around_error_m:
                 return f"horizontal error {e:.2f} m > {tr.go_around_error_m:.2f} m at {h:.2f} m"
+        if tr.final_view_floor_m > 0.0 and h > tr.final_view_floor_m:
+            # Above its floor the pad is in a centred camera's view (docs/vision.md): no fix for longer
+            # than a frame gap or two means it left the view, so the vehicle is off-centre or leaning
+            # hard (a target braking or turning under it).  The estimate, fed no fixes, cannot see that
+            # drift (zigzag_hard: 1.7-2.4 s blind, contact on the ground 1.6-2.9 m off the pad).
+            age = math.inf if self._last_seen_s is None else t_s - self._last_seen_s
+            max_age = tr.descent_fix_max_age_s if tr.descent_fix_max_age_s > 0.0 else 0.3
+            if age > max_age:
+                return (f"pad out of view for {age:.2f} s at {h:.2f} m, above the view floor "
+                        f"{tr.final_view_floor_m:.2f} m: not over the pad")
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
             return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
         return ""

@@ -119,6 +119,7 @@ class TrackingParams:
     go_around_error_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL: climb back (go around) when the estimated horizontal error + go_around_sigma_k sigma exceeds this; 0 = never (thesis: the blind descent always continues)")
     go_around_sigma_k: float = param(0.0, min=0.0, max=5.0, doc="go-around test: add this many horizontal position stds of the estimate (its own predicted drift while blind)")
     go_around_climb_m: float = param(1.0, min=0.1, max=20.0, unit="m", doc="a go-around climbs to max(height, blind_height_m) + this and re-aligns there, the pad back in view")
+    final_view_floor_m: float = param(0.0, min=0.0, max=5.0, unit="m", doc="in FINAL above this height (the pad's lowest steady view, with margin: docs/vision.md) a pad fix older than descent_fix_max_age_s (0.3 s if that is 0) means the pad left a view that should still hold it: the vehicle is off the pad (a target braking or turning under it), so go around instead of descending on the prediction; 0 = never (thesis: blind to the deck)")
     touchdown_confirm: Literal["predicted", "contact"] = param("predicted", doc="'predicted': touched down at the predicted height touchdown_height_m (thesis); 'contact': only on contact evidence (the vehicle stops descending while commanded down, or the rangefinder at its minimum), never motors off on the prediction alone")
     touchdown_stall_s: float = param(0.5, min=0.05, max=5.0, unit="s", doc="'contact': the height command below the vehicle yet the height above the pad not changing (|dh| < 0.05 m/s) for this long, below 0.5 m, is contact")
     touchdown_miss_m: float = param(0.25, min=0.05, max=5.0, unit="m", doc="'contact': predicted height this far below touchdown_height_m without contact = no deck where predicted: go around")
@@ -140,6 +141,10 @@ class TrackingParams:
                 raise ValueError(f"go_around_error_m {self.go_around_error_m:g} m must exceed the error the blind final "
                                  f"may start with ({blind_ok:g} m, descent_gate {self.descent_gate!r}): it would go around "
                                  "at once, again and again")
+        # A view floor at or above the height FINAL starts at would never apply: refuse it, not ignore it.
+        if self.final_view_floor_m > 0.0 and self.final_view_floor_m >= self.blind_height_m:
+            raise ValueError(f"final_view_floor_m {self.final_view_floor_m:g} m must be below blind_height_m "
+                             f"{self.blind_height_m:g} m (FINAL starts there, so the rule would never apply)")
 
 
 @dataclass(frozen=True)

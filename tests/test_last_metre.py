@@ -419,3 +419,55 @@ def test_on_the_deck_in_descent_with_the_pad_still_in_view_it_goes_final_not_bac
     assert -0.3 <= to_final[-1][0] - w.contact_t < 1.0, (to_final, w.contact_t)
     after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
     assert L.phase == Phase.LANDED and not any(tr[2] == Phase.ACQUISITION for tr in after), after
+    assert w.contact == "deck"
+    to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
+    assert to_final and "in DESCENT at" in to_final[-1][3] and "rangefinder at its minimum" in to_final[-1][3], to_final
+    # the sonar reads its minimum from ~8 cm above the feet: the rule fires about at contact, within 1 s
+    assert -0.3 <= to_final[-1][0] - w.contact_t < 1.0, (to_final, w.contact_t)
+    after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
+    assert L.phase == Phase.LANDED and not any(tr[2] == Phase.ACQUISITION for tr in after), after
+
+
+def _target_brakes_and_camera_narrows_when_final_starts(w: DeckWorld) -> None:
+    # the car brakes (3 m/s^2) as the blind descent begins, and the camera's view is narrow, so the pad
+    # leaves it within a few centimetres of drift: the estimate, without fixes, never sees the stop
+    w.target_brake_mps2 = 3.0
+    w.fov_half_deg = 8.0
+
+
+def test_the_pad_leaving_the_view_above_the_view_floor_in_final_is_a_go_around_not_a_blind_landing() -> None:
+    # The error rule (go_around_error_m) is set out of reach: only the view rule can save the landing.
+    outcomes = {}
+    for floor in (0.0, 0.45):
+        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                      deck_half_m=0.35, on_final=_target_brakes_and_camera_narrows_when_final_starts)
+        L = Lander(_tuned(go_around_error_m=3.0, final_view_floor_m=floor, descent_fix_max_age_s=0.3))
+        w.fly_until_landed(L, t_end=150.0)
+        outcomes[floor] = (w, L)
+    w, L = outcomes[0.0]
+    assert w.contact == "ground" or w.contact_err_m > 0.3, \
+        f"without the view floor this stop should put it off the deck ({w.contact}, {w.contact_err_m:.2f} m)"
+    w, L = outcomes[0.45]
+    reasons = [tr[3] for tr in L.transitions]
+    assert any(r.startswith("go-around: pad out of view") for r in reasons), reasons
+    assert w.contact != "ground", (w.contact, w.contact_err_m, reasons[-3:])
+    if w.contact == "deck":
+        assert w.contact_err_m < 0.35 and L.phase == Phase.LANDED, (w.contact_err_m, reasons[-3:])
+
+
+def test_a_centred_final_that_sees_the_pad_down_to_the_floor_lands_without_a_go_around() -> None:
+    # The view rule must not fire when the pad stays in view down to the floor (the point-mass camera
+    # loses it only 0.3 m above the pad, below the 0.45 m floor): one descent, no go-around.
+    w = DeckWorld(seed=3, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([1.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]))
+    L = Lander(_tuned(final_view_floor_m=0.45, descent_fix_max_age_s=0.3))
+    w.fly_until_landed(L, t_end=150.0)
+    reasons = [tr[3] for tr in L.transitions]
+    assert L.phase == Phase.LANDED and w.contact == "deck", reasons[-3:]
+    assert not any("go-around" in r for r in reasons), reasons
+
+
+def test_a_view_floor_at_or_above_the_blind_height_is_refused_with_the_reason() -> None:
+    import pytest
+
+    with pytest.raises(ValueError, match="final_view_floor_m 0.8 m must be below blind_height_m 0.8"):
+        _tuned(final_view_floor_m=0.8, blind_height_m=0.8)
