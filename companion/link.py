@@ -99,9 +99,11 @@ class RateMeter:
 
 
 
-# how often the signing clocks are stored while running (a replay of a command sent in the last
-# few seconds before a crash stays possible; at a clean shutdown nothing is lost)
+# how often the signing clocks are stored while running; a signed command is stored as it arrives
+# (LinkSide.on_message), so a crash after it cannot open a replay of it (at a clean shutdown nothing
+# is lost; a power cut can lose the last writes: they are not fsynced, see save_signing_state)
 _SIGNING_SAVE_PERIOD_S = 5.0
+_SIGNING_URGENT_MIN_S = 0.05
 
 
 class LinkSide:
@@ -188,9 +190,9 @@ class LinkSide:
                  if stored else "first start")
         self.save_signing_state(wait=True)
 
-    def save_signing_state(self, wait: bool = False) -> None:
-        """Store the links' signing clocks if they moved (every _SIGNING_SAVE_PERIOD_S, and at start-up and
-        shutdown with ``wait``, fsynced).
+    def save_signing_state(self, wait: bool = False, urgent: bool = False) -> None:
+        """Store the links' signing clocks if they moved (every _SIGNING_SAVE_PERIOD_S, at once when
+        ``urgent`` (a signed command arrived), and at start-up and shutdown with ``wait``, fsynced).
 
         The snapshot is taken here; the write (with its fsync: an SD card can take half a second
         under load) runs in a thread, never on the control loop.  A write that fails is warned
@@ -202,14 +204,21 @@ class LinkSide:
         if now == self._signing_saved:
             return
         t_now = self.clock()
-        if not wait and t_now - getattr(self, "_signing_saved_t", -math.inf) < _SIGNING_SAVE_PERIOD_S:
+        urgent = urgent or getattr(self, "_signing_urgent", False)
+        since = t_now - getattr(self, "_signing_saved_t", -math.inf)
+        if not wait and since < (_SIGNING_URGENT_MIN_S if urgent else _SIGNING_SAVE_PERIOD_S):
+            self._signing_urgent = urgent  # a flood of signed commands: one write per 50 ms, the rest on the tick
             return
-        self._signing_saved_t = t_now
         busy = getattr(self, "_signing_writer", None)
         if busy is not None and busy.is_alive():
             if not wait:
-                return  # the last write is still going: the next tick writes the newer state
+                # the last write is still going (a few ms): the next tick (1 Hz) writes the newer
+                # state, at once if this one was urgent
+                self._signing_urgent = urgent
+                return
             busy.join(5.0)
+        self._signing_saved_t = t_now
+        self._signing_urgent = False
         self._signing_saved = now
         t = threading.Thread(target=self._write_signing_state, args=(path, now, wait), name="signing-state", daemon=True)
         self._signing_writer = t
@@ -256,6 +265,11 @@ class LinkSide:
         mtype = msg.get_type()
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         from_ap = src == self.ap_sys and comp == self.ap_comp
+        if msg.get_msgId() in _MUST_BE_SIGNED and getattr(self, "_signing_state_file", None) is not None:
+            # Store the stream's timestamp before the command acts: with only the periodic save, a
+            # crash (SIGKILL, a watchdog restart) within _SIGNING_SAVE_PERIOD_S of a signed "land"
+            # left its timestamp unstored, and the recorded command was obeyed again after the restart.
+            self.save_signing_state(urgent=True)
         if from_ap:
             self.rates.count(mtype)
         handler = self._handlers.get(mtype)

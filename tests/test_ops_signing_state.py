@@ -77,50 +77,76 @@ def test_our_timestamp_never_goes_back_when_the_wall_clock_did(monkeypatch):
     assert later.signing_snapshot().timestamp > saved.timestamp
 
 
-def test_the_daemon_refuses_a_signed_command_replayed_after_its_restart(tmp_path) -> None:
-    state = tmp_path / "state" / "signing-state.json"
+def _signing_cfg(tmp_path):
     cfg = make_cfg()
-    cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"), signing_state=str(state),
-                              signing_key=str(tmp_path / "key"))  # only its presence matters here: the key is passed in
-    gcs = MavCodec(255, 190, signing_key=KEY)
+    return dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"),
+                               signing_state=str(tmp_path / "state" / "signing-state.json"),
+                               signing_key=str(tmp_path / "key"))  # only its presence matters here: the key is passed in
+
+
+async def _one_daemon(cfg, recorded: list[bytes], gcs: MavCodec | None, on_landing=None) -> None:
+    """A daemon on a fake autopilot link.  ``gcs`` given: send it a signed land command (kept in
+    ``recorded``) until it lands, then call ``on_landing()``; ``gcs`` None: replay ``recorded`` and
+    check the daemon refuses it."""
+    d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory, signing_key=KEY)
+    stop = asyncio.Event()
+    run = asyncio.ensure_future(d.run(stop))
+    while not d.endpoints:
+        await asyncio.sleep(0.01)
+    loop = asyncio.get_running_loop()
+    _, fake = await loop.create_datagram_endpoint(
+        lambda: RawKeepingAutopilot(d.autopilot_link.transport.local_port), local_addr=("127.0.0.1", 0))
+    feed = asyncio.ensure_future(fake.run())
+    try:
+        await wait_for(lambda: ready(d))
+        if gcs is None:
+            for dg in recorded:  # the attacker's copy of the land command, sent again
+                fake.tr.sendto(dg, fake.dst)
+            await asyncio.sleep(1.0)
+            assert not d.landing and fake.mode != OFFBOARD
+            assert d.signing_refused()["replayed"] >= 1
+        else:
+            for _ in range(30):  # like a GCS: retry while refused for "timesync not converged"
+                dg = _land(gcs)
+                recorded.append(dg)
+                fake.tr.sendto(dg, fake.dst)
+                await asyncio.sleep(0.3)
+                if d.landing:
+                    break
+            assert d.landing
+            if on_landing is not None:
+                on_landing()
+    finally:
+        feed.cancel()
+        stop.set()
+        await asyncio.wait_for(run, 5)
+        fake.tr.close()
+
+
+def test_the_daemon_refuses_a_signed_command_replayed_after_its_restart(tmp_path) -> None:
+    cfg = _signing_cfg(tmp_path)
+    state = tmp_path / "state" / "signing-state.json"
     recorded: list[bytes] = []
-
-    async def one_daemon(send_recorded: bool) -> tuple[Daemon, RawKeepingAutopilot]:
-        d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory, signing_key=KEY)
-        stop = asyncio.Event()
-        run = asyncio.ensure_future(d.run(stop))
-        while not d.endpoints:
-            await asyncio.sleep(0.01)
-        loop = asyncio.get_running_loop()
-        _, fake = await loop.create_datagram_endpoint(
-            lambda: RawKeepingAutopilot(d.autopilot_link.transport.local_port), local_addr=("127.0.0.1", 0))
-        feed = asyncio.ensure_future(fake.run())
-        try:
-            await wait_for(lambda: ready(d))
-            if send_recorded:
-                for dg in recorded:  # the attacker's copy of the land command, sent again
-                    fake.tr.sendto(dg, fake.dst)
-                await asyncio.sleep(1.0)
-                assert not d.landing and fake.mode != OFFBOARD
-                assert d.signing_refused()["replayed"] >= 1
-            else:
-                for _ in range(30):  # like a GCS: retry while refused for "timesync not converged"
-                    dg = _land(gcs)
-                    recorded.append(dg)
-                    fake.tr.sendto(dg, fake.dst)
-                    await asyncio.sleep(0.3)
-                    if d.landing:
-                        break
-                assert d.landing
-                await asyncio.sleep(1.2)  # a 1 Hz save after the command
-        finally:
-            feed.cancel()
-            stop.set()
-            await asyncio.wait_for(run, 5)
-            fake.tr.close()
-        return d, fake
-
-    asyncio.run(one_daemon(send_recorded=False))
+    asyncio.run(_one_daemon(cfg, recorded, MavCodec(255, 190, signing_key=KEY)))
     assert state.exists() and stat.S_IMODE(os.stat(state).st_mode) == 0o600
     assert load_signing_state(state)["autopilot"].streams  # the GCS's stream is stored
-    asyncio.run(one_daemon(send_recorded=True))
+    asyncio.run(_one_daemon(cfg, recorded, None))
+
+
+def test_a_crash_just_after_a_signed_command_does_not_open_a_replay_of_it(tmp_path) -> None:
+    """The state on disk within ~0.3 s of the land command (what a SIGKILL or a power-on watchdog
+    restart would leave, with no clean shutdown to save it) already holds the command's timestamp,
+    and a daemon restarted from it refuses the recorded command.  (The 5 s periodic save alone left
+    a few seconds after every command in which a crash reopened the replay.)"""
+    cfg = _signing_cfg(tmp_path)
+    state = tmp_path / "state" / "signing-state.json"
+    crashed = tmp_path / "at-the-crash.json"
+    recorded: list[bytes] = []
+
+    def crash_copy() -> None:
+        time.sleep(0.3)  # the write runs in a thread; the event loop is not needed for it
+        crashed.write_bytes(state.read_bytes())
+    asyncio.run(_one_daemon(cfg, recorded, MavCodec(255, 190, signing_key=KEY), on_landing=crash_copy))
+    state.write_bytes(crashed.read_bytes())  # the clean shutdown's save never happened
+    assert any(k[1] == 255 for k in load_signing_state(state)["autopilot"].streams), "the GCS stream was not stored as it arrived"
+    asyncio.run(_one_daemon(cfg, recorded, None))
