@@ -77,6 +77,11 @@ P = Phase
 # the rangefinder at its minimum this long in DESCENT: on the surface (or right over it), go FINAL
 _ON_SURFACE_S = 0.3
 _RANGE_STALL_S = 0.1
+#: the rangefinder this far above its minimum, on every reading for _OFF_SURFACE_S: the vehicle is off
+#: the surface it had under its feet (clears FINAL's "surface under the feet" latch; a dropped ping or
+#: a bounce of a few centimetres does not)
+_OFF_SURFACE_M = 0.15
+_OFF_SURFACE_S = 0.5
 
 
 @dataclass
@@ -112,6 +117,7 @@ class Lander:
         self._range: RangeSample | None = None
         self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
         self._range_low_since_s: float | None = None  # when that streak began
+        self._range_high_since_s: float | None = None  # when the streak of readings clearly above it began
         #: the autopilot's land detector (EXTENDED_SYS_STATE): its last state, and when it last
         #: changed to ON_GROUND (None = not on the ground since the last other state)
         self._ap_landed_state: LandedStateSample | None = None
@@ -217,6 +223,11 @@ class Lander:
                 self._range_low_since_s = None
             elif self._range_low_since_s is None:
                 self._range_low_since_s = float(s.t_s)
+            if d is not None and math.isfinite(d):  # a dropped ping neither starts nor ends the streak
+                if d <= s.min_m + _OFF_SURFACE_M:
+                    self._range_high_since_s = None
+                elif self._range_high_since_s is None:
+                    self._range_high_since_s = float(s.t_s)
             self._range = s
             if self.height.initialised:
                 self.height.on_range(s, self._att.matrix_at(s.t_s))
@@ -535,6 +546,9 @@ class Lander:
                                       f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
             self._touch_s = None
             self._final_range_min = True
+            # from where the vehicle is: a go-around's climb target (zigzag_hard: 1.8 m, set 0.3 s before
+            # at the deck) would otherwise lift it off the surface it was just found on
+            self._h_cmd = min(self._h_cmd, h)
             ph = P.FINAL
             lost = False
         if lost and ph in (P.TRACKING, P.DESCENT):
@@ -596,6 +610,7 @@ class Lander:
             self._dh_cmd = -tr.final_descent_rate_mps
             if self._range_at_min(t_s):
                 self._final_range_min = True  # latched for this FINAL (see _go_around_reason)
+            self._unlatch_if_off_surface(t_s)
             evidence = self._touched_down(t_s, h, dh)
             if evidence:
                 self._sm.go(t_s, P.LANDED, f"touched down ({evidence})")
@@ -656,6 +671,7 @@ class Lander:
         # a dropped ping on the deck must not re-arm the go-around.
         if self._range_at_min(t_s):
             self._final_range_min = True
+        self._unlatch_if_off_surface(t_s)
         if self._final_range_min:
             return ""
         if tr.go_around_error_m > 0.0:
@@ -678,6 +694,24 @@ class Lander:
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
             return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
         return ""
+
+    def _off_surface(self, t_s: float) -> bool:
+        """The rangefinder clearly above its minimum (``_OFF_SURFACE_M``) on every reading for
+        ``_OFF_SURFACE_S``, the last fresh: whatever surface was under the feet is not any more."""
+        rng = self._range
+        return (rng is not None and self._range_high_since_s is not None and t_s - rng.t_s < 0.3
+                and t_s - self._range_high_since_s >= _OFF_SURFACE_S)
+
+    def _unlatch_if_off_surface(self, t_s: float) -> None:
+        """Clear FINAL's "surface under the feet" latch once the rangefinder says the vehicle left it.
+
+        The latch stops the go-around (no climbing off a deck the vehicle may sit on) and makes the
+        FINAL timeout a touchdown.  Held after the vehicle climbed away it did both in the air:
+        zigzag_hard (go_around_sigma_k 2) went FINAL at the deck edge just after a go-around, climbed
+        to 1.1 m, drifted 17 m blind with the go-around off, and was "touched down" by the timeout
+        on the ground 17 m from the pad."""
+        if self._final_range_min and self._off_surface(t_s):
+            self._final_range_min = False
 
     def _range_at_min(self, t_s: float) -> bool:
         """Three rangefinder readings in a row at the sensor's minimum, the last fresh: a surface within min_m."""

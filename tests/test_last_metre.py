@@ -363,6 +363,37 @@ def test_a_sonar_at_its_minimum_blocks_the_go_around_for_the_rest_of_final() -> 
     assert L._go_around_reason(10.5, rel, np.zeros(3), 0.5, h_below) == ""  # latched for this FINAL, any rule
 
 
+def test_the_surface_latch_clears_once_the_rangefinder_says_the_vehicle_left_the_surface() -> None:
+    """The latch that stops the go-around (and makes FINAL's timeout a touchdown) must not outlive the
+    surface: after a go-around at the deck's edge a lockstep landing went FINAL on the sonar's minimum,
+    climbed to 1.1 m, drifted 17 m blind with the go-around off and was 'touched down' by the timeout on
+    the ground.  Readings clearly above the minimum for 0.5 s clear it; a bounce or a dropped ping not."""
+    import types
+
+    L = Lander(_tuned())
+    rel = types.SimpleNamespace(pos_sigma_m=np.array([0.01, 0.01, 0.01]))
+    far = 1.0  # an estimated error far beyond go_around_error_m: the rule fires whenever it may
+    for i in range(3):
+        L.on_range(RangeSample(10.0 + 0.05 * i, 0.2, min_m=0.2))
+    assert L._go_around_reason(10.1, rel, np.zeros(3), far, 0.3) == ""  # latched: a surface under the feet
+    t = 10.1
+    for d in (0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3):  # 0.6 s, 10 cm up: a bounce, still there
+        t += 0.05
+        L.on_range(RangeSample(t, d, min_m=0.2))
+    assert L._go_around_reason(t, rel, np.zeros(3), far, 0.3) == ""
+    for _ in range(6):  # 0.3 s clearly above the minimum, then a dropped ping: not yet
+        t += 0.05
+        L.on_range(RangeSample(t, 0.8, min_m=0.2))
+    L.on_range(RangeSample(t + 0.05, None, min_m=0.2))
+    assert L._go_around_reason(t + 0.05, rel, np.zeros(3), far, 0.7) == ""
+    t += 0.05
+    for _ in range(5):  # the climb goes on: 0.55 s above it in all
+        t += 0.05
+        L.on_range(RangeSample(t, 0.9, min_m=0.2))
+    assert L._go_around_reason(t, rel, np.zeros(3), far, 0.8).startswith("horizontal error"), "still latched in the air"
+    assert not L._final_range_min
+
+
 def test_final_that_times_out_on_a_surface_lands_instead_of_climbing_off_it() -> None:
     """A stall that is never confirmed (here: a 20 s stall rule, the sonar's shortcut off) used to end
     FINAL after final_timeout_s with a 5 m climb to re-acquire -- a take-off from the deck the vehicle
@@ -412,13 +443,6 @@ def test_on_the_deck_in_descent_with_the_pad_still_in_view_it_goes_final_not_bac
                   vision_z_bias_m=-1.5)
     L = Lander(_tuned(final_timeout_s=3.0))
     w.fly_until_landed(L, t_end=90.0)
-    assert w.contact == "deck"
-    to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
-    assert to_final and "in DESCENT at" in to_final[-1][3] and "rangefinder at its minimum" in to_final[-1][3], to_final
-    # the sonar reads its minimum from ~8 cm above the feet: the rule fires about at contact, within 1 s
-    assert -0.3 <= to_final[-1][0] - w.contact_t < 1.0, (to_final, w.contact_t)
-    after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
-    assert L.phase == Phase.LANDED and not any(tr[2] == Phase.ACQUISITION for tr in after), after
     assert w.contact == "deck"
     to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
     assert to_final and "in DESCENT at" in to_final[-1][3] and "rangefinder at its minimum" in to_final[-1][3], to_final
