@@ -82,6 +82,9 @@ _RANGE_STALL_S = 0.1
 #: a bounce of a few centimetres does not)
 _OFF_SURFACE_M = 0.15
 _OFF_SURFACE_S = 0.5
+#: tracking.deck_edge_m: the surface under the vehicle below the pad on every reading this long (3-4
+#: sonar readings at 20-25 Hz: one false long echo is not an edge)
+_DECK_EDGE_S = 0.15
 
 
 @dataclass
@@ -118,6 +121,10 @@ class Lander:
         self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
         self._range_low_since_s: float | None = None  # when that streak began
         self._range_high_since_s: float | None = None  # when the streak of readings clearly above it began
+        #: tracking.deck_edge_m: when the streak of readings putting the surface below the pad began, and
+        #: the last such depth (the surface's height below the pad, m)
+        self._below_pad_since_s: float | None = None
+        self._below_pad_m = 0.0
         #: the autopilot's land detector (EXTENDED_SYS_STATE): its last state, and when it last
         #: changed to ON_GROUND (None = not on the ground since the last other state)
         self._ap_landed_state: LandedStateSample | None = None
@@ -230,7 +237,10 @@ class Lander:
                     self._range_high_since_s = float(s.t_s)
             self._range = s
             if self.height.initialised:
-                self.height.on_range(s, self._att.matrix_at(s.t_s))
+                R = self._att.matrix_at(s.t_s)
+                if self.cfg.tracking.deck_edge_m > 0.0:
+                    self._track_surface_below_pad(s, R)
+                self.height.on_range(s, R)
 
     def on_landed_state(self, s: LandedStateSample) -> None:
         """The autopilot's own land detector (EXTENDED_SYS_STATE.landed_state): contact evidence."""
@@ -674,6 +684,9 @@ class Lander:
         self._unlatch_if_off_surface(t_s)
         if self._final_range_min:
             return ""
+        if tr.deck_edge_m > 0.0 and self._past_deck_edge(t_s):
+            return (f"rangefinder puts the surface {self._below_pad_m:.2f} m below the pad at {h:.2f} m: "
+                    f"past the deck's edge")
         if tr.go_around_error_m > 0.0:
             e = err
             sig = float(np.max(rel.pos_sigma_m[:2]))
@@ -694,6 +707,39 @@ class Lander:
         if tr.touchdown_confirm == "contact" and h < tr.touchdown_height_m - tr.touchdown_miss_m:
             return f"no contact {tr.touchdown_miss_m:.2f} m below the predicted deck"
         return ""
+
+    def _track_surface_below_pad(self, s: RangeSample, R_e_q: np.ndarray | None) -> None:
+        """``tracking.deck_edge_m``: how far below the pad the rangefinder puts the surface under the
+        vehicle, ``d cos(tilt) - h`` with h the height filter's CG height above the pad *before* this
+        reading is fused; a streak of readings beyond the threshold is the evidence (``_past_deck_edge``).
+
+        Over the deck the sonar sees the pad's own surface (about 0 m below it); past the edge of a
+        raised deck it sees the ground (the deck's height below it).  zigzag_hard (0.3 m deck): the
+        reading jumped 0.25 -> 0.53 m at 0.19 m while the blind estimate still put the pad 0.11 m
+        away; the height filter refused the jump (NIS) and the vehicle touched the ground 3 s later,
+        4.7 m from the pad."""
+        d = s.distance_m
+        if d is None or not math.isfinite(d):
+            return  # a dropped ping neither starts nor ends the streak
+        if d <= s.min_m + 0.02 or d >= s.max_m - 0.02 or self.cfg.height_source != "height_filter":
+            self._below_pad_since_s = None  # at the minimum a surface is right there; at the maximum no echo
+            return
+        st = self.height.predict(s.t_s)
+        if st is None or not math.isfinite(st.z_m):
+            return
+        tilt_cos = 1.0 if R_e_q is None else float(np.clip(np.asarray(R_e_q)[2, 2], 0.0, 1.0))
+        below = float(d) * tilt_cos - float(st.z_m)
+        if below > self.cfg.tracking.deck_edge_m:
+            self._below_pad_m = below
+            if self._below_pad_since_s is None:
+                self._below_pad_since_s = float(s.t_s)
+        else:
+            self._below_pad_since_s = None
+
+    def _past_deck_edge(self, t_s: float) -> bool:
+        rng = self._range
+        return (rng is not None and self._below_pad_since_s is not None and t_s - rng.t_s < 0.3
+                and rng.t_s - self._below_pad_since_s >= _DECK_EDGE_S)
 
     def _off_surface(self, t_s: float) -> bool:
         """The rangefinder clearly above its minimum (``_OFF_SURFACE_M``) on every reading for

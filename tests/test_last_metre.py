@@ -495,3 +495,32 @@ def test_a_view_floor_at_or_above_the_blind_height_is_refused_with_the_reason() 
 
     with pytest.raises(ValueError, match="final_view_floor_m 0.8 m must be below blind_height_m 0.8"):
         _tuned(final_view_floor_m=0.8, blind_height_m=0.8)
+
+
+def test_the_rangefinder_seeing_the_ground_past_the_decks_edge_is_a_go_around() -> None:
+    """tracking.deck_edge_m: the car brakes under the blind final and the vehicle drifts past the edge
+    of its raised deck (0.3 m); the error rule is set out of reach, so only the sonar's evidence -- the
+    surface now 0.3 m below the pad -- can stop the descent onto the ground."""
+    outcomes = {}
+    for edge in (0.0, 0.15):
+        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                      deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+        L = Lander(_tuned(go_around_error_m=3.0, deck_edge_m=edge))
+        w.fly_until_landed(L, t_end=150.0)
+        outcomes[edge] = (w, L)
+    w, L = outcomes[0.0]
+    assert w.contact == "ground", f"control: without the rule the vehicle should land beside the deck ({w.contact}, {w.contact_err_m:.2f} m)"
+    w, L = outcomes[0.15]
+    reasons = [tr[3] for tr in L.transitions]
+    assert any(r.startswith("go-around: rangefinder puts the surface 0.") and "past the deck's edge" in r for r in reasons), reasons
+    assert w.contact != "ground", (w.contact, w.contact_err_m, reasons[-3:])
+
+
+def test_a_centred_landing_on_a_raised_deck_never_sees_an_edge() -> None:
+    # over the deck the sonar reads the pad's own surface: no go-around, one final, on the deck
+    w = DeckWorld(seed=3, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([1.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]))
+    L = Lander(_tuned(deck_edge_m=0.15))
+    w.fly_until_landed(L, t_end=150.0)
+    reasons = [tr[3] for tr in L.transitions]
+    assert L.phase == Phase.LANDED and w.contact == "deck", reasons[-3:]
+    assert not any("go-around" in r for r in reasons), reasons
