@@ -682,11 +682,16 @@ class Lander:
         if self._range_at_min(t_s):
             self._final_range_min = True
         self._unlatch_if_off_surface(t_s)
-        if self._final_range_min:
-            return ""
         if tr.deck_edge_m > 0.0 and self._past_deck_edge(t_s):
+            # Before the latch: the surface that was under the feet is not any more (zigzag_hard seed 2:
+            # the sonar at its minimum over the deck's edge for ~0.15 s latched it, then read the ground
+            # 0.3 m below the pad, and the vehicle landed on the ground 1.6 m off with the go-around off).
+            # A stall in progress (above) still wins: a vehicle sitting on the deck is not lifted off it.
+            self._final_range_min = False
             return (f"rangefinder puts the surface {self._below_pad_m:.2f} m below the pad at {h:.2f} m: "
                     f"past the deck's edge")
+        if self._final_range_min:
+            return ""
         if tr.go_around_error_m > 0.0:
             e = err
             sig = float(np.max(rel.pos_sigma_m[:2]))

@@ -524,3 +524,32 @@ def test_a_centred_landing_on_a_raised_deck_never_sees_an_edge() -> None:
     reasons = [tr[3] for tr in L.transitions]
     assert L.phase == Phase.LANDED and w.contact == "deck", reasons[-3:]
     assert not any("go-around" in r for r in reasons), reasons
+
+
+def test_the_deck_edge_clears_the_surface_latch_a_brush_of_the_edge_set() -> None:
+    """zigzag_hard seed 2: the sonar read its minimum over the deck's edge (latched: no go-around), then
+    the ground 0.3 m below the pad; the vehicle landed beside the deck.  The edge evidence wins over the
+    latch (not over a stall in progress: a vehicle sitting on the deck is never lifted off it)."""
+    import types
+
+    L = Lander(_tuned(deck_edge_m=0.15))
+    z_pad_m = [0.2]  # the height filter's CG height above the pad, as the test sets it
+    L.height = types.SimpleNamespace(initialised=True, on_range=lambda s, R=None: None,
+                                     predict=lambda t: types.SimpleNamespace(z_m=z_pad_m[0]))
+    rel = types.SimpleNamespace(pos_sigma_m=np.array([0.01, 0.01, 0.01]))
+    t = 10.0
+    for _ in range(3):  # the deck's edge right under the sonar: its minimum, three times
+        t += 0.05
+        L.on_range(RangeSample(t, 0.2, min_m=0.2))
+    assert L._go_around_reason(t, rel, np.zeros(3), 0.05, 0.2) == "" and L._final_range_min
+    z_pad_m[0] = 0.15
+    t += 0.05
+    L.on_range(RangeSample(t, 0.45, min_m=0.2))  # one long echo: not an edge yet
+    assert L._go_around_reason(t, rel, np.zeros(3), 0.05, 0.15) == ""
+    for _ in range(3):  # the ground, 0.3 m below the pad, for 0.15 s
+        t += 0.05
+        L.on_range(RangeSample(t, 0.45, min_m=0.2))
+    why = L._go_around_reason(t, rel, np.zeros(3), 0.05, 0.15)
+    assert why.startswith("rangefinder puts the surface 0.30 m below the pad") and "edge" in why, why
+    L._touch_s = t  # a stall in progress: the edge never lifts a vehicle that sits still
+    assert L._go_around_reason(t + 0.01, rel, np.zeros(3), 0.05, 0.15) == ""
