@@ -102,7 +102,10 @@ class HeightController:
     params: HeightParams
     integral: float = 0.0
 
-    def update(self, dt_s: float, z_cmd: float, z: float, dz_cmd: float, dz: float, integrate: bool = True) -> float:
+    def update(self, dt_s: float, z_cmd: float, z: float, dz_cmd: float, dz: float, integrate: bool = True,
+               accel_ff_mps2: float = 0.0) -> float:
+        """(3.26) as an acceleration demand; ``accel_ff_mps2`` is the command's own acceleration (a
+        flare's deceleration, guidance/descent_profile.py), added before the bound."""
         p = self.params
         e = z_cmd - z
         de = dz_cmd - dz
@@ -112,6 +115,8 @@ class HeightController:
             lim = p.integrator_limit_mps2 / p.k_z_i
             self.integral = max(-lim, min(lim, self.integral + e * dt_s))
         a = p.k_z_p * e + p.k_z_i * self.integral + p.k_z_d * de
+        if accel_ff_mps2:
+            a += accel_ff_mps2
         return max(-p.max_down_accel_mps2, min(p.max_up_accel_mps2, a))
 
     def climb_rate(self, z_cmd: float, z: float, dz_cmd: float) -> float:

@@ -58,6 +58,7 @@ from estimation.relative import (
     yaw_rate_from_body_rates,
 )
 from guidance.acquisition import AcquisitionController
+from guidance.descent_profile import DescentProfile
 from guidance.envelope import adapted_v_m, approach_cap_mps, envelope_of
 from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
@@ -593,6 +594,7 @@ class Lander:
             self._sm.go(t_s, P.DESCENT, f"aligned: horizontal error {err:.2f} m < {tr.descent_error_m:.2f} m, descending")
             self._ramp.z_cmd_m = self._h_cmd
             ph = P.DESCENT
+        a_ff = 0.0  # the descent profile's acceleration feed-forward (guidance/descent_profile.py)
         fix_age = math.inf if self._last_seen_s is None else t_s - self._last_seen_s
         stale_fix = tr.descent_fix_max_age_s > 0.0 and fix_age > tr.descent_fix_max_age_s
         # after a go-around nothing descends again before a fix taken since (not on the prediction that drifted)
@@ -601,8 +603,18 @@ class Lander:
             # Without a fresh fix the ramp holds (an infinite error freezes it): a pad that left the view
             # low is re-found by holding, or counted lost, never chased down on the prediction.
             hold = stale_fix or not fix_since_ga
-            self._h_cmd = self._ramp.update(dt, math.inf if hold else gate_err, height_m=h)
-            self._dh_cmd = 0.0 if self._ramp.frozen else -tr.descent_rate_mps
+            prof = self._profile
+            floor = self._range.min_m if self._range is not None else 0.0
+            rate = prof.rate_mps(h, floor) if prof.on and h < tr.low_height_m else tr.descent_rate_mps
+            self._h_cmd = self._ramp.update(dt, math.inf if hold else gate_err, rate_mps=rate, height_m=h)
+            self._dh_cmd = 0.0 if self._ramp.frozen else -rate
+            if prof.on and not self._ramp.frozen and h < prof.flare_top_m(floor) and self._h_cmd <= h + 0.05:
+                # in the flare, velocity mode: the command follows the vehicle (no P push from a ramp
+                # that ran ahead of it, which carried the band's rate into the deck); the rate and the
+                # flare's deceleration are the loop's reference.  Not while the command is above the
+                # vehicle: a go-around's climb must not be cancelled by the next fix.
+                self._ramp.z_cmd_m = self._h_cmd = h
+                a_ff = prof.accel_ff_mps2(h, -dh, floor)
             # 'contact': going blind is the commitment; only while the error predicted at contact is small,
             # on a fresh fix, and with the height command down at the vehicle (after a go-around's climb
             # the ramp must have come back down first: FINAL lowers the command from where it is)
@@ -616,8 +628,14 @@ class Lander:
             # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
             # freezing here: hovering blind near the deck lets the prediction drift and the height
             # loop sag into the deck.
-            self._h_cmd -= tr.final_descent_rate_mps * dt
-            self._dh_cmd = -tr.final_descent_rate_mps
+            prof = self._profile
+            floor = self._range.min_m if self._range is not None else 0.0
+            rate = prof.rate_mps(h, floor) if prof.on else tr.final_descent_rate_mps
+            self._h_cmd -= rate * dt
+            self._dh_cmd = -rate
+            if prof.on and h < prof.flare_top_m(floor) and self._h_cmd <= h + 0.05:
+                self._h_cmd = h  # in the flare, velocity mode (as in DESCENT)
+                a_ff = prof.accel_ff_mps2(h, -dh, floor)
             if self._range_at_min(t_s):
                 self._final_range_min = True  # latched for this FINAL (see _go_around_reason)
             self._unlatch_if_off_surface(t_s)
@@ -647,7 +665,7 @@ class Lander:
 
         u_q0 = self._trk.update(dt, p_r, rel.v_rel_q0_mps, v_s, psi, self._wind_e(),
                                 a_target_q0=rel.accel_bias_q0_mps2 if self.cfg.relative.target_model == "singer" else None)  # (3.16)-(3.18)
-        a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh)
+        a_z = self._hctl.update(dt, self._h_cmd, h, self._dh_cmd, dh, accel_ff_mps2=a_ff)
         self._status.update({"height_m": h, "height_cmd_m": self._h_cmd, "horiz_err_m": err,
                              "descent_frozen": float(self._ramp.frozen and ph == P.DESCENT)})
         reason = self._sm.reason
@@ -860,6 +878,7 @@ class Lander:
         self._acq = AcquisitionController(c.acquisition, m, self._drag)
         self._trk = TrackingController(c.tracking, m, self._drag)
         self._hctl = HeightController(c.height)
+        self._profile = DescentProfile.from_params(c.tracking)
         self._ramp = DescentRamp(c.tracking, c.tracking.tracking_height_m)
         self._search_offset = np.zeros(2)
         self._z_cmd_e = c.height.cruise_height_m
