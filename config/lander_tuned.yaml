@@ -29,6 +29,7 @@ tracking:
   go_around_error_m: 0.30      # in FINAL: climb back when the estimated error > 0.3 m (a 1 m deck: 0.2 m of margin)
   touchdown_confirm: contact
   descent_fix_max_age_s: 0.3   # descend (and go blind) only on a pad fix at most 0.3 s old: never chase the prediction down
+  deck_edge_m: 0.15            # go around when the sonar sees the surface > 0.15 m below the pad: past a raised deck's edge
 relative:
   target_model: singer        # the target's manoeuvre acceleration as a Singer state (sigma 1 m/s^2, tau 2 s)
   estimate_time_offset: true  # camera stamp -> capture offset estimated online (thesis 4.2.3 done in flight)

@@ -30,6 +30,7 @@ tracking:
   go_around_error_m: 0.0      # the last metre as before: blind final always continues,
   touchdown_confirm: predicted # motors off at the predicted touchdown height
   descent_fix_max_age_s: 0.0  # and the descent ramps on the prediction until the pad counts as lost
+  deck_edge_m: 0.0            # and the rangefinder's view past the deck's edge is not used
 wind:
   tau_s: 0.5
 relative:

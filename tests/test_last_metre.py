@@ -279,6 +279,7 @@ def test_lander_tuned_flies_the_last_metre_rules_and_the_legacy_config_the_old_o
     tuned, legacy = load_lander_config("lander_tuned"), load_lander_config("lander_tuned_legacy")
     assert tuned.tracking.touchdown_confirm == "contact" and tuned.tracking.go_around_error_m > 0
     assert legacy.tracking.touchdown_confirm == "predicted" and legacy.tracking.go_around_error_m == 0
+    assert tuned.tracking.deck_edge_m > 0 and legacy.tracking.deck_edge_m == 0
     thesis = LanderConfig()
     assert thesis.tracking.touchdown_confirm == "predicted" and thesis.tracking.go_around_error_m == 0
 
