@@ -266,10 +266,15 @@ class LinkSide:
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         from_ap = src == self.ap_sys and comp == self.ap_comp
         if msg.get_msgId() in _MUST_BE_SIGNED and getattr(self, "_signing_state_file", None) is not None:
-            # Store the stream's timestamp before the command acts: with only the periodic save, a
-            # crash (SIGKILL, a watchdog restart) within _SIGNING_SAVE_PERIOD_S of a signed "land"
-            # left its timestamp unstored, and the recorded command was obeyed again after the restart.
+            # Start storing the stream's timestamp before the command acts (the write, a few ms, runs
+            # in a thread): with only the periodic save, a crash (SIGKILL, a watchdog restart) within
+            # _SIGNING_SAVE_PERIOD_S of a signed "land" left its timestamp unstored, and the recorded
+            # command was obeyed again after the restart.
             self.save_signing_state(urgent=True)
+        elif getattr(self, "_signing_urgent", False):
+            # a command's save deferred (one write per 50 ms, or one still running): flushed by the next
+            # message (attitude streams at 50-100 Hz), not by the 1 Hz tick
+            self.save_signing_state()
         if from_ap:
             self.rates.count(mtype)
         handler = self._handlers.get(mtype)

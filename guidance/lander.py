@@ -89,6 +89,30 @@ _DECK_EDGE_S = 0.15
 
 
 @dataclass
+class _Streak:
+    """Consecutive *valid* rangefinder readings meeting a condition: when the streak began, its last
+    reading, how many.  A dropped ping (no echo: a real sonar on the deck reads None below its
+    minimum) neither extends nor ends it -- one long echo followed by silence is not a streak."""
+
+    since_s: float | None = None
+    last_s: float = -math.inf
+    n: int = 0
+
+    def hit(self, t_s: float) -> None:
+        if self.since_s is None:
+            self.since_s, self.n = t_s, 0
+        self.last_s, self.n = t_s, self.n + 1
+
+    def reset(self) -> None:
+        self.since_s, self.n = None, 0
+
+    def held(self, t_s: float, min_s: float, min_n: int) -> bool:
+        """At least ``min_n`` readings spanning ``min_s``, the last one fresh (< 0.3 s old)."""
+        return (self.since_s is not None and self.n >= min_n and self.last_s - self.since_s >= min_s
+                and t_s - self.last_s < 0.3)
+
+
+@dataclass
 class _Inertial:
     """Latest vehicle / target inertial estimates, extrapolated at constant velocity to the query time."""
 
@@ -121,11 +145,12 @@ class Lander:
         self._range: RangeSample | None = None
         self._range_low_n = 0  # consecutive rangefinder readings at the sensor's minimum
         self._range_low_since_s: float | None = None  # when that streak began
-        self._range_high_since_s: float | None = None  # when the streak of readings clearly above it began
-        #: tracking.deck_edge_m: when the streak of readings putting the surface below the pad began, and
-        #: the last such depth (the surface's height below the pad, m)
-        self._below_pad_since_s: float | None = None
+        self._range_high = _Streak()  # valid readings clearly above it (off the surface)
+        #: tracking.deck_edge_m: valid readings putting the surface below the pad, the last such depth (m),
+        #: and the sonar offset b_sonar at this FINAL's start (what "at the pad's level" reads as)
+        self._below_pad = _Streak()
         self._below_pad_m = 0.0
+        self._b_sonar_ref_m = 0.0
         #: the autopilot's land detector (EXTENDED_SYS_STATE): its last state, and when it last
         #: changed to ON_GROUND (None = not on the ground since the last other state)
         self._ap_landed_state: LandedStateSample | None = None
@@ -233,9 +258,9 @@ class Lander:
                 self._range_low_since_s = float(s.t_s)
             if d is not None and math.isfinite(d):  # a dropped ping neither starts nor ends the streak
                 if d <= s.min_m + _OFF_SURFACE_M:
-                    self._range_high_since_s = None
-                elif self._range_high_since_s is None:
-                    self._range_high_since_s = float(s.t_s)
+                    self._range_high.reset()
+                else:
+                    self._range_high.hit(float(s.t_s))
             self._range = s
             if self.height.initialised:
                 R = self._att.matrix_at(s.t_s)
@@ -557,6 +582,7 @@ class Lander:
                                       f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
             self._touch_s = None
             self._final_range_min = True
+            self._start_final_surface_reference()
             # from where the vehicle is: a go-around's climb target (zigzag_hard: 1.8 m, set 0.3 s before
             # at the deck) would otherwise lift it off the surface it was just found on
             self._h_cmd = min(self._h_cmd, h)
@@ -623,6 +649,7 @@ class Lander:
                 self._sm.go(t_s, P.FINAL, f"below {tr.blind_height_m:.2f} m: blind final descent on prediction")
                 self._touch_s = None  # a stall timer from an earlier FINAL must not carry over
                 self._final_range_min = False  # nor the rangefinder's "surface under the feet"
+                self._start_final_surface_reference()
                 ph = P.FINAL
         if ph == P.FINAL:
             # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
@@ -745,31 +772,37 @@ class Lander:
         if d is None or not math.isfinite(d):
             return  # a dropped ping neither starts nor ends the streak
         if d <= s.min_m + 0.02 or d >= s.max_m - 0.02 or self.cfg.height_source != "height_filter":
-            self._below_pad_since_s = None  # at the minimum a surface is right there; at the maximum no echo
+            self._below_pad.reset()  # at the minimum a surface is right there; at the maximum no echo
             return
+        if self._sm.phase != P.FINAL or R_e_q is None:
+            return  # evidence only in FINAL, from its reference; no attitude: no tilt correction, skip
         st = self.height.predict(s.t_s)
         if st is None or not math.isfinite(st.z_m):
             return
-        tilt_cos = 1.0 if R_e_q is None else float(np.clip(np.asarray(R_e_q)[2, 2], 0.0, 1.0))
-        below = float(d) * tilt_cos - float(st.z_m)
+        tilt_cos = float(np.clip(np.asarray(R_e_q)[2, 2], 0.0, 1.0))
+        below = float(d) * tilt_cos - float(st.z_m) - self._b_sonar_ref_m
         if below > self.cfg.tracking.deck_edge_m:
             self._below_pad_m = below
-            if self._below_pad_since_s is None:
-                self._below_pad_since_s = float(s.t_s)
+            self._below_pad.hit(float(s.t_s))
         else:
-            self._below_pad_since_s = None
+            self._below_pad.reset()
 
     def _past_deck_edge(self, t_s: float) -> bool:
-        rng = self._range
-        return (rng is not None and self._below_pad_since_s is not None and t_s - rng.t_s < 0.3
-                and rng.t_s - self._below_pad_since_s >= _DECK_EDGE_S)
+        return self._below_pad.held(t_s, _DECK_EDGE_S, 3)
+
+    def _start_final_surface_reference(self) -> None:
+        """At FINAL's start (the pad just in view, the vehicle over it): the sonar's offset b_sonar as
+        the reading "at the pad's level" (a sonar mounted off the CG, the pad's thickness, the camera
+        height's error), and no deck-edge streak from before.  A reference taken later would follow
+        the edge itself: the height filter captures a confirmed new sonar level into b_sonar."""
+        st = self.height.state if self.height.initialised else None
+        self._b_sonar_ref_m = float(st.b_sonar_m) if st is not None and math.isfinite(st.b_sonar_m) else 0.0
+        self._below_pad.reset()
 
     def _off_surface(self, t_s: float) -> bool:
         """The rangefinder clearly above its minimum (``_OFF_SURFACE_M``) on every reading for
         ``_OFF_SURFACE_S``, the last fresh: whatever surface was under the feet is not any more."""
-        rng = self._range
-        return (rng is not None and self._range_high_since_s is not None and t_s - rng.t_s < 0.3
-                and t_s - self._range_high_since_s >= _OFF_SURFACE_S)
+        return self._range_high.held(t_s, _OFF_SURFACE_S, 5)
 
     def _unlatch_if_off_surface(self, t_s: float) -> None:
         """Clear FINAL's "surface under the feet" latch once the rangefinder says the vehicle left it.

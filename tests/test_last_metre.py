@@ -536,9 +536,15 @@ def test_the_deck_edge_clears_the_surface_latch_a_brush_of_the_edge_set() -> Non
     L = Lander(_tuned(deck_edge_m=0.15))
     z_pad_m = [0.2]  # the height filter's CG height above the pad, as the test sets it
     L.height = types.SimpleNamespace(initialised=True, on_range=lambda s, R=None: None,
-                                     predict=lambda t: types.SimpleNamespace(z_m=z_pad_m[0]))
+                                     predict=lambda t: types.SimpleNamespace(z_m=z_pad_m[0]),
+                                     state=types.SimpleNamespace(b_sonar_m=0.0))
     rel = types.SimpleNamespace(pos_sigma_m=np.array([0.01, 0.01, 0.01]))
     t = 10.0
+    for k in range(101):  # level, 100 Hz: the tilt correction needs the attitude at each reading
+        L.on_attitude(_att(t + 0.01 * k, Rotation.identity()))
+    for ph in (Phase.RENDEZVOUS, Phase.ACQUISITION, Phase.TRACKING, Phase.DESCENT, Phase.FINAL):
+        L._sm.go(t, ph, "test")
+    L._start_final_surface_reference()
     for _ in range(3):  # the deck's edge right under the sonar: its minimum, three times
         t += 0.05
         L.on_range(RangeSample(t, 0.2, min_m=0.2))
@@ -554,3 +560,33 @@ def test_the_deck_edge_clears_the_surface_latch_a_brush_of_the_edge_set() -> Non
     assert why.startswith("rangefinder puts the surface 0.30 m below the pad") and "edge" in why, why
     L._touch_s = t  # a stall in progress: the edge never lifts a vehicle that sits still
     assert L._go_around_reason(t + 0.01, rel, np.zeros(3), 0.05, 0.15) == ""
+
+
+def test_one_long_echo_then_silence_is_not_an_edge_nor_off_the_surface() -> None:
+    """A real sonar on the deck reads None below its minimum (companion/telemetry.py): one multipath
+    echo followed by dropped pings must neither fire the deck-edge go-around nor clear the surface
+    latch -- either would lift a vehicle off the deck it sits on."""
+    import types
+
+    L = Lander(_tuned(deck_edge_m=0.15))
+    L.height = types.SimpleNamespace(initialised=True, on_range=lambda s, R=None: None,
+                                     predict=lambda t: types.SimpleNamespace(z_m=0.12),
+                                     state=types.SimpleNamespace(b_sonar_m=0.0))
+    rel = types.SimpleNamespace(pos_sigma_m=np.array([0.01, 0.01, 0.01]))
+    t = 10.0
+    for k in range(201):
+        L.on_attitude(_att(t + 0.01 * k, Rotation.identity()))
+    for ph in (Phase.RENDEZVOUS, Phase.ACQUISITION, Phase.TRACKING, Phase.DESCENT, Phase.FINAL):
+        L._sm.go(t, ph, "test")
+    L._start_final_surface_reference()
+    for _ in range(3):
+        t += 0.05
+        L.on_range(RangeSample(t, 0.2, min_m=0.2))
+    assert L._go_around_reason(t, rel, np.zeros(3), 0.5, 0.12) == "" and L._final_range_min
+    t += 0.05
+    L.on_range(RangeSample(t, 0.9, min_m=0.2))  # one long echo (multipath)
+    for _ in range(12):  # then 0.6 s of dropped pings
+        t += 0.05
+        L.on_range(RangeSample(t, None, min_m=0.2))
+        assert L._go_around_reason(t, rel, np.zeros(3), 0.5, 0.12) == "", t
+    assert L._final_range_min, "the latch was cleared by one echo"
