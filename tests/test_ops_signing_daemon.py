@@ -26,9 +26,12 @@ class RawKeepingAutopilot(FakeAutopilot):
         super().datagram_received(data, addr)
 
 
-async def _signed_daemon(body) -> None:
-    cfg = make_cfg()
-    cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"))
+async def _signed_daemon(body, cfg=None) -> None:
+    """A signing daemon (fake core and camera) on a raw-keeping fake autopilot; ``body(d, fake)`` runs
+    against it.  ``cfg``: the daemon's config (default: the test config with the fake camera)."""
+    if cfg is None:
+        cfg = make_cfg()
+        cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, source="fake"))
     d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory, signing_key=KEY)
     stop = asyncio.Event()
     run = asyncio.ensure_future(d.run(stop))

@@ -19,8 +19,8 @@ from companion.adapters.px4 import OFFBOARD
 from companion.daemon import Daemon
 from companion.mavlink_codec import MavCodec, mavlink
 from companion.signing_state import SigningState, load_signing_state, save_signing_state
-from test_companion_daemon import FakeCore, fake_camera_factory, make_cfg, ready, wait_for
-from test_ops_signing_daemon import KEY, RawKeepingAutopilot
+from test_companion_daemon import make_cfg, ready, wait_for
+from test_ops_signing_daemon import KEY, _signed_daemon
 
 
 def _land(gcs: MavCodec) -> bytes:
@@ -88,16 +88,7 @@ async def _one_daemon(cfg, recorded: list[bytes], gcs: MavCodec | None, on_landi
     """A daemon on a fake autopilot link.  ``gcs`` given: send it a signed land command (kept in
     ``recorded``) until it lands, then call ``on_landing()``; ``gcs`` None: replay ``recorded`` and
     check the daemon refuses it."""
-    d = Daemon(cfg, core_factory=FakeCore, camera_factory=fake_camera_factory, signing_key=KEY)
-    stop = asyncio.Event()
-    run = asyncio.ensure_future(d.run(stop))
-    while not d.endpoints:
-        await asyncio.sleep(0.01)
-    loop = asyncio.get_running_loop()
-    _, fake = await loop.create_datagram_endpoint(
-        lambda: RawKeepingAutopilot(d.autopilot_link.transport.local_port), local_addr=("127.0.0.1", 0))
-    feed = asyncio.ensure_future(fake.run())
-    try:
+    async def body(d: Daemon, fake) -> None:
         await wait_for(lambda: ready(d))
         if gcs is None:
             for dg in recorded:  # the attacker's copy of the land command, sent again
@@ -116,11 +107,7 @@ async def _one_daemon(cfg, recorded: list[bytes], gcs: MavCodec | None, on_landi
             assert d.landing
             if on_landing is not None:
                 on_landing()
-    finally:
-        feed.cancel()
-        stop.set()
-        await asyncio.wait_for(run, 5)
-        fake.tr.close()
+    await _signed_daemon(body, cfg)
 
 
 def test_the_daemon_refuses_a_signed_command_replayed_after_its_restart(tmp_path) -> None:
