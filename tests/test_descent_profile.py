@@ -83,10 +83,9 @@ def test_off_by_default_and_in_every_shipped_config() -> None:
 def test_a_go_around_in_the_flare_still_climbs_and_lands_on_the_deck() -> None:
     """The flare's velocity mode puts the height command at the vehicle; a go-around (a target braking
     under the blind final) sets it 1 m above, and the next fix must not pull it back down."""
-    from test_last_metre import _target_brakes_to_a_stop_when_final_starts, _tuned
+    from test_last_metre import _braking_deck_world, _tuned
 
-    w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                  deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+    w = _braking_deck_world()
     L = Lander(_tuned(go_around_error_m=0.2, low_descent_rate_mps=0.8, touchdown_rate_mps=0.3, flare_gain_per_s=2.0))
     heights: list[tuple[float, float]] = []
     orig_step = L.step

@@ -228,11 +228,16 @@ def _target_brakes_to_a_stop_when_final_starts(w: DeckWorld) -> None:
     w.target_brake_mps2 = 3.0
 
 
+def _braking_deck_world(on_final=_target_brakes_to_a_stop_when_final_starts) -> DeckWorld:
+    """A car at 2 m/s with a small deck (0.7 m square) that does ``on_final`` as the blind final starts."""
+    return DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                     deck_half_m=0.35, on_final=on_final)
+
+
 def test_a_target_that_stops_under_the_blind_final_makes_the_vehicle_go_around_not_land_off_the_deck() -> None:
     outcomes = {}
     for ga in (0.0, 0.2):
-        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                      deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+        w = _braking_deck_world()
         L = Lander(_tuned(go_around_error_m=ga, touchdown_confirm="contact" if ga else "predicted"))
         w.fly_until_landed(L, t_end=150.0)
         outcomes[ga] = (w, L)
@@ -250,8 +255,7 @@ def test_a_target_that_stops_under_the_blind_final_makes_the_vehicle_go_around_n
 def test_after_a_go_around_nothing_descends_again_before_a_fresh_fix() -> None:
     # The camera goes dark for 4 s at the first go-around: the vehicle must climb and hold (no descent,
     # no FINAL) on the prediction that just drifted, and descend again only once it sees the pad.
-    w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                  deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+    w = _braking_deck_world()
     L = Lander(_tuned(descent_fix_max_age_s=0.0))  # the go-around's own rule, not the stale-fix one
     dark: list[float] = []
     orig_cap = w._capture
@@ -464,8 +468,7 @@ def test_the_pad_leaving_the_view_above_the_view_floor_in_final_is_a_go_around_n
     # The error rule (go_around_error_m) is set out of reach: only the view rule can save the landing.
     outcomes = {}
     for floor in (0.0, 0.45):
-        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                      deck_half_m=0.35, on_final=_target_brakes_and_camera_narrows_when_final_starts)
+        w = _braking_deck_world(_target_brakes_and_camera_narrows_when_final_starts)
         L = Lander(_tuned(go_around_error_m=3.0, final_view_floor_m=floor, descent_fix_max_age_s=0.3))
         w.fly_until_landed(L, t_end=150.0)
         outcomes[floor] = (w, L)
@@ -504,8 +507,7 @@ def test_the_rangefinder_seeing_the_ground_past_the_decks_edge_is_a_go_around() 
     surface now 0.3 m below the pad -- can stop the descent onto the ground."""
     outcomes = {}
     for edge in (0.0, 0.15):
-        w = DeckWorld(seed=4, p=np.array([-3.0, 0.0, 4.0]), vt=np.array([2.0, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
-                      deck_half_m=0.35, on_final=_target_brakes_to_a_stop_when_final_starts)
+        w = _braking_deck_world()
         L = Lander(_tuned(go_around_error_m=3.0, deck_edge_m=edge))
         w.fly_until_landed(L, t_end=150.0)
         outcomes[edge] = (w, L)
