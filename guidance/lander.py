@@ -621,6 +621,8 @@ class Lander:
             self._ramp.z_cmd_m = self._h_cmd
             ph = P.DESCENT
         a_ff = 0.0  # the descent profile's acceleration feed-forward (guidance/descent_profile.py)
+        prof = self._profile
+        floor = self._range.min_m if self._range is not None else 0.0  # where the profile's flare ends
         fix_age = math.inf if self._last_seen_s is None else t_s - self._last_seen_s
         stale_fix = tr.descent_fix_max_age_s > 0.0 and fix_age > tr.descent_fix_max_age_s
         # after a go-around nothing descends again before a fix taken since (not on the prediction that drifted)
@@ -629,8 +631,6 @@ class Lander:
             # Without a fresh fix the ramp holds (an infinite error freezes it): a pad that left the view
             # low is re-found by holding, or counted lost, never chased down on the prediction.
             hold = stale_fix or not fix_since_ga
-            prof = self._profile
-            floor = self._range.min_m if self._range is not None else 0.0
             rate = prof.rate_mps(h, floor) if prof.on and h < tr.low_height_m else tr.descent_rate_mps
             self._h_cmd = self._ramp.update(dt, math.inf if hold else gate_err, rate_mps=rate, height_m=h)
             self._dh_cmd = 0.0 if self._ramp.frozen else -rate
@@ -655,8 +655,6 @@ class Lander:
             # Blind: keep descending on the prediction with the same control laws (thesis 3.4).  No
             # freezing here: hovering blind near the deck lets the prediction drift and the height
             # loop sag into the deck.
-            prof = self._profile
-            floor = self._range.min_m if self._range is not None else 0.0
             rate = prof.rate_mps(h, floor) if prof.on else tr.final_descent_rate_mps
             self._h_cmd -= rate * dt
             self._dh_cmd = -rate
