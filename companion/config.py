@@ -158,6 +158,11 @@ class ArduPilotConfig:
     use_thrust: bool = param(True, doc="set GUID_OPTIONS bit 3 so thrust is thrust, not climb rate")
     max_climb_mps: float = param(2.5, min=0.1, max=20.0, unit="m/s", doc="climb rate at thrust 1 when read as climb rate")
     max_descent_mps: float = param(1.5, min=0.1, max=20.0, unit="m/s", doc="descent rate at thrust 0")
+    max_guid_timeout_s: float | None = param(
+        1.0, min=0.1, max=30.0, unit="s",
+        doc="lower GUID_TIMEOUT to this if longer (PARAM_SET at connect): how long the autopilot flies our last "
+            "attitude + thrust if this companion dies; ArduPilot's 3 s default can drop a descending vehicle "
+            "hard; null = leave GUID_TIMEOUT alone")
 
 
 @dataclass(frozen=True)

@@ -298,6 +298,7 @@ class LinkSide:
             kw: dict[str, Any] = dict(target_system=self.ap_sys, target_component=self.ap_comp)
             if self.flavour == "ardupilot":
                 kw["use_thrust"] = self.cfg.ardupilot.use_thrust
+                kw["max_guid_timeout_s"] = self.cfg.ardupilot.max_guid_timeout_s
             self.adapter = make_adapter(self.flavour, send=self.send, **kw)
             log.info("autopilot: %s (sysid %d)", self.flavour, self.ap_sys)
             self._ensure_core(t)

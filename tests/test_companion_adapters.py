@@ -141,6 +141,69 @@ def test_ardupilot_reads_angle_max_and_waits_for_it() -> None:
     assert PX4Adapter(Link()).lean_limit_deg is None
 
 
+def guid_timeout(s: float):
+    return mavlink.MAVLink_param_value_message(b"GUID_TIMEOUT", s, mavlink.MAV_PARAM_TYPE_REAL32, 1, 0)
+
+
+def _answered_angle_and_thrust(link: Link, **kw) -> ArduPilotAdapter:
+    ad = ArduPilotAdapter(link, target_system=1, target_component=1, **kw)
+    ad.prepare(0.0)
+    ad.on_param_value(angle_max(3000.0), 0.05)
+    ad.on_param_value(pv(8.0), 0.05)
+    return ad
+
+
+def test_ardupilot_lowers_a_long_guid_timeout_and_waits_for_the_new_value() -> None:
+    """ArduPilot's default GUID_TIMEOUT (3 s) flies a dead companion's last thrust that long: the
+    adapter lowers it to ardupilot.max_guid_timeout_s and is not ready until the autopilot shows it."""
+    link = Link()
+    ad = _answered_angle_and_thrust(link, max_guid_timeout_s=1.0)
+    assert [m.param_id for m in link.sent if m.get_type() == "PARAM_REQUEST_READ"].count("GUID_TIMEOUT") == 1
+    assert ad.ready() == (False, "GUID_TIMEOUT not yet confirmed at or below 1 s (ardupilot.max_guid_timeout_s)")
+    ad.on_param_value(guid_timeout(3.0), 0.1)
+    s = link.sent[-1]
+    assert s.get_type() == "PARAM_SET" and s.param_id == "GUID_TIMEOUT" and s.param_value == 1.0
+    assert s.param_type == mavlink.MAV_PARAM_TYPE_REAL32
+    assert not ad.ready()[0]
+    ad.prepare(0.5)  # within the retry interval: not sent again
+    assert link.sent[-1] is s
+    ad.prepare(1.2)  # no answer yet: the set is retried, not a read
+    assert link.sent[-1].get_type() == "PARAM_SET" and link.sent[-1].param_id == "GUID_TIMEOUT"
+    ad.on_param_value(guid_timeout(1.0), 1.3)
+    assert ad.ready() == (True, "") and ad.guid_timeout_s == 1.0
+    n = len(link.sent)
+    ad.prepare(5.0)
+    assert len(link.sent) == n  # confirmed: left alone
+
+
+def test_ardupilot_keeps_a_short_guid_timeout_and_can_be_told_to_leave_it_alone() -> None:
+    link = Link()
+    ad = _answered_angle_and_thrust(link, max_guid_timeout_s=1.0)
+    ad.on_param_value(guid_timeout(0.30000001), 0.1)  # float32 on the wire
+    assert ad.ready() == (True, "")
+    assert not [m for m in link.sent if m.get_type() == "PARAM_SET" and m.param_id == "GUID_TIMEOUT"]
+    link = Link()
+    ad = _answered_angle_and_thrust(link, max_guid_timeout_s=None)
+    assert ad.ready() == (True, "")
+    assert not [m for m in link.sent if m.param_id == "GUID_TIMEOUT"]
+
+
+def test_ardupilot_that_never_takes_the_guid_timeout_goes_on_with_a_warning(caplog) -> None:
+    link = Link()
+    ad = ArduPilotAdapter(link, use_thrust=False, max_guid_timeout_s=1.0, param_tries=3, param_retry_s=1.0)
+    ad.on_param_value(angle_max(3000.0), 0.0)
+    ad.on_param_value(guid_timeout(float("nan")), 0.0)  # garbage: ignored
+    assert ad.guid_timeout_s is None
+    ad.on_param_value(guid_timeout(3.0), 0.0)  # the first set goes out here
+    for i in range(1, 10):
+        ad.prepare(float(i))
+        ad.on_param_value(guid_timeout(3.0), float(i) + 0.1)  # the autopilot keeps saying 3 s
+    sets = [m for m in link.sent if m.get_type() == "PARAM_SET" and m.param_id == "GUID_TIMEOUT"]
+    assert len(sets) == 3  # the budget: replies with the old value do not buy more sends
+    assert ad.ready() == (True, "") and ad.guid_timeout_s == 3.0
+    assert any("GUID_TIMEOUT not confirmed" in r.getMessage() and "3 s" in r.getMessage() for r in caplog.records)
+
+
 def test_daemon_refuses_a_lander_that_leans_further_than_angle_max() -> None:
     from types import SimpleNamespace
 

@@ -60,6 +60,9 @@ def test_sigkill_mid_descent_then_restart_comes_back_idle_and_hands_guided_nogps
     # the vehicle was either already down (GUID_TIMEOUT kept it descending) or handed to LOITER
     assert r.touchdown is not None or "asking LOITER" in r.outcome, r.outcome
     assert r.replay.startswith("cut short") and "replay exit 0" in r.replay, r.replay
+    # why the 3 s default GUID_TIMEOUT did not drop the vehicle: the first process lowered it
+    killed = (tmp_path / "companion_sigkill" / "companion-killed.log").read_text()
+    assert "GUID_TIMEOUT = 3.00 s > 1.00 s (ardupilot.max_guid_timeout_s): lowering it" in killed
 
 
 def test_abort_flood_from_a_foreign_system_is_refused_and_the_landing_goes_on(tmp_path):

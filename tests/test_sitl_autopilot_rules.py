@@ -294,6 +294,22 @@ def test_ardupilot_guid_timeout_levels_and_holds_climb_rate():
     assert ap.mode.name == "GUIDED"
 
 
+def test_ardupilot_guid_timeout_with_thrust_as_thrust_holds_climb_rate_not_the_last_thrust():
+    """Copter's angle_control_run drops use_thrust at GUID_TIMEOUT and holds climb rate 0: a dead
+    companion's last thrust (below hover while it started a descent) is not held any longer."""
+    base = default_params("ardupilot")
+    params = dataclasses.replace(base, guided=dataclasses.replace(base.guided, options=8, timeout_s=1.0))
+    w, ap = make("ardupilot", params=params)
+    ap.step(1.0)
+    assert ap.request_mode("GUIDED_NOGPS")
+    stream(ap, 0.5, level(), 0.9 * w.hover_thrust_norm)  # a descent being started, then silence
+    ap.step(0.9)
+    assert w.truth().v_e_mps[2] < -0.6  # within GUID_TIMEOUT the last thrust still flies
+    ap.step(2.5)
+    assert abs(w.truth().v_e_mps[2]) < 0.3  # timed out: climb rate 0, not a fall
+    assert ap.mode.name == "GUIDED_NOGPS"
+
+
 # ---------------------------------------------------------------------------- estimator
 def test_estimate_carries_gps_and_mag_bias_not_truth():
     w = _fake_world(airborne=True, mag_bias_rad=0.08, gps_bias_m=(3.0, -2.0, 0.0), baro_bias_m=0.7)

@@ -10,7 +10,7 @@
 # "note:" line; the daemon opens the camera when it appears.
 #
 # ArduPilot side (TELEM2 to the companion): SERIAL2_PROTOCOL = 2 (MAVLink 2), SERIAL2_BAUD = 921;
-# the companion sets GUID_OPTIONS bit 3 itself (ardupilot.use_thrust) and reads ANGLE_MAX: a lander
+# the companion sets GUID_OPTIONS bit 3 and lowers GUID_TIMEOUT to 1 s itself (ardupilot.*) and reads ANGLE_MAX: a lander
 # vehicle.max_tilt_deg above ANGLE_MAX is refused at the land command.
 links:
   autopilot: serial:///dev/ttyAMA0:921600     # Raspberry Pi UART; a USB adapter is serial:///dev/ttyUSB0:921600
@@ -27,6 +27,7 @@ target:
   source: GLOBAL_POSITION_INT
 ardupilot:
   use_thrust: true                            # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust
+  max_guid_timeout_s: 1.0                     # GUID_TIMEOUT lowered to 1 s: a dead companion's last thrust is not flown 3 s
 signing_key: signing.key                      # next to this file, mode 0600
 lander: lander_tuned                          # config/lander_tuned.yaml; set vehicle.* for your airframe
 record_dir: auto                              # /var/lib/precland/records under the systemd unit

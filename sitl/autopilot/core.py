@@ -615,7 +615,11 @@ class Autopilot:
             return
         if b == Behaviour.GUIDED_NOGPS or (b == Behaviour.GUIDED and self._guided_angle):
             opts = self.params.guided.options
-            self._external_attitude(dt, thrust_is_climb=not (opts & GUID_OPTIONS_THRUST_AS_THRUST))
+            # No target (GUID_TIMEOUT ran out, or none since the mode was entered): climb rate 0
+            # even with GUID_OPTIONS bit 3 -- Copter drops use_thrust and re-initialises its
+            # vertical velocity controller then; holding the last thrust would drop the vehicle.
+            as_thrust = bool(opts & GUID_OPTIONS_THRUST_AS_THRUST) and self._target is not None
+            self._external_attitude(dt, thrust_is_climb=not as_thrust)
             return
         # --- the autopilot's own position-controlled modes
         if self._hold_xy is None or self._hold_z is None or self._hold_yaw is None:
