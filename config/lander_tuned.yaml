@@ -28,6 +28,7 @@ tracking:
   # only on contact evidence (a stall, the rangefinder at its minimum), never on the prediction alone
   go_around_error_m: 0.30      # in FINAL: climb back when the estimated error > 0.3 m (a 1 m deck: 0.2 m of margin)
   touchdown_confirm: contact
+  impact_dv_mps: 0.25          # ... or the deck stopping >= 0.25 m/s of descent (the IMU), the sonar at its minimum
   descent_fix_max_age_s: 0.3   # descend (and go blind) only on a pad fix at most 0.3 s old: never chase the prediction down
   deck_edge_m: 0.15            # go around when the sonar sees the surface > 0.15 m below the pad: past a raised deck's edge
 relative:

@@ -62,6 +62,7 @@ from guidance.descent_profile import DescentProfile
 from guidance.envelope import adapted_v_m, approach_cap_mps, envelope_of
 from guidance.feasibility import FeasibilityMonitor
 from guidance.height import HeightController, HoverThrustEstimator, ThrustMap
+from guidance.impact import ImpactDetector, thrust_specific_force_mps2
 from guidance.inversion import G_MPS2, invert, rot2, rot2_apply, tilted_drag_feedforward
 from guidance.params import LanderConfig
 from guidance.rendezvous import RendezvousController
@@ -166,6 +167,7 @@ class Lander:
         self._sm = StateMachine()
         self._wind = WindEstimator(v.mass_kg, self._drag, self.cfg.wind.tau_s, self.cfg.wind.max_wind_mps)
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
+        self._impact = ImpactDetector()  # guidance/impact.py: touchdown evidence in FINAL
         self.envelope = envelope_of(v, self.cfg.feasibility.up_margin_mps2)  # steady airspeed at the tilt limit
         self._feas = FeasibilityMonitor(self.cfg.feasibility, self.envelope)
         self._reset_controllers()
@@ -213,7 +215,10 @@ class Lander:
         if self._veh.t_s is not None:
             self._wind.update(s.t_s, R, acc, self._veh.at(s.t_s)[1])
         if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
-            self._hover.update(s.t_s - self._last_imu.t_s, self._last_cmd_thrust, float(acc[2]))
+            # the impact's share first: the sample must not have moved the hover estimate it is judged by
+            dt_imu = s.t_s - self._last_imu.t_s
+            self._impact.add(s.t_s, dt_imu, float(acc[2]), thrust_specific_force_mps2(self._hover, self._last_cmd_thrust))
+            self._hover.update(dt_imu, self._last_cmd_thrust, float(acc[2]))
         self._last_imu = s
 
     def on_nav(self, s: VehicleNavSample) -> None:
@@ -570,14 +575,22 @@ class Lander:
         # (at the minimum the feet are within ~8 cm of the surface): on it, or hovering right over it
         long_on_surface = (on_surface and self._range_low_since_s is not None
                            and t_s - self._range_low_since_s >= _ON_SURFACE_S)
-        if on_surface and (lost or long_on_surface):
+        # ... or it met the surface: the impact (guidance/impact.py).  DESCENT's frozen ramp, its command
+        # 0.2 m above a vehicle that reached the deck, lifted mismatch_drag_double seed 1 off again
+        # 0.02 s after contact, long before the 0.3 s; without contact it hovers there as before (and
+        # re-aligns, or counts the pad lost), not committed to a landing off-centre.
+        impact = (on_surface and tr.impact_dv_mps > 0.0 and self._dh_cmd <= 0.0
+                  and self._impact.dv_mps(t_s) >= tr.impact_dv_mps)
+        if on_surface and (lost or long_on_surface or impact):
             # The pad left the view with a surface right under the feet (a short-range rangefinder at its
             # minimum, whatever the height estimate says): the vehicle is at the deck, maybe on it (a gust,
             # or a height estimate too high, took it down before the gate let it into FINAL).  Climbing 5 m
             # to re-acquire would lift it off the deck it may sit on (campaign_strong_wind seed 3 did, 1 s
             # after contact): finish as FINAL, whose touchdown evidence (or its timeout on a surface)
             # decides, and whose go-around is off with the sonar at its minimum.
-            what = f"pad out of view at {h:.2f} m" if lost else f"in DESCENT at {h:.2f} m"
+            what = (f"pad out of view at {h:.2f} m" if lost else
+                    f"an impact ({self._impact.dv_mps(t_s):.2f} m/s) in DESCENT at {h:.2f} m" if impact and not long_on_surface
+                    else f"in DESCENT at {h:.2f} m")
             self._sm.go(t_s, P.FINAL, f"{what} with the rangefinder at its minimum "
                                       f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
             self._touch_s = None
@@ -1031,6 +1044,14 @@ class Lander:
                 if d < tr.touchdown_height_m + 0.05 and d > rng.min_m + 0.02:
                     return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"  # it reads the landed CG itself
                 at_min = rng.min_m <= tr.rangefinder_contact_max_m and self._range_at_min(t_s)
+            # two independent sensors agree (the height estimate may be off by metres: the sonar says where
+            # the surface is), so no "below 0.5 m" as for the stall
+            if (tr.impact_dv_mps > 0.0 and self._dh_cmd < 0.0 and rng is not None
+                    and rng.min_m <= tr.rangefinder_contact_max_m and self._range_at_min(t_s)):
+                dv = self._impact.dv_mps(t_s)
+                if dv >= tr.impact_dv_mps:
+                    return (f"impact: {dv:.2f} m/s stopped in {self._impact.window_s:.1f} s that the thrust did not "
+                            f"stop, rangefinder at its minimum {rng.min_m:.2f} m, predicted height {h:.2f} m")
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and self._dh_cmd < 0.0 and (abs(float(v_q[2])) < 0.05 or abs(dh) < 0.05)
         if stalled:

@@ -439,6 +439,10 @@ def reason_class(reason: str) -> str:
     return _NUM.sub("#", str(reason)).strip()
 
 
+#: feet clearance after the first contact that counts as lifting off again (a bounce of the gear is less)
+LIFT_OFF_M = 0.05
+
+
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per scenario (in first-seen order).
 
@@ -504,6 +508,10 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             # pad faster than 1 m/s down, the blind stretch before touchdown, the DESCENT tilt chatter
             "touchdown_descent_speed_p95_mps": _pct([max(0.0, -x) for x in (_f(r.get("touchdown_vz_mps")) for r in g)
                                                      if math.isfinite(x)], 95),
+            # lifted off again after the first contact (> LIFT_OFF_M of clearance within POST_CONTACT_S),
+            # of the runs that measured it (older runs.jsonl rows lack the field)
+            "lifted_after_contact": sum(1 for r in g if _f(r.get("lift_after_contact_m")) > LIFT_OFF_M),
+            "lift_measured": sum(1 for r in g if math.isfinite(_f(r.get("lift_after_contact_m")))),
             "hard_off_pad_contacts": sum(1 for r in g if r.get("outcome") == "landed_off_pad"
                                          and _f(r.get("touchdown_vz_mps")) < -1.0),
             "blind_time_p50_s": _pct(blind_t, 50),

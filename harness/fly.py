@@ -126,6 +126,9 @@ class FlightResult:
     #: time from the first contact to the Lander's LANDED (its contact evidence), s; nan when it did
     #: not declare LANDED within POST_CONTACT_S (it would keep pushing down, then re-acquire)
     landed_after_contact_s: float = float("nan")
+    #: the feet's highest clearance above the surface under them in the POST_CONTACT_S after the first
+    #: contact, m (truth): > a few cm = the vehicle lifted off the deck again (a hop, or flying on)
+    lift_after_contact_m: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -265,6 +268,7 @@ def fly(
     hold_mode = "hold"
     end_reason = ""
     t_touch: float | None = None
+    lift_m = float("nan")  # lift_after_contact_m
     cam_period = 1.0 / sc.camera_rate_hz
     ctl_rate = lambda ph: (20.0 if ph in RELATIVE_PHASES else 10.0) if control_hz == "thesis" else float(control_hz)  # noqa: E731
 
@@ -351,8 +355,11 @@ def fly(
                 break
         if world.touchdown is not None and t_touch is None:
             t_touch = t
-        if t_touch is not None and t - t_touch > POST_CONTACT_S:
-            break
+            lift_m = 0.0
+        if t_touch is not None:
+            lift_m = max(lift_m, world.feet_clearance_m())
+            if t - t_touch > POST_CONTACT_S:
+                break
 
     wall = time.perf_counter() - wall0
     if _part_cpu_s is not None:
@@ -362,6 +369,7 @@ def fly(
     if _debug is not None:
         _debug.update(recorder=rec, lander=lander, world=world, autopilot=ap)
     res = rec.result(sc, seed, flavour, control_hz, vision, end_reason, wall)
+    res = dataclasses.replace(res, lift_after_contact_m=float(lift_m))
     if led is not None:
         res = dataclasses.replace(res, reason=f"{res.reason} [{led.summary()}]")
     if plot_dir is not None:

@@ -37,6 +37,12 @@ TABLE_4_2_ROWS = (
 )
 
 
+
+def _lifted(s: dict) -> str:
+    """'k of n' lifted off after contact; '-' when no run of the row measured it."""
+    n = s.get("lift_measured", 0)
+    return f"{s.get('lifted_after_contact', 0)} of {n}" if n else "-"
+
 def _fmt(x: Any, nd: int = 3) -> str:
     if x is None:
         return "–"
@@ -242,16 +248,19 @@ def write_report(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any
     L.append("Touchdown vertical speed (p95 of the descent speed at contact, m/s down), contacts off the pad "
              "faster than 1 m/s down, the blind stretch before touchdown (time since the last pad fix; the "
              "relative estimate's error grown over it) and the tilt command's 1-5 Hz band in DESCENT "
-             "(harness/metrics.py). Runs without a touchdown have no blind stretch.\n")
+             "(harness/metrics.py). Runs without a touchdown have no blind stretch. Lifted off: runs whose feet "
+             "rose more than 5 cm above the surface under them in the 1.5 s after the first contact (the "
+             "landing is scored at that contact; what follows is not), of the runs that measured it.\n")
     L.append("| scenario | touchdown v_z p95 [m/s down] | off-pad contacts > 1 m/s | blind time p50 / max [s] "
-             "| blind drift p50 / max [m] | tilt 1-5 Hz RMS p50 / p95 [deg] |")
-    L.append("|---|---|---|---|---|---|")
+             "| blind drift p50 / max [m] | tilt 1-5 Hz RMS p50 / p95 [deg] | lifted off after contact |")
+    L.append("|---|---|---|---|---|---|---|")
     for s in summary:
         L.append(
             f"| {s['scenario']} | {_fmt(s.get('touchdown_descent_speed_p95_mps'), 2)} | {s.get('hard_off_pad_contacts', 0)} | "
             f"{_fmt(s.get('blind_time_p50_s'), 2)} / {_fmt(s.get('blind_time_max_s'), 2)} | "
             f"{_fmt(s.get('blind_drift_p50_m'))} / {_fmt(s.get('blind_drift_max_m'))} | "
-            f"{_fmt(s.get('tilt_cmd_band_rms_p50_deg'), 2)} / {_fmt(s.get('tilt_cmd_band_rms_p95_deg'), 2)} |"
+            f"{_fmt(s.get('tilt_cmd_band_rms_p50_deg'), 2)} / {_fmt(s.get('tilt_cmd_band_rms_p95_deg'), 2)} | "
+            f"{_lifted(s)} |"
         )
     goal_rows = [(s, goal_for(s["scenario"])) for s in summary]
     goal_rows = [(s, g) for s, g in goal_rows if g is not None]

@@ -298,6 +298,14 @@ class World:
     def t_s(self) -> float:
         return self._k * self._h
 
+    def feet_clearance_m(self) -> float:
+        """Truth: the feet's height above the surface under the CG now (deck or ground); 0 in contact."""
+        if self.contact is not None:
+            return 0.0
+        b = self.body
+        surf, _, _ = self._surface(b.p[0], b.p[1], self.t_s)
+        return max(0.0, b.p[2] - self.vehicle.gear_height_m - surf)
+
     # ------------------------------------------------------------------ step
     def step(self, dt_s: float) -> list[SensorReading]:
         """Advance ``dt_s`` of simulated time; the readings due in (t, t + dt], time-ordered."""
@@ -343,6 +351,10 @@ class World:
             self._been_airborne = True  # far above any surface: what _contact_update would do
         else:
             self._contact_update(t)
+            if self.contact is None and t < self._impact_until_s:
+                # lifted off again inside the impact's _IMPACT_S (a vehicle levelled by the deck with its
+                # thrust now straight up): the deck still stopped it, so the IMU must still feel that
+                self._add_impact_sf(quat_to_matrix(b.q))
         # history row (as _store_history; t always advances here, so no same-instant case)
         q = b.q
         v = b.v
@@ -435,10 +447,14 @@ class World:
         R_ = quat_to_matrix(b.q)
         g = self._g
         b.sf_q[:] = [g * R_[2][0], g * R_[2][1], g * R_[2][2]]
-        if t < self._impact_until_s:  # the impact's deceleration, in body axes (R^T a)
-            a = self._impact_a_e
-            for i in range(3):
-                b.sf_q[i] += R_[0][i] * a[0] + R_[1][i] * a[1] + R_[2][i] * a[2]
+        if t < self._impact_until_s:
+            self._add_impact_sf(R_)
+
+    def _add_impact_sf(self, R_: Any) -> None:
+        """The impact's deceleration into the specific force, in body axes (R^T a)."""
+        sf, a = self.body.sf_q, self._impact_a_e
+        for i in range(3):
+            sf[i] += R_[0][i] * a[0] + R_[1][i] * a[1] + R_[2][i] * a[2]
 
     def _contact_update(self, t: float) -> None:
         b = self.body

@@ -99,6 +99,19 @@ def test_summary_statistics_and_tables(tmp_path):
     assert (tmp_path / "runs.csv").read_text().count("\n") == 21
 
 
+def test_lift_offs_after_contact_are_counted_of_the_runs_that_measured_them():
+    from harness.report import _lifted
+
+    rows = [_fake(s) for s in expand(["a"], range(1, 5))]
+    rows[0]["lift_after_contact_m"] = 0.30  # flew on after the first contact
+    rows[1]["lift_after_contact_m"] = 0.01  # a gear bounce
+    rows[2]["lift_after_contact_m"] = float("nan")  # no contact
+    # rows[3]: an older runs.jsonl row without the field
+    s = summarise(rows)[0]
+    assert (s["lifted_after_contact"], s["lift_measured"]) == (1, 2)
+    assert _lifted(s) == "1 of 2" and _lifted({"lift_measured": 0}) == "-"
+
+
 def test_seed_and_scenario_parsing():
     assert parse_seeds("1-3,7,5-6") == [1, 2, 3, 5, 6, 7]
     with pytest.raises(ValueError):

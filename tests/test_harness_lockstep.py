@@ -33,6 +33,7 @@ def test_thesis_scenario_lands_on_the_pad(thesis_run):
     assert abs(r.touchdown_vz_mps) < 1.5  # a landing, not a crash
     # the Lander ends the landing on contact evidence soon after the feet touch, never before
     assert 0.0 <= r.landed_after_contact_s < 1.5, r.landed_after_contact_s  # measured 1.04 s (the nav climb rate settling)
+    assert 0.0 <= r.lift_after_contact_m < 0.05, r.lift_after_contact_m  # and it stayed on the deck
 
 
 def test_result_is_json_and_has_the_table_4_2_layout(thesis_run):

@@ -27,7 +27,7 @@ class DeckWorld(PointMassWorld):
     the ground at z = 0, gear, contact that holds the vehicle on what it touched, and a rangefinder."""
 
     def __init__(self, *a, deck_half_m: float = 0.5, range_min_m: float = 0.2, vision_z_bias_m: float = 0.0,
-                 on_final=None, **kw) -> None:
+                 on_final=None, impact_s: float = 0.0, **kw) -> None:
         super().__init__(*a, **kw)
         self.deck_half_m = deck_half_m
         self.range_min_m = range_min_m
@@ -39,6 +39,10 @@ class DeckWorld(PointMassWorld):
         self.contact_vz_mps = math.nan
         self._final_seen = False
         self.target_brake_mps2 = 0.0  # the target decelerates at this to a stop (set by on_final)
+        # > 0: the contact's deceleration reaches the accelerometer over this long (as sitl's world)
+        self.impact_s = impact_s
+        self.jolts: list[tuple[float, float, float]] = []  # (t0, t1, m/s^2 up): a gust's kick to the IMU
+        self.jolt_below_m = 0.0  # > 0: one such kick (5 m/s^2, 0.2 s) once the CG is this close to the surface
 
     def _surface(self) -> tuple[float, bool]:
         d = self.p[:2] - self.pt[:2]
@@ -69,10 +73,16 @@ class DeckWorld(PointMassWorld):
             if k % 4 == 0:
                 if self.contact:  # at rest: the accelerometer feels the normal force only
                     f_b = np.array([0.0, 0.0, G])
+                    if self.impact_s > 0 and t < self.contact_t + self.impact_s:  # ... and the impact
+                        f_b[2] += -self.contact_vz_mps / self.impact_s
                 else:
                     f = self.thrust * G / self.hover
                     va = self.wind - self.v
                     f_b = np.array([0, 0, f]) + self.R().inv().apply(np.sign(va) * self.mu * va * va / self.mass)
+                    if self.jolt_below_m > 0 and self.p[2] - self._surface()[0] < self.jolt_below_m:
+                        self.jolts.append((t, t + 0.2, 5.0))
+                        self.jolt_below_m = 0.0
+                    f_b[2] += sum(a for t0, t1, a in self.jolts if t0 <= t < t1)
                 lander.on_imu(ImuSample(t, f_b, np.zeros(3)))
             if k % 25 == 0:
                 surf, _ = self._surface()
@@ -442,8 +452,8 @@ def test_the_pad_lost_at_the_deck_in_descent_is_a_final_descent_not_a_climb_off_
 def test_on_the_deck_in_descent_with_the_pad_still_in_view_it_goes_final_not_back_up() -> None:
     """A height estimate 1.5 m too high (above the blind height at the deck), the camera still seeing the pad on the deck: DESCENT's height
     loop, commanding a height the estimate says is below, would lift the vehicle off the deck
-    (mismatch_drag_double seed 1 rose 0.3 m, 1 s after contact).  The sonar at its minimum for 0.3 s
-    in DESCENT is FINAL."""
+    (mismatch_drag_double seed 1 rose 0.3 m, 1 s after contact).  The sonar at its minimum in
+    DESCENT (three readings in a row) is FINAL at once."""
     w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
                   vision_z_bias_m=-1.5)
     L = Lander(_tuned(final_timeout_s=3.0))
@@ -455,6 +465,21 @@ def test_on_the_deck_in_descent_with_the_pad_still_in_view_it_goes_final_not_bac
     assert -0.3 <= to_final[-1][0] - w.contact_t < 1.0, (to_final, w.contact_t)
     after = [tr for tr in L.transitions if tr[0] >= w.contact_t]
     assert L.phase == Phase.LANDED and not any(tr[2] == Phase.ACQUISITION for tr in after), after
+
+
+def test_an_impact_on_the_deck_in_descent_goes_final_at_once_and_lands():
+    """As above, with the contact's deceleration in the accelerometer (as sitl's): DESCENT need not
+    wait the 0.3 s at the sonar's minimum -- its frozen ramp had lifted mismatch_drag_double seed 1
+    off the deck 0.02 s after contact -- the impact is FINAL at once, and LANDED right after."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), wind=np.array([1.0, 0.0, 0.0]),
+                  vision_z_bias_m=-1.5, impact_s=0.04, range_min_m=0.15)  # at its minimum 3 cm above: no 0.3 s before contact
+    L = Lander(_tuned(final_timeout_s=3.0, impact_dv_mps=load_lander_config("lander_tuned").tracking.impact_dv_mps))
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.contact == "deck"
+    to_final = [tr for tr in L.transitions if tr[1] == Phase.DESCENT and tr[2] == Phase.FINAL]
+    assert to_final and "an impact" in to_final[-1][3] and "in DESCENT at" in to_final[-1][3], to_final
+    assert 0.0 <= to_final[-1][0] - w.contact_t < 0.1, (to_final, w.contact_t)
+    assert L.phase == Phase.LANDED and _t_landed(L) - w.contact_t < 0.15, (L.transitions[-2:], w.contact_t)
 
 
 def _target_brakes_and_camera_narrows_when_final_starts(w: DeckWorld) -> None:
@@ -592,3 +617,39 @@ def test_one_long_echo_then_silence_is_not_an_edge_nor_off_the_surface() -> None
         L.on_range(RangeSample(t, None, min_m=0.2))
         assert L._go_around_reason(t, rel, np.zeros(3), 0.5, 0.12) == "", t
     assert L._final_range_min, "the latch was cleared by one echo"
+
+
+def _impact_run(**world_kw) -> tuple[DeckWorld, Lander]:
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), **world_kw)
+    L = Lander(_tuned(impact_dv_mps=load_lander_config("lander_tuned").tracking.impact_dv_mps))
+    w.fly_until_landed(L, t_end=90.0)
+    return w, L
+
+
+def test_the_decks_impact_in_the_accelerometer_is_touchdown_before_any_stall():
+    """guidance/impact.py: a vehicle the deck levels in a strong wind lifts off within 0.04 s, never
+    still long enough for the stall rule; the impact (here 40 ms of deceleration, as sitl's) is
+    evidence at once, and the motors go off on the deck."""
+    assert load_lander_config("lander_tuned").tracking.impact_dv_mps > 0  # lander_tuned flies it
+    w, L = _impact_run(impact_s=0.04)
+    assert w.contact == "deck", w.contact
+    why = _landed_reason(L)
+    assert why.startswith("touched down (impact:") and "rangefinder at its minimum" in why, L.transitions[-3:]
+    assert _t_landed(L) - w.contact_t < 0.1, (_t_landed(L), w.contact_t)  # the stall needs > 0.1 s
+    w0, L0 = _impact_run(impact_s=0.0)  # no impact felt: the stall rule, later
+    assert w0.contact == "deck" and "impact" not in _landed_reason(L0) and _t_landed(L0) - w0.contact_t > 0.1
+
+
+def test_a_jolt_in_the_accelerometer_above_the_sonars_minimum_is_not_a_touchdown():
+    """A gust's upward kick of 5 m/s^2 for 0.2 s (1 m/s the thrust does not explain) in FINAL with the
+    feet 30 cm above the deck, the sonar not at its minimum yet: no landing there (the motors would be
+    cut 30 cm up)."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), impact_s=0.04)
+    w.jolt_below_m = GEAR_M + 0.30
+    L = Lander(_tuned(impact_dv_mps=load_lander_config("lander_tuned").tracking.impact_dv_mps))
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.jolts and w.contact == "deck", (w.jolts, w.contact)
+    t_kick = w.jolts[0][0]
+    assert any(tr[2] == Phase.FINAL and tr[0] <= t_kick for tr in L.transitions), L.transitions  # kicked in FINAL
+    assert w.contact_t > t_kick + 0.3, (w.contact_t, t_kick)  # the kick came well above the deck
+    assert _t_landed(L) >= w.contact_t, (L.transitions[-3:], w.contact_t)  # no LANDED before contact

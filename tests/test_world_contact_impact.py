@@ -65,3 +65,39 @@ def test_a_world_that_starts_on_the_ground_feels_no_impact():
     w.set_initial_state(np.array([30.0, 30.0, 0.0]), motors_on=False)
     az = [r.accel_q_mps2[2] for r in w.step(0.2) if type(r).__name__ == "ImuReading"]
     assert az and all(abs(a - 9.80665) < 0.5 for a in az), az
+
+
+def test_a_vehicle_that_lifts_off_again_at_once_still_feels_the_impact():
+    """A vehicle tilted into a strong wind is levelled by the deck and its thrust, now straight up, lifts
+    it off again within a physics step or two: the deck still stopped its descent, so the accelerometer
+    must still feel the impact (it did only while in contact, so the Lander's impact evidence,
+    guidance/impact.py, never saw such a touchdown)."""
+    sc = load_scenario("stationary")
+    w = World(sc, 1)
+    gear = w.vehicle.gear_height_m
+    w.set_initial_state(np.array([30.0, 30.0, gear + 0.8]), np.array([0.0, 0.0, -0.5]), Rotation.identity(),
+                        motors_on=True)
+    w.command_attitude(Rotation.identity(), w.hover_thrust_norm)
+    assert abs(w.feet_clearance_m() - 0.8) < 1e-6  # the harness's lift-off score reads this
+    imu, contact_steps, boosted = [], 0, False
+    for _ in range(3000):
+        if not boosted and w.body.p[2] - gear < 0.012:  # just above: thrust up, so it rises again at once
+            w.command_attitude(Rotation.identity(), min(1.0, 1.5 * w.hover_thrust_norm))
+            boosted = True
+        imu += [r for r in w.step(0.002) if type(r).__name__ == "ImuReading"]
+        contact_steps += bool(w.contact)
+        if w.touchdown is not None and w.t_s > w.touchdown.t_s + 0.1:
+            break
+    td = w.touchdown
+    assert td is not None and td.vz_mps < -0.3, td
+    assert contact_steps <= 3 and not w.contact and w.body.v[2] > 0.0, (contact_steps, w.body.v)  # off again at once
+    assert w.feet_clearance_m() > 0.0
+    t = np.array([r.t_s for r in imu])
+    az = np.array([r.accel_q_mps2[2] for r in imu])
+    dt_imu = float(np.median(np.diff(t)))
+    before = az[(t > td.t_s - 0.02) & (t <= td.t_s)]
+    win = (t > td.t_s) & (t <= td.t_s + 0.05)
+    # the samples of the impact read its deceleration on top of the thrust's specific force (the one
+    # just before contact, the rotors' spin-up to 1.5 x hover going on: a conservative base)
+    dv = float(np.sum(az[win] - before.max())) * dt_imu
+    assert dv > 0.6 * -td.vz_mps, (dv, td.vz_mps, before, az[win])
