@@ -31,6 +31,7 @@ tracking:
   touchdown_confirm: predicted # motors off at the predicted touchdown height
   descent_fix_max_age_s: 0.0  # and the descent ramps on the prediction until the pad counts as lost
   deck_edge_m: 0.0            # and the rangefinder's view past the deck's edge is not used
+  impact_dv_mps: 0.0          # nor the deck's impact in the accelerometer
 wind:
   tau_s: 0.5
 relative:
