@@ -33,6 +33,7 @@ def test_help_explains_commands_and_urls() -> None:
         ("target:\n  source: ADSB\n", "target.source", "GLOBAL_POSITION_INT"),
         ("control_hz: [50\n", "line", "invalid YAML"),
         ("lander: nonexistent_lander\n", "lander", "no such lander config"),
+        ("ardupilot:\n  max_guid_timeout_s: 0.01\n", "ardupilot.max_guid_timeout_s", "in [0.1, 30.0] s or null, got 0.01"),
     ],
 )
 def test_malformed_config_names_file_and_key_exit_2(tmp_path: Path, yaml_text: str, key: str, expected: str) -> None:
@@ -65,6 +66,15 @@ def test_inline_lander_config_may_extend_a_shipped_one(tmp_path: Path) -> None:
     cfg.write_text("lander:\n  extends: no_such_lander\n")
     r = run_cli("--config", str(cfg), "--check")
     assert r.returncode == 2 and "lander.extends" in r.stderr and "no_such_lander" in r.stderr, r.stderr
+
+
+def test_guid_timeout_maximum_defaults_to_1_s_and_null_leaves_the_parameter_alone(tmp_path: Path) -> None:
+    from companion.config import CompanionConfig, load_companion_config
+
+    assert CompanionConfig().ardupilot.max_guid_timeout_s == 1.0
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("ardupilot:\n  max_guid_timeout_s: null\n")
+    assert load_companion_config(cfg).ardupilot.max_guid_timeout_s is None
 
 
 def test_missing_config_file(tmp_path: Path) -> None:
