@@ -162,6 +162,9 @@ def replay(record: str | Path, *, lander_factory: Callable[[dict[str, Any]], Any
         kind = ev.get("kind")
         if kind == "event" and ev.get("name") == "thrust_mode" and ev.get("mode") in ("thrust", "climb_rate"):
             modes.append((float(ev["t"]), str(ev["mode"])))
+            set_flown = getattr(lander, "set_thrust_flown", None)
+            if set_flown is not None:  # as the daemon told its core (companion/session.py)
+                set_flown(ev["mode"] != "climb_rate")
         if kind == "sample":
             method = SAMPLE_METHODS.get(ev.get("type", ""))
             if method is None:

@@ -317,6 +317,10 @@ class LandingSession(LinkSide):
         mode = self.adapter.thrust_mode if self.adapter is not None else None
         if mode != getattr(self, "_thrust_mode_recorded", None) and self.recorder is not None:
             self.recorder.event(t, "thrust_mode", mode=mode)
+        if mode is not None and self.core is not None:
+            # climb-rate thrust: the core's thrust command is not what flies (no impact evidence);
+            # replay sets the same from this event
+            self.core.set_thrust_flown(mode != "climb_rate")
         self._thrust_mode_recorded = mode
 
     def abort_landing(self, t: float, reason: str) -> None:

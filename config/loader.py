@@ -91,10 +91,14 @@ def _convert(tp: Any, value: Any, source: str, key: str, meta: dict[str, Any]) -
                 return _convert(a, value, source, key, meta)
             except ConfigError as err:
                 errors.append(err)
-        if len(errors) == 1 and ", got " in errors[0].expected:
-            # "x or null" and x was meant: its own error says why (e.g. out of range), plus "or null"
-            want, got = errors[0].expected.split(", got ", 1)
-            raise ConfigError(source, key, f"{want} or null, got {got}")
+        if len(errors) == 1:
+            # "x or null" and x was meant: its own error says why (e.g. out of range, or which element
+            # of a list), plus "or null" when it is about the value itself
+            err = errors[0]
+            if err.key == key and ", got " in err.expected:
+                want, got = err.expected.split(", got ", 1)
+                raise ConfigError(source, key, f"{want} or null, got {got}")
+            raise err
         raise ConfigError(source, key, f"expected {_type_name(tp)}, got {value!r}")
     if origin is Literal:
         if value not in get_args(tp):

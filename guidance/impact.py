@@ -13,9 +13,9 @@ and the excess integrates to the descent speed the deck took away:
 
 :class:`ImpactDetector` keeps that integral over a sliding window; the Lander calls
 ``dv_impact >= tracking.impact_dv_mps`` contact evidence, only with the rangefinder at its minimum
-(the surface within centimetres: a gust's jolt high above the deck is not a landing) and commanded
-down: in FINAL it is a touchdown, in DESCENT (a frozen ramp whose vehicle met the deck anyway) it
-is FINAL at once.
+(the surface within centimetres: a gust's jolt high above the deck is not a landing): in FINAL, commanded down, it is a touchdown; in DESCENT (a frozen ramp whose vehicle
+met the deck anyway) it is FINAL, and in the same step FINAL's touchdown.  Off when the autopilot
+does not fly the Lander's thrust (ArduPilot's climb-rate reading: ``Lander.set_thrust_flown``).
 
 Not in the thesis (chapter 3 declares touchdown at the predicted height).  Why it is needed: the
 other contact evidence is a *stall* -- the vehicle still for 0.1-0.5 s -- and a vehicle that meets a
@@ -23,10 +23,14 @@ flat deck leaning 30 deg into a strong wind is levelled by its legs: the thrust 
 now points straight up and lifts it off within 0.04 s (campaign_strong_wind seed 8: 0.2 m/s up 0.15 s
 after contact, then past the deck's edge).  It is never still; the impact comes first.
 
-Signed: a thrust change the motors have not followed yet (a command dropped faster than the rotors
-spin down) reads as a positive excess, and its rebound as a negative one; over the window they cancel,
-where a one-sided peak test would fire.  The hover estimate low-passes over seconds, so its error is
-a slow bias: over a 0.2 s window it contributes a few cm/s.
+A thrust change the rotors have not followed yet is the rule's own error: with a first-order motor
+lag tau (sitl: 0.05 s) a thrust drop of df leaves df * tau, one-sided, plus df * the link latency
+(about 0.2 m/s for a 4 m/s^2 drop, near the 0.25 m/s of lander_tuned).  FINAL's commands change by
+a fraction of that near the deck, and the rangefinder guard keeps the rule to the last centimetres;
+the committed campaign's 636 unchanged first contacts say it never fired before contact there.
+Not modelled: the lag itself (a lagged command would cut this error), ground effect (a slow bias
+near the deck), an impact shorter than one IMU period in a 50 Hz stream.  The hover estimate
+low-passes over seconds: over a 0.2 s window its error is a slow bias of a few cm/s.
 """
 
 from __future__ import annotations

@@ -168,6 +168,10 @@ class Lander:
         self._wind = WindEstimator(v.mass_kg, self._drag, self.cfg.wind.tau_s, self.cfg.wind.max_wind_mps)
         self._hover = HoverThrustEstimator(ThrustMap.from_vehicle(v), v.hover_thrust_init, v.hover_thrust_tau_s)
         self._impact = ImpactDetector()  # guidance/impact.py: touchdown evidence in FINAL
+        #: the autopilot flies the thrust this Lander commands (False: ArduPilot reading thrust as a climb
+        #: rate, where the thrust-based impact evidence would compare the accelerometer with a thrust
+        #: nobody flies); see set_thrust_flown
+        self._thrust_flown = True
         self.envelope = envelope_of(v, self.cfg.feasibility.up_margin_mps2)  # steady airspeed at the tilt limit
         self._feas = FeasibilityMonitor(self.cfg.feasibility, self.envelope)
         self._reset_controllers()
@@ -217,7 +221,8 @@ class Lander:
         if self._last_imu is not None and self._last_cmd_thrust is not None and self._sm.active:
             # the impact's share first: the sample must not have moved the hover estimate it is judged by
             dt_imu = s.t_s - self._last_imu.t_s
-            self._impact.add(s.t_s, dt_imu, float(acc[2]), thrust_specific_force_mps2(self._hover, self._last_cmd_thrust))
+            if self._thrust_flown:
+                self._impact.add(s.t_s, dt_imu, float(acc[2]), thrust_specific_force_mps2(self._hover, self._last_cmd_thrust))
             self._hover.update(dt_imu, self._last_cmd_thrust, float(acc[2]))
         self._last_imu = s
 
@@ -396,10 +401,22 @@ class Lander:
         return True, "ready"
 
     # ------------------------------------------------------------------ commands
+    def set_thrust_flown(self, flown: bool) -> None:
+        """Whether the autopilot flies this Lander's thrust command (PX4; ArduPilot with GUID_OPTIONS
+        bit 3) or its climb rate (ArduPilot's default reading): only the first gives the impact
+        evidence (guidance/impact.py) a thrust to compare the accelerometer with."""
+        self._thrust_flown = bool(flown)
+        if not self._thrust_flown:
+            self._impact.reset()
+
     def start(self, t_s: float) -> tuple[bool, str]:
         ok, why = self.can_start(t_s)
         if not ok:
             return False, why
+        # a new landing: no thrust of ours is flying yet (after a LANDED the last one was 0), and no
+        # impact from before it may count
+        self._last_cmd_thrust = None
+        self._impact.reset()
         if self._sm.phase == P.LANDED:
             self._sm.go(t_s, P.IDLE, "new landing requested after a touchdown")
         self._reset_controllers()
@@ -578,8 +595,10 @@ class Lander:
         # ... or it met the surface: the impact (guidance/impact.py).  DESCENT's frozen ramp, its command
         # 0.2 m above a vehicle that reached the deck, lifted mismatch_drag_double seed 1 off again
         # 0.02 s after contact, long before the 0.3 s; without contact it hovers there as before (and
-        # re-aligns, or counts the pad lost), not committed to a landing off-centre.
-        impact = (on_surface and tr.impact_dv_mps > 0.0 and self._dh_cmd <= 0.0
+        # re-aligns, or counts the pad lost), not committed to a landing off-centre.  With an impact
+        # FINAL's own impact evidence (the same window) lands it in this same step: it is on the deck,
+        # so FINAL's go-around and deck-edge checks are not what it needs.
+        impact = (on_surface and tr.impact_dv_mps > 0.0 and tr.touchdown_confirm == "contact"
                   and self._impact.dv_mps(t_s) >= tr.impact_dv_mps)
         if on_surface and (lost or long_on_surface or impact):
             # The pad left the view with a surface right under the feet (a short-range rangefinder at its

@@ -244,6 +244,7 @@ def fly(
         cfg = dataclasses.replace(cfg, height=dataclasses.replace(cfg.height, max_climb_rate_mps=g.speed_up_mps,
                                                                     max_descent_rate_mps=g.speed_down_mps))
     lander = Lander(cfg, flavour)
+    lander.set_thrust_flown(not (flavour == "ardupilot" and ardupilot_thrust == "climb_rate"))
     cam = HarnessCamera(vision, sc, world, world.rng("harness_camera"), render_padless_frames=render_padless_frames)
     rec = _Recorder(world, lander)
     if mode != "pilot":

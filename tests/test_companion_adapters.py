@@ -204,6 +204,24 @@ def test_ardupilot_that_never_takes_the_guid_timeout_goes_on_with_a_warning(capl
     assert any("GUID_TIMEOUT not confirmed" in r.getMessage() and "3 s" in r.getMessage() for r in caplog.records)
 
 
+def test_ardupilot_guid_timeout_that_answers_only_after_the_reads_gave_up_still_gets_lowered() -> None:
+    """The reads and the sets have their own tries: a value that comes after 5 unanswered reads is
+    still lowered, and the adapter waits for it again (the review's finding: it called itself ready
+    on a 3 s GUID_TIMEOUT it had never tried to set)."""
+    link = Link()
+    ad = ArduPilotAdapter(link, use_thrust=False, max_guid_timeout_s=1.0, param_tries=5, param_retry_s=1.0)
+    ad.on_param_value(angle_max(3000.0), 0.0)
+    for i in range(8):
+        ad.prepare(float(i))
+    assert ad.ready()[0]  # gave up reading: goes on, with the warning
+    ad.on_param_value(guid_timeout(3.0), 8.5)  # the autopilot answers at last
+    s = link.sent[-1]
+    assert s.get_type() == "PARAM_SET" and s.param_id == "GUID_TIMEOUT" and s.param_value == 1.0
+    assert not ad.ready()[0]
+    ad.on_param_value(guid_timeout(1.0), 8.6)
+    assert ad.ready() == (True, "")
+
+
 def test_daemon_refuses_a_lander_that_leans_further_than_angle_max() -> None:
     from types import SimpleNamespace
 

@@ -57,7 +57,8 @@ def test_sigkill_mid_descent_then_restart_comes_back_idle_and_hands_guided_nogps
     _triggered(r)
     assert r.safe and "restarted idle" in r.outcome, r.outcome
     assert not r.proxy.get("setpoints_after"), r.proxy  # the new process never streamed
-    # the vehicle was either already down (GUID_TIMEOUT kept it descending) or handed to LOITER
+    # the vehicle was either already down or handed to LOITER (within GUID_TIMEOUT, now 1 s, the
+    # autopilot flies the last setpoint; then climb rate 0)
     assert r.touchdown is not None or "asking LOITER" in r.outcome, r.outcome
     assert r.replay.startswith("cut short") and "replay exit 0" in r.replay, r.replay
     # why the 3 s default GUID_TIMEOUT did not drop the vehicle: the first process lowered it

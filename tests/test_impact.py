@@ -36,16 +36,24 @@ def test_an_impact_integrates_to_the_velocity_it_stopped_and_leaves_the_window()
     assert d.dv_mps(t + 0.25) == pytest.approx(0.0)  # gone after it
 
 
-def test_a_thrust_step_the_rotors_lag_cancels_out_and_bad_samples_are_skipped() -> None:
-    d = ImpactDetector(window_s=0.2)
-    # the command dropped by 3 m/s^2 worth; the rotors follow over 40 ms: +, then the rebound -
-    for k, (fz, ft) in enumerate([(9.0, 6.0), (7.5, 6.0), (4.5, 6.0), (3.0, 6.0)]):
-        d.add(0.02 * (k + 1), 0.02, fz, ft)
-    assert abs(d.dv_mps(0.08)) < 0.01
+def test_a_thrust_drop_the_rotors_lag_leaves_df_tau_and_bad_samples_are_skipped() -> None:
+    """The rule's own error (module doc): the command drops by df, the rotors follow with a first-order
+    lag tau, so the specific force stays above the command's for a while: df * tau, one-sided."""
+    d = ImpactDetector(window_s=0.3)
+    dt, tau, df, f0 = 0.004, 0.05, 4.0, 9.0
+    f = f0
+    t = 0.0
+    for _ in range(int(0.25 / dt)):  # the command steps from f0 to f0 - df at t = 0
+        t += dt
+        f += (f0 - df - f) * dt / tau
+        d.add(t, dt, f, f0 - df)
+    assert d.dv_mps(t) == pytest.approx(df * tau, rel=0.1)  # 0.2 m/s: below lander_tuned's 0.25
+    d.reset()
     d.add(0.1, 0.02, math.nan, 6.0)
     d.add(0.12, 0.5, 30.0, 6.0)  # a 0.5 s gap: nothing to integrate over
     d.add(0.14, -0.02, 30.0, 6.0)
-    assert abs(d.dv_mps(0.14)) < 0.01
+    assert d.dv_mps(0.14) == 0.0
     d.add(0.16, 0.02, 16.0, 6.0)
+    assert d.dv_mps(0.16) == pytest.approx(0.2)
     d.reset()
     assert d.dv_mps(0.16) == 0.0

@@ -640,6 +640,17 @@ def test_the_decks_impact_in_the_accelerometer_is_touchdown_before_any_stall():
     assert w0.contact == "deck" and "impact" not in _landed_reason(L0) and _t_landed(L0) - w0.contact_t > 0.1
 
 
+def test_no_impact_evidence_when_the_autopilot_does_not_fly_the_landers_thrust():
+    """ArduPilot reading thrust as a climb rate makes its own thrust: the Lander's thrust number is
+    then no base to judge the accelerometer by, so the impact is off (the stall rule lands it)."""
+    w = DeckWorld(seed=3, p=np.array([-2.0, 0.0, 4.0]), vt=np.array([0.3, 0.0, 0.0]), impact_s=0.04)
+    L = Lander(_tuned(impact_dv_mps=load_lander_config("lander_tuned").tracking.impact_dv_mps))
+    L.set_thrust_flown(False)
+    w.fly_until_landed(L, t_end=90.0)
+    assert w.contact == "deck" and L.phase == Phase.LANDED
+    assert "impact" not in _landed_reason(L), _landed_reason(L)
+
+
 def test_a_jolt_in_the_accelerometer_above_the_sonars_minimum_is_not_a_touchdown():
     """A gust's upward kick of 5 m/s^2 for 0.2 s (1 m/s the thrust does not explain) in FINAL with the
     feet 30 cm above the deck, the sonar not at its minimum yet: no landing there (the motors would be

@@ -213,6 +213,11 @@ class ArduPilotAdapter(Adapter):
             log.warning("ignoring GUID_TIMEOUT = %r from the autopilot", value_s)
             return
         was_ok = self.guid_timeout_ok
+        if self.guid_timeout_s is None:
+            # the reads' tries are spent finding the value: the sets get their own (a reply that
+            # came after the reads gave up still gets its PARAM_SET)
+            r = self._timeout_req
+            self._timeout_req = _ParamRetry(r.retry_s, r.tries, r.give_up_msg)
         self.guid_timeout_s = value_s
         if self.max_guid_timeout_s is None:
             return

@@ -616,8 +616,9 @@ class Autopilot:
         if b == Behaviour.GUIDED_NOGPS or (b == Behaviour.GUIDED and self._guided_angle):
             opts = self.params.guided.options
             # No target (GUID_TIMEOUT ran out, or none since the mode was entered): climb rate 0
-            # even with GUID_OPTIONS bit 3 -- Copter drops use_thrust and re-initialises its
-            # vertical velocity controller then; holding the last thrust would drop the vehicle.
+            # even with GUID_OPTIONS bit 3, as Copter, which drops use_thrust then (and re-initialises
+            # its vertical velocity controller; this one keeps its state); holding the last thrust
+            # would drop the vehicle.
             as_thrust = bool(opts & GUID_OPTIONS_THRUST_AS_THRUST) and self._target is not None
             self._external_attitude(dt, thrust_is_climb=not as_thrust)
             return
