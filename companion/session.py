@@ -317,10 +317,12 @@ class LandingSession(LinkSide):
         mode = self.adapter.thrust_mode if self.adapter is not None else None
         if mode != getattr(self, "_thrust_mode_recorded", None) and self.recorder is not None:
             self.recorder.event(t, "thrust_mode", mode=mode)
-        if mode is not None and self.core is not None:
+        set_flown = getattr(self.core, "set_thrust_flown", None) if mode is not None else None
+        if set_flown is not None:
             # climb-rate thrust: the core's thrust command is not what flies (no impact evidence);
-            # replay sets the same from this event
-            self.core.set_thrust_flown(mode != "climb_rate")
+            # replay sets the same from this event.  A core without the method (a test's fake) is
+            # left as it is: this must never fail the land command it runs in.
+            set_flown(mode != "climb_rate")
         self._thrust_mode_recorded = mode
 
     def abort_landing(self, t: float, reason: str) -> None:

@@ -290,3 +290,20 @@ def test_hand_back_follow_up_never_fights_a_pilot_mode_and_gives_up() -> None:
         t += 0.5
         ad2.follow_up(t)
     assert ad2.hold_resends <= HOLD_FOLLOW_UP_S + 1  # bounded: it gives up after HOLD_FOLLOW_UP_S
+
+
+def test_the_daemon_tells_its_core_whether_the_autopilot_flies_its_thrust() -> None:
+    """companion/session.py: ArduPilot's climb-rate reading (GUID_OPTIONS bit 3 not confirmed) turns
+    the core's thrust-based impact evidence off; a core without the method (a fake) is left alone."""
+    from types import SimpleNamespace
+
+    from companion.session import LandingSession
+
+    told: list[bool] = []
+    core = SimpleNamespace(set_thrust_flown=told.append)
+    for mode, flown in (("climb_rate", False), ("thrust", True)):
+        s = SimpleNamespace(adapter=SimpleNamespace(thrust_mode=mode), recorder=None, core=core)
+        LandingSession._record_thrust_mode(s, 0.0)  # type: ignore[arg-type]
+        assert told[-1] is flown and s._thrust_mode_recorded == mode
+    s = SimpleNamespace(adapter=SimpleNamespace(thrust_mode="thrust"), recorder=None, core=SimpleNamespace())
+    LandingSession._record_thrust_mode(s, 0.0)  # type: ignore[arg-type]  # no method: no error
