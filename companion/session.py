@@ -356,10 +356,14 @@ class LandingSession(LinkSide):
             self._pending_ack = None
         self._engaged_announced = False
         self._gcs_aborted = False
+        if self.recorder is not None:
+            # on disk before anyone is told: a script (scripts/faults.py) or an operator that stops
+            # the daemon on "landing ended" must find the record complete (it was written after the
+            # log line and flushed up to 0.5 s later; a stop in between left it without its end)
+            self.recorder.event(t, "landing_end", reason=reason)
+            self.recorder.flush()
         self.statustext(f"precland: {reason}", severity)
         log.info("landing ended: %s", reason)
-        if self.recorder is not None:
-            self.recorder.event(t, "landing_end", reason=reason)
         self._new_core_after_landing(t)
         self._thrust_mode_recorded = None
         self.phase = "IDLE"
