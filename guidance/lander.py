@@ -586,8 +586,7 @@ class Lander:
         lost = self._last_seen_s is None or (t_s - self._last_seen_s) > tr.loss_timeout_s
         if lost and ph == P.DESCENT and t_s < self._go_around_grace_until_s:
             lost = False  # climbing back from a go-around below the blind height: the pad returns on the way up
-        on_surface = (ph == P.DESCENT and self._range_at_min(t_s) and self._range is not None
-                      and self._range.min_m <= tr.rangefinder_contact_max_m)
+        on_surface = ph == P.DESCENT and self._at_contact_range(t_s)
         # at the minimum for _ON_SURFACE_S: longer than a descent takes through the sonar's last few cm
         # (at the minimum the feet are within ~8 cm of the surface): on it, or hovering right over it
         long_on_surface = (on_surface and self._range_low_since_s is not None
@@ -598,8 +597,8 @@ class Lander:
         # re-aligns, or counts the pad lost), not committed to a landing off-centre.  With an impact
         # FINAL's own impact evidence (the same window) lands it in this same step: it is on the deck,
         # so FINAL's go-around and deck-edge checks are not what it needs.
-        impact = (on_surface and tr.impact_dv_mps > 0.0 and tr.touchdown_confirm == "contact"
-                  and self._impact.dv_mps(t_s) >= tr.impact_dv_mps)
+        impact_dv = self._impact_dv(t_s) if on_surface and tr.touchdown_confirm == "contact" else None
+        impact = impact_dv is not None
         if on_surface and (lost or long_on_surface or impact):
             # The pad left the view with a surface right under the feet (a short-range rangefinder at its
             # minimum, whatever the height estimate says): the vehicle is at the deck, maybe on it (a gust,
@@ -608,7 +607,7 @@ class Lander:
             # after contact): finish as FINAL, whose touchdown evidence (or its timeout on a surface)
             # decides, and whose go-around is off with the sonar at its minimum.
             what = (f"pad out of view at {h:.2f} m" if lost else
-                    f"an impact ({self._impact.dv_mps(t_s):.2f} m/s) in DESCENT at {h:.2f} m" if impact and not long_on_surface
+                    f"an impact ({impact_dv:.2f} m/s) in DESCENT at {h:.2f} m" if impact and not long_on_surface
                     else f"in DESCENT at {h:.2f} m")
             self._sm.go(t_s, P.FINAL, f"{what} with the rangefinder at its minimum "
                                       f"{self._range.min_m:.2f} m: final descent onto the surface under the feet")
@@ -845,6 +844,21 @@ class Lander:
         if self._final_range_min and self._off_surface(t_s):
             self._final_range_min = False
 
+    def _at_contact_range(self, t_s: float) -> bool:
+        """The rangefinder at its minimum (:meth:`_range_at_min`), and that minimum short enough to tell
+        contact (``rangefinder_contact_max_m``): the surface within centimetres of the feet."""
+        return self._range_at_min(t_s) and self._range is not None and \
+            self._range.min_m <= self.cfg.tracking.rangefinder_contact_max_m
+
+    def _impact_dv(self, t_s: float) -> float | None:
+        """The impact's velocity change (guidance/impact.py) if ``impact_dv_mps`` is on and it reaches
+        it, else None; the callers add where it counts (the surface within contact range)."""
+        th = self.cfg.tracking.impact_dv_mps
+        if th <= 0.0:
+            return None
+        dv = self._impact.dv_mps(t_s)
+        return dv if dv >= th else None
+
     def _range_at_min(self, t_s: float) -> bool:
         """Three rangefinder readings in a row at the sensor's minimum, the last fresh: a surface within min_m."""
         rng = self._range
@@ -1062,15 +1076,14 @@ class Lander:
                 d = float(rng.distance_m)
                 if d < tr.touchdown_height_m + 0.05 and d > rng.min_m + 0.02:
                     return f"rangefinder {d:.2f} m, predicted height {h:.2f} m"  # it reads the landed CG itself
-                at_min = rng.min_m <= tr.rangefinder_contact_max_m and self._range_at_min(t_s)
+                at_min = self._at_contact_range(t_s)
             # two independent sensors agree (the height estimate may be off by metres: the sonar says where
             # the surface is), so no "below 0.5 m" as for the stall
-            if (tr.impact_dv_mps > 0.0 and self._dh_cmd < 0.0 and rng is not None
-                    and rng.min_m <= tr.rangefinder_contact_max_m and self._range_at_min(t_s)):
-                dv = self._impact.dv_mps(t_s)
-                if dv >= tr.impact_dv_mps:
-                    return (f"impact: {dv:.2f} m/s stopped in {self._impact.window_s:.1f} s that the thrust did not "
-                            f"stop, rangefinder at its minimum {rng.min_m:.2f} m, predicted height {h:.2f} m")
+            dv = self._impact_dv(t_s) if self._dh_cmd < 0.0 and self._at_contact_range(t_s) else None
+            if dv is not None:
+                assert rng is not None  # _at_contact_range
+                return (f"impact: {dv:.2f} m/s stopped in {self._impact.window_s:.1f} s that the thrust did not "
+                        f"stop, rangefinder at its minimum {rng.min_m:.2f} m, predicted height {h:.2f} m")
             _, v_q = self._veh.at(t_s)
             stalled = h < 0.5 and self._dh_cmd < 0.0 and (abs(float(v_q[2])) < 0.05 or abs(dh) < 0.05)
         if stalled:

@@ -37,11 +37,11 @@ TABLE_4_2_ROWS = (
 )
 
 
-
 def _lifted(s: dict) -> str:
     """'k of n' lifted off after contact; '-' when no run of the row measured it."""
     n = s.get("lift_measured", 0)
     return f"{s.get('lifted_after_contact', 0)} of {n}" if n else "-"
+
 
 def _fmt(x: Any, nd: int = 3) -> str:
     if x is None:
