@@ -31,6 +31,7 @@ import numpy as np
 
 MAVLINK2_MAGIC = 0xFD
 FIFO_PRIORITY: int | None = None  # set by scripts/faults.py: the proxies' threads run SCHED_FIFO at it
+NICE = -5  # ... or this nice without it (companion.procs.REALTIME_NICE)
 
 
 def _thread_priority() -> None:
@@ -41,6 +42,11 @@ def _thread_priority() -> None:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
         except OSError:
             pass
+        return
+    try:  # else the nice of sitl and the daemon (on Linux a thread id's nice is that thread's alone)
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), NICE)
+    except (OSError, AttributeError):
+        pass
 HEARTBEAT_ID = 0
 GLOBAL_POSITION_INT_ID = 33
 SET_MODE_ID = 11
@@ -117,6 +123,10 @@ class ProxyStats:
     injected_raw: int = 0  # fault.inject_raw datagrams sent
     captured: int = 0  # GCS command datagrams captured before the trigger
     replayed: int = 0  # ... and sent again after it
+    # The forwarding thread's longest time between two passes of its loop (normal: <= the 50 ms
+    # select timeout).  Much more means this process was not scheduled: every datagram both ways
+    # waited, which is the machine's doing, not the daemon's (scripts/faults.py: stall_ms).
+    max_loop_gap_ms: float = 0.0
 
 
 def mav2_ids(data: bytes) -> list[tuple[int, int]]:
@@ -209,6 +219,7 @@ class UdpFaultProxy:
 
     def _run(self) -> None:
         _thread_priority()
+        t_prev = time.monotonic()
         while not self._stop.is_set():
             timeout = 0.05
             if self._heap:
@@ -218,6 +229,8 @@ class UdpFaultProxy:
             except (OSError, ValueError):
                 return
             now = time.monotonic()
+            self.stats.max_loop_gap_ms = max(self.stats.max_loop_gap_ms, (now - t_prev) * 1e3)
+            t_prev = now
             for s in ready:
                 try:
                     data, addr = s.recvfrom(65535)

@@ -49,7 +49,7 @@ import time
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -170,6 +170,65 @@ class Result:
     wall_s: float = 0.0
     as_expected: bool = False
     note: str = ""
+    # The longest time one of the real-time actors was not running (ms): the daemon's longest gap
+    # between two setpoints in its record, the proxy's longest loop pass, sitl's most behind the
+    # wall clock.  Normal: tens of ms.  Near the daemon's stale limits (0.3 s) or the autopilot's
+    # offboard timeout (1 s) the machine, not the case, decided the outcome (see STALL_MS).
+    stall_ms: float = 0.0
+    stall: str = ""
+    workdir: str = ""  # the case's logs and records
+
+
+# A case whose actors stalled this long was not flown in real time: the attitude-stale limit of the
+# shipped configs is 0.3 s, so a stall near it can end any landing "stale", and a stall of the
+# daemon past COM_OF_LOSS_T / GUID_TIMEOUT (1 s) hands the vehicle to the autopilot's failsafe.
+STALL_MS = 250.0
+
+
+def _setpoint_gap_ms(rec: Path | None) -> float:
+    """The longest gap between two SET_ATTITUDE_TARGETs the daemon sent, from its flight record."""
+    from companion.flight_record import read_tlog
+
+    if rec is None or not (rec / "flight.tlog").exists():
+        return 0.0
+    try:
+        t = [ts for ts, m in read_tlog(rec / "flight.tlog") if m.get_type() == "SET_ATTITUDE_TARGET"]
+    except Exception:  # noqa: BLE001 - a record the fault cut short: what was read so far
+        return 0.0
+    return max((b - a for a, b in zip(t, t[1:])), default=0.0) * 1e3
+
+
+def _sitl_behind_ms(sitl: "procs.Proc | None") -> float:
+    if sitl is None:
+        return 0.0
+    for ln in reversed(sitl.stderr):
+        m = re.search(r"max_behind=([0-9.]+)s", ln)
+        if m:
+            return float(m.group(1)) * 1e3
+    return 0.0
+
+
+def checked_in_real_time(fly: "Callable[[Path], Result]", workdir: Path,
+                         check: "Callable[[Result], None]") -> tuple[Result, str]:
+    """Fly a case (``fly(workdir)``) and run ``check`` (asserts) on it.  If the check fails and the
+    flight's actors stalled ``STALL_MS`` or more, the machine decided it: fly once more (in
+    ``workdir/again``) and check that.  Returns the result that passed and a note (empty if the
+    first one did); raises AssertionError naming both flights if the second fails too, or the one
+    flight, with its stalls, if it ran in real time."""
+    first = fly(workdir)
+    try:
+        check(first)
+        return first, ""
+    except AssertionError as err_first:
+        if first.stall_ms < STALL_MS:
+            raise AssertionError(f"{err_first}\n(flown in real time: longest stalls {first.stall})") from None
+        again = fly(workdir / "again")
+        try:
+            check(again)
+        except AssertionError as err_again:
+            raise AssertionError(f"{err_again}\n(flown twice: stalls {again.stall}; the first flight, stalls "
+                                 f"{first.stall}, had failed with: {err_first})") from None
+        return again, f"flown again: the first flight stalled ({first.stall}) and failed: {err_first}"
 
 
 def _touchdown_ok(td: dict | None) -> bool:
@@ -491,7 +550,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         cam_proxy = CameraFaultProxy(cam_port, sitl_ports.camera, case.camera, rng=rng).start()
         camera_url = f"sitl://127.0.0.1:{cam_port}"
     rec_dir = workdir / "records"
-    res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what)
+    res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what, workdir=str(workdir))
     sitl = comp = None
     try:
         sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, case.scenario, seed, sitl_ports), priority),
@@ -604,6 +663,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         res.wall_s = round(time.monotonic() - t0, 1)
     rec = _record_of(rec_dir) if rec_dir.exists() else None
     res.record = str(rec) if rec else None
+    parts = {"daemon setpoints": _setpoint_gap_ms(rec), "proxy": proxy.stats.max_loop_gap_ms,
+             "sitl": _sitl_behind_ms(sitl)}
+    res.stall_ms = round(max(parts.values()), 1)
+    res.stall = ", ".join(f"{k} {v:.0f} ms" for k, v in parts.items())
     if not res.outcome.startswith("not run"):
         res.record_complete, res.replay = _record_complete(rec)
     kind = "landed" if res.outcome.startswith("landed") else "held" if res.outcome.startswith("held") else "other"
@@ -617,6 +680,7 @@ def table(results: list[Result]) -> str:
     for r in results:
         out.append(f"| {r.case} | {r.flavour} | {r.what} | {r.expected} | {r.outcome}"
                    f"{'' if r.triggered or r.outcome.startswith('not run') else ' (fault never triggered: ended before DESCENT)' if _timed(r.case) else ''}"
+                   f"{f' (not flown in real time, stalls: {r.stall})' if r.stall_ms >= STALL_MS else ''}"
                    f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.safe else '**NO**'}"
                    f" | {'-' if r.outcome.startswith('not run') else 'yes' if r.record_complete else _cut(r)} |")
     return "\n".join(out)

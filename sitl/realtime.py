@@ -113,6 +113,7 @@ class RealtimeSim:
         self._stop = asyncio.Event()
         self._touchdown_reported = False
         self.lag_s = 0.0
+        self.max_behind_s = 0.0  # the most the simulation was behind the wall clock when it woke
         self.slips = 0
 
     # ------------------------------------------------------------------ control
@@ -161,6 +162,7 @@ class RealtimeSim:
         next_status = time.monotonic()
         while not self._stop.is_set():
             target = t_sim0 + (time.monotonic() - t_wall0) * self.speed
+            self.max_behind_s = max(self.max_behind_s, target - self.world.t_s)
             if target - self.world.t_s > 1.0:
                 # more than a second behind (machine overloaded, process stopped): slip instead
                 # of racing through it; counted on the status line
@@ -214,6 +216,8 @@ class RealtimeSim:
         line = self.face.status_line()
         peers = " ".join(f"{n}@{p.peer[0]}:{p.peer[1]}" for n, p in self.protocols.items() if p.rx)
         extra = f" lag={self.lag_s:.2f}s" if self.lag_s > 0.05 else ""
+        if self.max_behind_s > 0.1:  # this process was not scheduled for that long at least once
+            extra += f" max_behind={self.max_behind_s:.2f}s"
         if self.slips:
             extra += f" slips={self.slips}"
         if self.hook_errors:
