@@ -123,9 +123,11 @@ class ProxyStats:
     injected_raw: int = 0  # fault.inject_raw datagrams sent
     captured: int = 0  # GCS command datagrams captured before the trigger
     replayed: int = 0  # ... and sent again after it
-    # The forwarding thread's longest time between two passes of its loop (normal: <= the 50 ms
-    # select timeout).  Much more means this process was not scheduled: every datagram both ways
-    # waited, which is the machine's doing, not the daemon's (scripts/faults.py: stall_ms).
+    # The forwarding thread's longest time between two passes of its loop while the landing flies
+    # (arm() to landing_over(); normal: <= the 50 ms select timeout).  Much more means this process
+    # was not scheduled: every datagram both ways waited, which is the machine's doing, not the
+    # daemon's (scripts/faults.py: stall_ms).  Start-up (processes spawning, importing) and
+    # teardown are not counted: 0.5-1.7 s passes there are common and change no landing.
     max_loop_gap_ms: float = 0.0
 
 
@@ -165,6 +167,7 @@ class UdpFaultProxy:
         self._glitch_codec: Any = None
         self._mode_at_trigger: int | None = None
         self._last_mode: int | None = None
+        self.t_over: float | None = None  # landing_over(): the loop-gap watch stops
         self.t_mark: float | None = None  # control messages from the daemon after this are counted
         self.mark_grace_s = 0.25  # a datagram the daemon sent before it read the heartbeat may be in flight
         self._watch_codec: Any = None
@@ -185,6 +188,10 @@ class UdpFaultProxy:
                 th = threading.Thread(target=self._fuzz, args=(name, addr, rng), name=f"udp-fuzz-{name}", daemon=True)
                 self._threads.append(th)
                 th.start()
+
+    def landing_over(self, t: float | None = None) -> None:
+        """The landing ended: stop watching the loop's gaps (the processes are being stopped)."""
+        self.t_over = time.monotonic() if t is None else t
 
     def trigger(self, t: float | None = None) -> None:
         self.t_triggered = time.monotonic() if t is None else t
@@ -229,7 +236,8 @@ class UdpFaultProxy:
             except (OSError, ValueError):
                 return
             now = time.monotonic()
-            self.stats.max_loop_gap_ms = max(self.stats.max_loop_gap_ms, (now - t_prev) * 1e3)
+            if self.t_armed is not None and self.t_over is None:
+                self.stats.max_loop_gap_ms = max(self.stats.max_loop_gap_ms, (now - t_prev) * 1e3)
             t_prev = now
             for s in ready:
                 try:

@@ -22,6 +22,10 @@ Outcome of a case:
             the autopilot's own landing, judged soft only)
   UNSAFE    anything else: a touchdown off the pad or hard, the daemon dead, no end in time,
             "landed" without a good touchdown
+``stall_ms`` (summary.json, and in the table when it reaches STALL_MS): the longest time one of the
+real-time actors did not run (the daemon's longest setpoint gap in its record, the proxy's longest
+loop pass, sitl's most behind the wall clock).  At 0.3 s any landing can end "attitude stale", at
+1 s the autopilot's offboard-loss failsafe takes it: such a row was decided by the machine.
 ``safe`` = landed or held.  ``record_complete``: the landing's flight record is readable, has its
 ``landing_end`` and ``scripts/replay`` reproduces its setpoints (exit 0).  A record the fault itself
 cuts short (companion_sigkill, record_disk_full) is not complete by that rule; its ``replay`` field
@@ -592,8 +596,10 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
                 res.note = _clock_steps(comp)
         if case.action == "kill_restart" and res.triggered:
             _judge_restart(res, comp, sitl, proxy)
+            proxy.landing_over()
         else:
             line = comp.wait_line(ended, LAND_TIMEOUT_S)
+            proxy.landing_over()
             fuzzed_in_landing = dict(proxy.stats.fuzzed_to)
             td = procs.touchdown_of(sitl, 6.0) if line is not None else None
             if td is None:

@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
@@ -135,3 +136,51 @@ def test_sitl_says_how_far_behind_the_wall_clock_it_once_was(tmp_path):
     assert "max_behind=" in line, line
     proc = dataclasses.make_dataclass("P", [("stderr", list)])([line])
     assert faults._sitl_behind_ms(proc) == pytest.approx(400.0, abs=60.0)
+
+
+def _hold_the_interpreter(s: float) -> None:
+    """Keep this thread on the interpreter for ``s`` (the proxy's thread cannot run: a stalled process)."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(5.0)
+    try:
+        t_end = time.monotonic() + s
+        while time.monotonic() < t_end:
+            pass
+    finally:
+        sys.setswitchinterval(old)
+
+
+def test_the_proxy_counts_its_stalls_only_while_the_landing_flies():
+    """Start-up (processes spawning and importing) gave 0.5-1.7 s loop passes in every case of a fault
+    matrix that landed fine: only arm() (the land command accepted) to landing_over() counts."""
+    import socket
+
+    from fault_proxy import LinkFault, UdpFaultProxy
+
+    from companion import procs
+
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    px = UdpFaultProxy(procs.free_port(), socks[0].getsockname()[1], socks[1].getsockname()[1], LinkFault(),
+                       np.random.default_rng(0)).start()
+    try:
+        time.sleep(0.2)
+        _hold_the_interpreter(0.4)  # before the landing
+        time.sleep(0.2)
+        assert px.stats.max_loop_gap_ms < 200.0, px.stats.max_loop_gap_ms
+        px.arm()
+        time.sleep(0.2)
+        _hold_the_interpreter(0.4)  # during it
+        time.sleep(0.2)
+        during = px.stats.max_loop_gap_ms
+        assert during > 300.0, during
+        px.landing_over()
+        time.sleep(0.1)
+        _hold_the_interpreter(0.8)  # teardown
+        time.sleep(0.2)
+        assert px.stats.max_loop_gap_ms == during
+    finally:
+        px.stop()
+        for s in socks:
+            s.close()
