@@ -12,6 +12,24 @@ States (3.20), variant ``"relative"`` (target-tracking stage):
   so y_baro = z + b_baro + b_sonar, first row of (3.23); the second row of
   (3.23) measures dz from the low-level (autopilot) climb rate.
 
+Departure from the thesis: the pad's vertical velocity ``w`` (``q_deck_accel`` > 0, relative
+variant only; lander_tuned sets it).  (3.20)-(3.25) assume a pad that never moves vertically, so
+the climb rate of (3.23) row 2 -- the *vehicle's* vertical velocity -- is taken for the rate above
+the pad, and a ship's heave is fought as a bias.  On the ship world (1 m of heave at 8 s, 0.79 m/s
+of deck speed) the estimate was 0.5-1 m high at contact and the vehicle met the rising deck at
+~1 m/s.  With ``x = [z, dz, b_baro, b_sonar, w]``, dz still the rate above the pad:
+
+- z' = dz, dz' = a_z - a_p, b_baro' = w (the barometer's offset to the pad *is* the pad's height
+  over the barometer's zero), w' = a_p, with the pad's acceleration a_p white noise of density
+  ``q_deck_accel`` (a random-walk deck velocity; Q from the exact integral, see ``_height_model``);
+- the climb rate measures dz + w ([0 1 0 0 1]); sonar (the deck under the vehicle heaves with the
+  pad) and camera heights are unchanged.
+
+w is observable because the camera and sonar measure z while the IMU and the climb rate measure the
+vehicle's own motion.  On a pad that does not move it costs some noise on dz (a synthetic descent:
+0.06 -> 0.09 m/s RMS at 0.2 m^2/s^3; tests/test_estimation_height.py).  Off (0) it is the thesis's
+four-state filter, bit for bit.
+
 Variant ``"inertial"`` (rendezvous / acquisition): ``x = [z, dz, b_baro]``
 with z the height above the sonar's reference (ground); y_baro = z + b_baro,
 y_sonar = z; no camera.
@@ -76,6 +94,11 @@ class HeightEstimatorConfig:
     init_sigma_dz_mps: float = param(0.5, min=1e-3, max=20.0, unit="m/s")
     init_sigma_b_baro_m: float = param(3.0, min=1e-3, max=100.0, unit="m")
     init_sigma_b_sonar_m: float = param(0.5, min=1e-3, max=100.0, unit="m")
+    q_deck_accel: float = param(
+        0.0, min=0.0, max=100.0, unit="m^2/s^3",
+        doc="relative variant: the pad's vertical acceleration noise density (a ship's heave); > 0 adds the "
+            "pad's vertical velocity as a fifth state; 0 = the pad never moves vertically (the thesis's four)")
+    init_sigma_deck_mps: float = param(0.5, min=1e-3, max=20.0, unit="m/s", doc="the pad's vertical velocity, at start")
     nis_gate_1dof: float = param(10.83, min=1.0, max=1e6, doc="chi-square gate, 1 dof (10.83 = 99.9 %)")
     nis_gate_2dof: float = param(13.82, min=1.0, max=1e6, doc="chi-square gate, 2 dof (13.82 = 99.9 %)")
     history_s: float = param(0.5, min=0.02, max=5.0, unit="s", doc="replay horizon for late camera heights")
@@ -88,32 +111,54 @@ class HeightEstimatorConfig:
 
     @property
     def n_states(self) -> int:
-        return 4 if self.variant == "relative" else 3
+        if self.variant != "relative":
+            return 3
+        return 5 if self.q_deck_accel > 0.0 else 4
 
 
 # --------------------------------------------------------------------------- pure
 
 
-def C_baro(variant: str, with_climb: bool) -> np.ndarray:
-    """(3.23): [1 0 1 1] (and [0 1 0 0] with the climb rate); inertial: [1 0 1]."""
-    row = np.array([[1.0, 0.0, 1.0, 1.0]]) if variant == "relative" else np.array([[1.0, 0.0, 1.0]])
+def _n(variant: str, n: int | None) -> int:
+    return n if n is not None else (4 if variant == "relative" else 3)
+
+
+def C_baro(variant: str, with_climb: bool, n: int | None = None) -> np.ndarray:
+    """(3.23): [1 0 1 1] (and [0 1 0 0] with the climb rate); inertial: [1 0 1].
+
+    With the pad's vertical velocity w (n = 5) the climb rate the autopilot reports is the vehicle's
+    own, dz + w: [0 1 0 0 1]; the barometer row gets 0 for w (b_baro carries the pad's height)."""
+    n = _n(variant, n)
+    row = np.zeros((1, n))
+    row[0, 0] = row[0, 2] = 1.0
+    if variant == "relative":
+        row[0, 3] = 1.0
     if not with_climb:
         return row
-    climb = np.zeros((1, row.shape[1]))
+    climb = np.zeros((1, n))
     climb[0, 1] = 1.0
+    if n == 5:
+        climb[0, 4] = 1.0
     return np.vstack([row, climb])
 
 
-def C_sonar(variant: str) -> np.ndarray:
-    """(3.24): [1 0 0 1]; inertial variant: [1 0 0] (sonar is the reference)."""
-    return np.array([[1.0, 0.0, 0.0, 1.0]]) if variant == "relative" else np.array([[1.0, 0.0, 0.0]])
+def C_sonar(variant: str, n: int | None = None) -> np.ndarray:
+    """(3.24): [1 0 0 1]; inertial variant: [1 0 0] (sonar is the reference).  The deck under the
+    sonar heaves with the pad, so w does not enter."""
+    row = np.zeros((1, _n(variant, n)))
+    row[0, 0] = 1.0
+    if variant == "relative":
+        row[0, 3] = 1.0
+    return row
 
 
-def C_camera(variant: str) -> np.ndarray:
+def C_camera(variant: str, n: int | None = None) -> np.ndarray:
     """(3.25): [1 0 0 0]."""
     if variant != "relative":
         raise ValueError("camera height is only fused by the relative-stage height estimator")
-    return np.array([[1.0, 0.0, 0.0, 0.0]])
+    row = np.zeros((1, _n(variant, n)))
+    row[0, 0] = 1.0
+    return row
 
 
 def vertical_accel_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarray) -> float:
@@ -122,7 +167,7 @@ def vertical_accel_from_imu(R_e_q: Rotation | np.ndarray, accel_q_mps2: np.ndarr
 
 
 def height_step(x: np.ndarray, P: np.ndarray, dt: float, a_z_mps2: float, cfg: HeightEstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
-    """z += dz dt + a dt^2/2, dz += a dt; biases random walks."""
+    """z += dz dt + a dt^2/2, dz += a dt; biases random walks; with w: b_baro += w dt, w a random walk."""
     F, B, Q = _height_model(float(dt), x.shape[0], cfg)
     return kalman.predict(x, P, F, Q, B, np.array([float(a_z_mps2)]))
 
@@ -138,8 +183,21 @@ def _height_model(dt: float, n: int, cfg: HeightEstimatorConfig) -> tuple[np.nda
     Q = np.zeros((n, n))
     Q[:2, :2] = kalman.cv_process_noise(dt, cfg.q_accel, 1)
     Q[2, 2] = cfg.q_b_baro * dt
-    if n == 4:
+    if n >= 4:
         Q[3, 3] = cfg.q_b_sonar * dt
+    if n == 5:
+        # The pad's vertical velocity w: z' = dz (above the pad), dz' = a_z - a_p, b_baro' = w (the
+        # barometer's offset to the pad is the pad's height), w' = a_p, with a_p white at density q.
+        # Q = q * integral of g g^T over the step, g(tau) = (-tau, -1, tau, 0, 1) (its response).
+        F[2, 4] = dt
+        q = cfg.q_deck_accel
+        t2, t3 = dt * dt / 2.0, dt**3 / 3.0
+        g = {(0, 0): t3, (0, 1): t2, (0, 2): -t3, (0, 4): -t2, (1, 1): dt, (1, 2): -t2, (1, 4): -dt,
+             (2, 2): t3, (2, 4): t2, (4, 4): dt}
+        for (i, j), v in g.items():
+            Q[i, j] += q * v
+            if i != j:
+                Q[j, i] += q * v
     for a in (F, B, Q):
         a.setflags(write=False)
     return F, B, Q
@@ -162,6 +220,7 @@ class HeightState:
     b_baro_m: float
     b_sonar_m: float
     cov: np.ndarray
+    v_deck_mps: float = 0.0  # the pad's vertical velocity (up), 0 when the filter does not carry it
 
 
 @dataclass(frozen=True)
@@ -195,13 +254,14 @@ class HeightEstimator:
 
     def initialise(self, t_s: float, z_m: float, dz_mps: float = 0.0, b_baro_m: float = 0.0, b_sonar_m: float = 0.0) -> None:
         """Seed the state (e.g. from the inertial-stage estimator at hand-over)."""
-        x0 = np.array([z_m, dz_mps, b_baro_m, b_sonar_m][: self.cfg.n_states], dtype=float)
+        x0 = np.array([z_m, dz_mps, b_baro_m, b_sonar_m, 0.0][: self.cfg.n_states], dtype=float)
         self._df.propagate(t_s, self._df.last_u)
         self._df.set_state(x0, self._P0())
 
     def _P0(self) -> np.ndarray:
         c = self.cfg
-        d = [c.init_sigma_z_m, c.init_sigma_dz_mps, c.init_sigma_b_baro_m, c.init_sigma_b_sonar_m][: c.n_states]
+        d = [c.init_sigma_z_m, c.init_sigma_dz_mps, c.init_sigma_b_baro_m, c.init_sigma_b_sonar_m,
+             c.init_sigma_deck_mps][: c.n_states]
         return np.diag(np.square(d))
 
     def propagate(self, t_s: float, a_z_mps2: float) -> None:
@@ -274,7 +334,7 @@ class HeightEstimator:
             y0 = float(sample.alt_m)
             return self._capture(sample.t_s, 2, lambda x: y0 - x[0] - x[3], self.cfg.sigma_baro_m * 2.0)
         with_climb = climb_rate_mps is not None and np.isfinite(climb_rate_mps)
-        C = C_baro(v, with_climb)
+        C = C_baro(v, with_climb, self.cfg.n_states)
         if with_climb:
             y = np.array([sample.alt_m, climb_rate_mps], dtype=float)
             R = np.diag([self.cfg.sigma_baro_m**2, self.cfg.sigma_climb_mps**2])
@@ -289,7 +349,7 @@ class HeightEstimator:
         x, _ = self._df.peek(t_s)
         if x is None:
             return None
-        return float((C_sonar(self.cfg.variant) @ x)[0])
+        return float((C_sonar(self.cfg.variant, self.cfg.n_states) @ x)[0])
 
     def on_range(self, sample: RangeSample, R_e_q: Rotation | np.ndarray | None = None) -> HeightOutcome:
         """Sonar (2.25) behind the 2.3.1 pre-filter; tilt-corrected with the attitude if given."""
@@ -310,7 +370,7 @@ class HeightEstimator:
                                 keep_sum_with=2 if self._baro_captured else None)
             return HeightOutcome(out.status, out.nis, verdict)
         out = self._fuse(
-            sample.t_s, np.array([d]), C_sonar(self.cfg.variant), np.array([[self.cfg.sigma_sonar_m**2]]),
+            sample.t_s, np.array([d]), C_sonar(self.cfg.variant, self.cfg.n_states), np.array([[self.cfg.sigma_sonar_m**2]]),
             self.cfg.nis_gate_1dof, init_z=d,
         )
         return HeightOutcome(out.status, out.nis, verdict)
@@ -321,7 +381,7 @@ class HeightEstimator:
             return HeightOutcome("invalid")
         var = max(float(var_m2), 0.0) + self.cfg.min_camera_sigma_m**2
         return self._fuse(
-            t_capture_s, np.array([float(h_m)]), C_camera("relative"), np.array([[var]]),
+            t_capture_s, np.array([float(h_m)]), C_camera("relative", self.cfg.n_states), np.array([[var]]),
             self.cfg.nis_gate_1dof, init_z=float(h_m),
         )
 
@@ -334,8 +394,9 @@ class HeightEstimator:
     def _state(self, t, x, P) -> HeightState | None:
         if x is None:
             return None
-        bs = float(x[3]) if x.shape[0] == 4 else 0.0
-        return HeightState(float(t), float(x[0]), float(x[1]), float(x[2]), bs, P.copy())
+        bs = float(x[3]) if x.shape[0] >= 4 else 0.0
+        w = float(x[4]) if x.shape[0] == 5 else 0.0
+        return HeightState(float(t), float(x[0]), float(x[1]), float(x[2]), bs, P.copy(), w)
 
     @property
     def state(self) -> HeightState | None:

@@ -1,5 +1,7 @@
 """Height estimator (3.20)-(3.25) and the sonar pre-filter of 2.3.1."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -178,3 +180,97 @@ def test_large_offsets_are_captured_not_gated_out():
     assert s.b_baro_m + s.b_sonar_m == pytest.approx(7.0, abs=0.1)
     assert abs(s.b_sonar_m) < 0.05  # relearnt after the step to the roof
     assert s.z_m == pytest.approx(5.0, abs=0.03)
+
+
+# --------------------------------------------------------------------------- the pad's vertical motion
+
+
+def test_with_the_pads_vertical_velocity_the_matrices_grow_by_its_column():
+    assert HeightEstimatorConfig().n_states == 4  # default: the thesis's four states
+    assert HeightEstimatorConfig(q_deck_accel=0.5).n_states == 5
+    assert HeightEstimatorConfig(variant="inertial", q_deck_accel=0.5).n_states == 3  # no pad to move
+    # the autopilot's climb rate is the vehicle's own: dz (above the pad) + w (the pad's)
+    assert np.array_equal(C_baro("relative", True, 5), [[1, 0, 1, 1, 0], [0, 1, 0, 0, 1]])
+    assert np.array_equal(C_sonar("relative", 5), [[1, 0, 0, 1, 0]])  # the deck under the sonar moves with it
+    assert np.array_equal(C_camera("relative", 5), [[1, 0, 0, 0, 0]])
+
+
+def test_the_pad_motion_process_noise_is_the_integral_of_its_response():
+    """Q of the fifth state against Van Loan's method (expm of the continuous system) on the same model:
+    z' = dz, dz' = a_z - a_p, b_baro' = w, w' = a_p, a_p white with density q."""
+    from scipy.linalg import expm
+
+    from estimation.height import _height_model
+
+    cfg = HeightEstimatorConfig(q_deck_accel=0.7, q_accel=0.0, q_b_baro=0.0, q_b_sonar=0.0)
+    dt = 0.05
+    F, _, Q = _height_model(dt, 5, cfg)
+    A = np.zeros((5, 5))
+    A[0, 1] = 1.0
+    A[2, 4] = 1.0
+    G = np.array([[0.0], [-1.0], [0.0], [0.0], [1.0]])
+    M = np.zeros((10, 10))
+    M[:5, :5] = -A
+    M[:5, 5:] = G @ G.T * cfg.q_deck_accel
+    M[5:, 5:] = A.T
+    E = expm(M * dt)
+    Phi = E[5:, 5:].T
+    Q_ref = Phi @ E[:5, 5:]
+    assert np.allclose(F, Phi)
+    assert np.allclose(Q, Q_ref, atol=1e-12)
+
+
+def _heaving_pad(est, rng, *, T=24.0, amp_m=1.0, period_s=8.0):
+    """The vehicle holds 3 m above the sea (a_z 0, climb rate 0) over a pad heaving amp_m at period_s;
+    camera heights above the pad at ~17 Hz, late by 60 ms; baro 10 Hz.  Returns the errors of dz
+    (the rate above the pad) and of z after 8 s."""
+    dt = 0.02
+    w = 2 * np.pi / period_s
+    h_pad = lambda t: amp_m * np.sin(w * t)  # noqa: E731
+    dz_err, z_err = [], []
+    est.initialise(0.0, 3.0, -amp_m * w)
+    for k in range(int(T / dt) + 1):
+        t = k * dt
+        est.propagate(t, rng.normal() * 0.1)
+        if k % 5 == 0:
+            est.on_baro(BaroSample(t, 3.0 + 1.5 + rng.normal() * 0.3), climb_rate_mps=rng.normal() * 0.1)
+        if k % 3 == 0:
+            tc = t - 0.06
+            est.on_camera_height(tc, 3.0 - h_pad(tc) + rng.normal() * 0.02, 0.02**2)
+        if t > 8.0:
+            s = est.state
+            dz_err.append(s.dz_mps - (-amp_m * w * np.cos(w * t)))
+            z_err.append(s.z_m - (3.0 - h_pad(t)))
+    return np.sqrt(np.mean(np.square(dz_err))), np.sqrt(np.mean(np.square(z_err)))
+
+
+def _shipped() -> HeightEstimatorConfig:
+    from guidance.params import load_lander_config
+
+    cfg = load_lander_config("lander_tuned").height_filter
+    assert cfg.n_states == 5  # what the daemon presets fly
+    return cfg
+
+
+def test_a_heaving_deck_is_tracked_only_with_the_pads_vertical_velocity():
+    """1 m of heave at 8 s (0.79 m/s of deck speed): the four-state filter believes the climb rate (the
+    vehicle's own) is the rate above the pad and is wrong by most of the deck's speed; with w (at the
+    shipped q_deck_accel) it is not.  (The ship world: the old filter put the vehicle 0.5-1 m higher
+    than it was at contact.)"""
+    four = _heaving_pad(HeightEstimator(HeightEstimatorConfig()), np.random.default_rng(3))
+    five = _heaving_pad(HeightEstimator(_shipped()), np.random.default_rng(3))
+    assert four[0] > 0.4, four
+    assert five[0] < 0.2, five
+    assert five[1] < 0.05, five
+
+
+def test_on_a_pad_that_does_not_move_the_fifth_state_costs_little():
+    cfg5 = _shipped()
+    cfg4 = dataclasses.replace(cfg5, q_deck_accel=0.0)
+    e4, e5 = HeightEstimator(cfg4), HeightEstimator(cfg5)
+    z4 = _descent(e4, np.random.default_rng(2), b_baro=2.5, b_sonar=0.4)
+    z5 = _descent(e5, np.random.default_rng(2), b_baro=2.5, b_sonar=0.4)
+    assert e5.state.z_m == pytest.approx(z5, abs=0.05)
+    rms4, rms5 = (np.sqrt(np.mean(np.square(e.dz_err))) for e in (e4, e5))
+    assert rms5 < 0.12 and rms5 < 1.6 * rms4, (rms4, rms5)
+    assert abs(e5.state.v_deck_mps) < 0.1
