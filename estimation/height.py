@@ -28,7 +28,10 @@ of deck speed) the estimate was 0.5-1 m high at contact and the vehicle met the 
 w is observable because the camera and sonar measure z while the IMU and the climb rate measure the
 vehicle's own motion.  On a pad that does not move it costs some noise on dz (a synthetic descent:
 0.06 -> 0.09 m/s RMS at 0.2 m^2/s^3; tests/test_estimation_height.py).  Off (0) it is the thesis's
-four-state filter, bit for bit.
+four-state filter, bit for bit.  Assumed: the sonar sees the heaving deck (b_baro' = w holds over
+it); beside the ship, over the sea, it is b_sonar that would move at w, as wrong as the four-state
+filter was there (the final descent's deck-edge check covers it).  w is a random walk: with neither
+camera nor sonar it keeps its last value (a Gauss-Markov w decaying to 0 would be safer; open).
 
 Variant ``"inertial"`` (rendezvous / acquisition): ``x = [z, dz, b_baro]``
 with z the height above the sonar's reference (ground); y_baro = z + b_baro,
@@ -53,8 +56,8 @@ API summary
   ``initialise(t_s, z_m, dz_mps=0, b_baro_m=0, b_sonar_m=0)``;
   ``state -> HeightState | None``; ``predict(t_s)``; ``prefilter`` (counters).
   Each ``on_*`` returns a ``HeightOutcome`` (status, nis).
-- Pure: ``height_step(x, P, dt, a_z, cfg)``, ``C_baro(variant, with_climb)``,
-  ``C_sonar(variant)``, ``C_camera(variant)``, ``height_update(x, P, y, C, R, gate)``,
+- Pure: ``height_step(x, P, dt, a_z, cfg)``, ``C_baro(variant, with_climb, n)``,
+  ``C_sonar(variant, n)``, ``C_camera(variant, n)`` (n: the state size, 5 with w), ``height_update(x, P, y, C, R, gate)``,
   ``vertical_accel_from_imu(R_e_q, accel_q)``.
 """
 

@@ -119,10 +119,14 @@ class HeightController:
             a += accel_ff_mps2
         return max(-p.max_down_accel_mps2, min(p.max_up_accel_mps2, a))
 
-    def climb_rate(self, z_cmd: float, z: float, dz_cmd: float) -> float:
-        """ArduPilot thrust-as-climb-rate intent: command ramp + P on the height error, bounded."""
+    def climb_rate(self, z_cmd: float, z: float, dz_cmd: float, pad_climb_rate_mps: float = 0.0) -> float:
+        """ArduPilot thrust-as-climb-rate intent: command ramp + P on the height error, bounded.
+
+        z, z_cmd and dz_cmd are above the pad; the autopilot holds the *vehicle's* climb rate, so the
+        pad's own (a heaving deck: the height filter's w) is added."""
         p = self.params
-        v = dz_cmd + p.climb_rate_gain * (z_cmd - z)
+        w = pad_climb_rate_mps if math.isfinite(pad_climb_rate_mps) else 0.0
+        v = dz_cmd + p.climb_rate_gain * (z_cmd - z) + w
         if not math.isfinite(v):
             return 0.0
         return max(-p.max_descent_rate_mps, min(p.max_climb_rate_mps, v))

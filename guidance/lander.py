@@ -731,7 +731,7 @@ class Lander:
             else:
                 what = "predicted error at contact" if gate_err is not err else "horizontal error"
                 reason = f"descent frozen: {what} {gate_err:.2f} m >= {self._ramp.threshold(h):.2f} m"
-        climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd)
+        climb = self._hctl.climb_rate(self._h_cmd, h, self._dh_cmd, self._pad_climb_rate(t_s))
         return self._setpoint(t_s, u_q0[0], u_q0[1], a_z, psi, reason, climb_rate=climb)
 
     def _go_around_reason(self, t_s: float, rel: RelativeState, p_r: np.ndarray, err: float, h: float) -> str:
@@ -987,6 +987,14 @@ class Lander:
             if st is not None and math.isfinite(st.z_m) and math.isfinite(st.dz_mps):
                 return float(st.z_m), float(st.dz_mps)
         return -float(rel.p_rel_q0_m[2]), -float(rel.v_rel_q0_mps[2])
+
+    def _pad_climb_rate(self, t_s: float) -> float:
+        """The pad's vertical velocity the height filter carries (a heaving deck), 0 without it."""
+        if self.cfg.height_source == "height_filter" and self.height.initialised:
+            st = self.height.predict(t_s)
+            if st is not None and math.isfinite(st.v_deck_mps):
+                return float(st.v_deck_mps)
+        return 0.0
 
     def _wind_e(self) -> np.ndarray | None:
         return self._wind.wind_e if (self.cfg.wind.enabled and self._wind.n > 0) else None

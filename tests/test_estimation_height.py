@@ -227,13 +227,15 @@ def _heaving_pad(est, rng, *, T=24.0, amp_m=1.0, period_s=8.0):
     dt = 0.02
     w = 2 * np.pi / period_s
     h_pad = lambda t: amp_m * np.sin(w * t)  # noqa: E731
-    dz_err, z_err = [], []
+    dz_err, z_err, baro_err = [], [], []
     est.initialise(0.0, 3.0, -amp_m * w)
     for k in range(int(T / dt) + 1):
         t = k * dt
         est.propagate(t, rng.normal() * 0.1)
         if k % 5 == 0:
             est.on_baro(BaroSample(t, 3.0 + 1.5 + rng.normal() * 0.3), climb_rate_mps=rng.normal() * 0.1)
+        if k % 2 == 0:  # the deck under the sonar heaves with the pad
+            est.on_range(RangeSample(t, 3.0 - h_pad(t) + rng.normal() * 0.02))
         if k % 3 == 0:
             tc = t - 0.06
             est.on_camera_height(tc, 3.0 - h_pad(tc) + rng.normal() * 0.02, 0.02**2)
@@ -241,7 +243,9 @@ def _heaving_pad(est, rng, *, T=24.0, amp_m=1.0, period_s=8.0):
             s = est.state
             dz_err.append(s.dz_mps - (-amp_m * w * np.cos(w * t)))
             z_err.append(s.z_m - (3.0 - h_pad(t)))
-    return np.sqrt(np.mean(np.square(dz_err))), np.sqrt(np.mean(np.square(z_err)))
+            # the barometer's offset to the pad: the pad's height over the barometer's zero
+            baro_err.append(s.b_baro_m + s.b_sonar_m - (1.5 + h_pad(t)))
+    return tuple(float(np.sqrt(np.mean(np.square(e)))) for e in (dz_err, z_err, baro_err))
 
 
 def _shipped() -> HeightEstimatorConfig:
@@ -262,6 +266,7 @@ def test_a_heaving_deck_is_tracked_only_with_the_pads_vertical_velocity():
     assert four[0] > 0.4, four
     assert five[0] < 0.2, five
     assert five[1] < 0.05, five
+    assert five[2] < 0.15, five  # b_baro moves with the pad (F[2, 4]): not a bias fought as one
 
 
 def test_on_a_pad_that_does_not_move_the_fifth_state_costs_little():

@@ -50,3 +50,6 @@ def test_height_pid_climbs_when_low_and_climb_rate_maps_like_ardupilot():
     assert h.climb_rate_to_thrust(0.0) == 0.5
     assert h.climb_rate_to_thrust(100.0) == 1.0 and h.climb_rate_to_thrust(-100.0) == 0.0
     assert h.climb_rate(5.0, 5.0, -0.4) == pytest.approx(-0.4)
+    # a deck rising at 0.5 m/s: 0.4 m/s down onto it is 0.1 m/s up for the vehicle
+    assert h.climb_rate(5.0, 5.0, -0.4, 0.5) == pytest.approx(0.1)
+    assert h.climb_rate(5.0, 5.0, -0.4, float("nan")) == pytest.approx(-0.4)
