@@ -37,9 +37,3 @@ relative:
   time_offset_sigma_s: 0.05   # prior: the configured camera delay may be off by ~50 ms
 wind:
   tau_s: 0.5
-height_filter:
-  # The pad's vertical velocity as a fifth state (estimation/height.py): a ship's deck heaves, and
-  # with the thesis's four states the climb rate (the vehicle's own) was taken for the rate above the
-  # pad; on the ship world the estimate was 0.5-1 m high at contact.  0.2 m^2/s^3 ~ a deck
-  # accelerating ~0.5 m/s^2 RMS, correlated over ~1 s (1 m of heave at 8 s: 0.62 m/s^2 peak).
-  q_deck_accel: 0.2

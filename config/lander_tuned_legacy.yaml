@@ -1,7 +1,7 @@
 # lander_tuned.yaml as it was before issue 11, with the switches that restore that estimator and descent
 # logic exactly: a constant-velocity target with a random-walk relative-acceleration bias, stamps taken
 # as true capture times, no acceleration feed-forward, the 'error' descent gate relaxed by
-# descent_patience_s; the thesis's four-state height filter (no pad vertical velocity).  For before/after campaign rows (harness/campaign.py); tests check that it
+# descent_patience_s.  For before/after campaign rows (harness/campaign.py); tests check that it
 # differs from lander_tuned.yaml only in those switches.
 #
 # Gains tuned for the 50 Hz loop; everything not listed keeps config/lander.yaml (thesis Table 4.1).

@@ -90,6 +90,7 @@ ISSUE12_ROWS = (
     "mismatch_accel_bias", "mismatch_tilt_2deg", "mismatch_mount_2deg", "mismatch_att_slow", "mismatch_att_fast",
     "fast_car_15@lander_racer_fast", "fast_car_20@lander_racer_fast",
     "thesis_single020@lander_single020", "thesis_single030@lander_single030",
+    "ship@lander_ship",  # the heaving deck with the pad's vertical velocity in the height filter
 )
 CAMPAIGN_SCENARIOS = CAMPAIGN_SCENARIOS + ISSUE12_ROWS
 

@@ -251,8 +251,8 @@ def _heaving_pad(est, rng, *, T=24.0, amp_m=1.0, period_s=8.0):
 def _shipped() -> HeightEstimatorConfig:
     from guidance.params import load_lander_config
 
-    cfg = load_lander_config("lander_tuned").height_filter
-    assert cfg.n_states == 5  # what the daemon presets fly
+    cfg = load_lander_config("lander_ship").height_filter
+    assert cfg.n_states == 5  # the pad-on-a-ship config (lander_tuned keeps the thesis's four)
     return cfg
 
 

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.timeout(600)
 
 def _ship_climb_rate_landing():
     return fly("ship", 1, flavour="ardupilot", ardupilot_thrust="climb_rate", vision="synthetic",
-               lander_cfg=load_lander_config("lander_tuned"))
+               lander_cfg=load_lander_config("lander_ship"))
 
 
 def test_the_decks_climb_rate_is_added_to_ardupilots_climb_rate_intent(monkeypatch):

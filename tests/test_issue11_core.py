@@ -99,8 +99,7 @@ def test_lander_tuned_legacy_differs_from_lander_tuned_only_in_the_issue11_switc
     switches = {"tracking.accel_feedforward", "tracking.descent_gate", "tracking.contact_error_m",
                 "relative.target_model", "relative.estimate_time_offset", "relative.time_offset_sigma_s",
                 "tracking.go_around_error_m", "tracking.touchdown_confirm",  # the last metre (test_last_metre.py)
-                "tracking.descent_fix_max_age_s", "tracking.deck_edge_m", "tracking.impact_dv_mps",
-                "height_filter.q_deck_accel"}  # the pad's vertical velocity (estimation/height.py)
+                "tracking.descent_fix_max_age_s", "tracking.deck_edge_m", "tracking.impact_dv_mps"}
     assert set(diffs) <= switches, set(diffs) - switches
 
 
