@@ -13,7 +13,7 @@ States (3.20), variant ``"relative"`` (target-tracking stage):
   (3.23) measures dz from the low-level (autopilot) climb rate.
 
 Departure from the thesis: the pad's vertical velocity ``w`` (``q_deck_accel`` > 0, relative
-variant only; lander_tuned sets it).  (3.20)-(3.25) assume a pad that never moves vertically, so
+variant only; config/lander_ship.yaml sets it, lander_tuned does not: see below).  (3.20)-(3.25) assume a pad that never moves vertically, so
 the climb rate of (3.23) row 2 -- the *vehicle's* vertical velocity -- is taken for the rate above
 the pad, and a ship's heave is fought as a bias.  On the ship world (1 m of heave at 8 s, 0.79 m/s
 of deck speed) the estimate was 0.5-1 m high at contact and the vehicle met the rising deck at
@@ -32,6 +32,10 @@ four-state filter, bit for bit.  Assumed: the sonar sees the heaving deck (b_bar
 it); beside the ship, over the sea, it is b_sonar that would move at w, as wrong as the four-state
 filter was there (the final descent's deck-edge check covers it).  w is a random walk: with neither
 camera nor sonar it keeps its last value (a Gauss-Markov w decaying to 0 would be safer; open).
+Why it is not on for every pad: a sonar drop past a raised deck's edge is a heave to this model.  In
+the blind final w's variance grows, a 0.3 m drop is accepted as the pad moving down, the height
+estimate follows the sonar and the Lander's deck-edge check (reading minus estimate) sees nothing
+(zigzag_hard seed 2, rendered: w = -0.6 m/s in one reading, touchdown on the ground 1.1 m off).
 
 Variant ``"inertial"`` (rendezvous / acquisition): ``x = [z, dz, b_baro]``
 with z the height above the sonar's reference (ground); y_baro = z + b_baro,
