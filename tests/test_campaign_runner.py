@@ -239,3 +239,17 @@ def test_report_scenario_styles_are_distinct_so_points_need_no_overlapping_label
     names = [f"s{i}" for i in range(30)]
     styles = scenario_styles(names)
     assert len({(tuple(c), m) for c, m in styles.values()}) == len(names)
+
+
+def test_a_scenario_at_lander_row_draws_its_own_plot_beside_the_plain_rows(tmp_path):
+    """fly() names a plot by scenario file and seed; "stationary@lander" must not overwrite "stationary"'s
+    (the committed report's stamp_early_50 seed-1 plot could be the legacy row's flight)."""
+    from harness.campaign import RunSpec, run_one
+
+    plots = tmp_path / "plots"
+    rows = [run_one(RunSpec(name, 1, max_sim_s=3.0), plot_dir=str(plots), plot_seeds=(1,))
+            for name in ("stationary", "stationary@lander_tuned_legacy")]
+    assert all(r["outcome"] != "error" for r in rows), [r.get("traceback") for r in rows]
+    names = sorted(p.name for p in plots.glob("*.png"))
+    assert names == ["stationary_seed1_px4_50.0.png", "stationary_seed1_px4_50.0@lander_tuned_legacy.png"], names
+    assert rows[1]["plot_path"].endswith("@lander_tuned_legacy.png")
