@@ -262,7 +262,7 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
         if pd is not None and lander_tag:
             # fly() names a plot by scenario file and seed: a "scenario@lander" row would overwrite
             # the plain row's plot (another worker may be drawing it): draw aside, then name it
-            pd = str(Path(plot_dir) / f".{lander_tag}")
+            pd = str(Path(plot_dir) / f".{lander_tag}.{os.getpid()}")  # this process's alone: removed after
         res = fly(spec.scenario_file, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
                   flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
                   lander_cfg=_lander_config(spec.lander_config), mode=spec.mode,  # type: ignore[arg-type]
@@ -274,7 +274,7 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
             drawn.replace(named)
             row["plot_path"] = str(named)
             try:
-                drawn.parent.rmdir()  # empty unless another worker is drawing there
+                drawn.parent.rmdir()
             except OSError:
                 pass
         row.update(base)
