@@ -33,9 +33,18 @@ def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool =
             for pr in (sitl, comp):  # the whole story on disk, the end of it in the report
                 (tmp_path / f"{pr.name}.log").write_text("\n".join(pr.stderr + ["--- stdout ---"] + pr.stdout))
             print(f"full logs in {tmp_path}")
+            print(stalls(sitl, comp))  # was it the machine? (a 1 s stall hands any landing back)
             print(sitl.tail(40))
             print(comp.tail(60))
             raise
+
+
+def stalls(sitl: procs.Proc, comp: procs.Proc) -> str:
+    """How long the real-time processes were not scheduled: sitl's most behind the wall clock and the
+    daemon's latest control tick (its status line's late=N/max), for a failure's report."""
+    behind = next((m.group(1) for ln in reversed(sitl.stderr) if (m := re.search(r"max_behind=([0-9.]+)s", ln))), "<0.1")
+    late = next((m.group(1) for ln in reversed(comp.stderr) if (m := re.search(r" late=\d+/([0-9.]+)ms", ln))), "?")
+    return f"stalls: sitl at most {behind} s behind the wall clock, the daemon's latest control tick {late} ms late"
 
 
 def land(ports: procs.Ports, comp: procs.Proc, tries: int = 8) -> None:
