@@ -41,10 +41,10 @@ def world(tmp_path: Path, flavour: str = "px4", *, seed: int = 1, camera: bool =
 
 def stalls(sitl: procs.Proc, comp: procs.Proc) -> str:
     """How long the real-time processes were not scheduled: sitl's most behind the wall clock and the
-    daemon's latest control tick (its status line's late=N/max), for a failure's report."""
+    daemon's worst control tick (its status line's late=N/max), for a failure's report."""
     behind = next((m.group(1) for ln in reversed(sitl.stderr) if (m := re.search(r"max_behind=([0-9.]+)s", ln))), "<0.1")
     late = next((m.group(1) for ln in reversed(comp.stderr) if (m := re.search(r" late=\d+/([0-9.]+)ms", ln))), "?")
-    return f"stalls: sitl at most {behind} s behind the wall clock, the daemon's latest control tick {late} ms late"
+    return f"stalls: sitl at most {behind} s behind the wall clock, the daemon's worst control tick {late} ms late"
 
 
 def land(ports: procs.Ports, comp: procs.Proc, tries: int = 8) -> None:

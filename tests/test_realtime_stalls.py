@@ -193,5 +193,5 @@ def test_an_e2e_failure_report_says_how_long_sitl_and_the_daemon_were_not_schedu
 
     sitl = SimpleNamespace(stderr=["t=  3.0s px4 mode=OFFBOARD lag=0.20s max_behind=0.42s [api@127.0.0.1:1]"])
     comp = SimpleNamespace(stderr=["msg=status ap=px4 mode=OFFBOARD late=3/1329ms skip=1 refused="])
-    assert stalls(sitl, comp) == ("stalls: sitl at most 0.42 s behind the wall clock, the daemon's latest control "
+    assert stalls(sitl, comp) == ("stalls: sitl at most 0.42 s behind the wall clock, the daemon's worst control "
                                   "tick 1329 ms late")
