@@ -137,7 +137,7 @@ height_filter:
   init_sigma_dz_mps: 0.5
   init_sigma_b_baro_m: 3.0
   init_sigma_b_sonar_m: 0.5
-  q_deck_accel: 0.0          # > 0: the pad's vertical velocity as a fifth state (a ship's heave; lander_tuned 0.2)
+  q_deck_accel: 0.0          # > 0: the pad's vertical velocity as a fifth state (a ship's heave; lander_ship 0.2)
   init_sigma_deck_mps: 0.5
   nis_gate_1dof: 10.83
   nis_gate_2dof: 13.82

@@ -281,6 +281,11 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently
         return row
     except Exception as err:  # noqa: BLE001 - one broken run must not end a 700-run campaign
+        if plot_dir is not None:  # a plot drawn aside and never renamed (the flight or the plot failed)
+            import shutil
+
+            shutil.rmtree(Path(plot_dir) / f".{(split_grid_name(spec.scenario)[1] or '').replace('/', '_')}.{os.getpid()}",
+                          ignore_errors=True)
         return {
             **base, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
             "traceback": traceback.format_exc(limit=5), "wall_time_s": time.perf_counter() - t0,

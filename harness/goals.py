@@ -48,7 +48,7 @@ _I12_PRECISE = Goal(12, 1.0, 0.10, 0.6, True)  # thesis-world, mismatch and sing
 _I12_WIND = Goal(12, 0.98, None, 0.6, True)
 _I12_FAST15 = Goal(12, 0.95, 0.15, 0.6, True)
 _I12_REPORTED = Goal(12, None, None, 0.6, True)  # 20 m/s: "reported as measured"
-_I12_EVERY_ROW = Goal(12, None, None, 0.6, True)  # "touchdown vertical speed p95 <= 0.6 m/s in every row"
+_I12_EVERY_ROW = Goal(12, None, None, 0.6, True)  # rows with no other goal (the ship): "v_z p95 <= 0.6 m/s in every row"
 
 def goal_for(row_name: str) -> Goal | None:
     """The goal of a campaign grid row ("scenario" or "scenario@lander"), None if no issue sets one."""

@@ -189,34 +189,71 @@ class Result:
 STALL_MS = 250.0
 
 
-def _setpoint_gap_ms(rec: Path | None) -> float:
-    """The longest gap between two SET_ATTITUDE_TARGETs the daemon sent, from its flight record."""
-    from companion.flight_record import read_tlog
+def _setpoint_gap_ms(rec: Path | None, attitude: bool = True) -> float:
+    """From the daemon's flight record: the longest gap between two SET_ATTITUDE_TARGETs it sent (the
+    last one to its ``landing_end``: a stall the landing ended in sends none after it) and, with
+    ``attitude``, between two ATTITUDE / ATTITUDE_QUATERNIONs it received, up to its end (small stalls
+    upstream add up to an attitude age).  ``attitude`` only for a case whose fault cuts no stream:
+    a burst, loss or a reboot makes that gap itself."""
+    from companion.flight_record import read_events, read_tlog
 
     if rec is None or not (rec / "flight.tlog").exists():
         return 0.0
     try:
-        t = [ts for ts, m in read_tlog(rec / "flight.tlog") if m.get_type() == "SET_ATTITUDE_TARGET"]
-    except Exception:  # noqa: BLE001 - a record the fault cut short: what was read so far
+        msgs = read_tlog(rec / "flight.tlog")
+    except Exception:  # noqa: BLE001 - a record the fault made unreadable: no evidence
         return 0.0
-    return max((b - a for a, b in zip(t, t[1:])), default=0.0) * 1e3
+    sp = [ts for ts, m in msgs if m.get_type() == "SET_ATTITUDE_TARGET"]
+    att = [ts for ts, m in msgs if m.get_type() in ("ATTITUDE", "ATTITUDE_QUATERNION")]
+    try:
+        evs = list(read_events(rec))
+        off = next(float(e["mono_to_unix_s"]) for e in evs if e.get("kind") == "header")
+        end = next((float(e["t"]) + off for e in evs if e.get("kind") == "event" and e.get("name") == "landing_end"), None)
+    except Exception:  # noqa: BLE001
+        end = None
+    for series in (sp, att):
+        if end is not None and series and end > series[-1]:
+            series.append(end)
+    gap = lambda t: max((b - a for a, b in zip(t, t[1:])), default=0.0)  # noqa: E731
+    return max(gap(sp), gap(att) if attitude else 0.0) * 1e3
 
 
-def _sitl_behind_ms(sitl: "procs.Proc | None") -> float:
+def _cuts_streams(case: "Case") -> bool:
+    """The case's fault itself stops or thins what the daemon receives (so an attitude gap is no stall)."""
+    f = case.link
+    return bool(f.loss or f.burst_s or f.drop_msgid is not None or f.corrupt or f.fuzz_n or f.reorder
+                or f.delay_s or f.jitter_s or case.action)
+
+
+def _sitl_behind_ms(sitl: "procs.Proc | None", lo: int = 0, hi: int | None = None) -> float:
+    """sitl's most behind the wall clock (its running max_behind) if it grew within its stderr lines
+    [lo, hi) (the landing), else 0: a start-up stall is not the landing's."""
     if sitl is None:
         return 0.0
-    for ln in reversed(sitl.stderr):
-        m = re.search(r"max_behind=([0-9.]+)s", ln)
-        if m:
-            return float(m.group(1)) * 1e3
-    return 0.0
+    val = lambda lines: max((float(m.group(1)) for ln in lines if (m := re.search(r"max_behind=([0-9.]+)s", ln))),  # noqa: E731
+                            default=0.0)
+    before, during = val(sitl.stderr[:lo]), val(sitl.stderr[lo:hi])
+    return during * 1e3 if during > before else 0.0
+
+
+def stall_can_explain(r: Result) -> bool:
+    """Outcomes a stall of the machine can cause whatever the fault: the landing handed back on a stale
+    input, the autopilot's failsafe / hold taking over (a case not about a hand-over), or the landing
+    ending before its fault came.  A wrong count, a replay mismatch, a setpoint after a hand-over or a
+    bad touchdown are never the machine's: such failures are not flown again."""
+    case = next((c for c in CASES if c.name == r.case), None)
+    why = r.end_reason or ""
+    if not r.triggered and case is not None and _timed(case.name):
+        return True
+    return "stale" in why or (why.startswith("mode changed to") and not (case is not None and case.handover))
 
 
 def checked_in_real_time(fly: "Callable[[Path], Result]", workdir: Path,
                          check: "Callable[[Result], None]") -> tuple[Result, str]:
-    """Fly a case (``fly(workdir)``) and run ``check`` (asserts) on it.  If the check fails and the
-    flight's actors stalled ``STALL_MS`` or more, the machine decided it: fly once more (in
-    ``workdir/again``) and check that.  Returns the result that passed and a note (empty if the
+    """Fly a case (``fly(workdir)``) and run ``check`` (asserts) on it.  If the check fails, the
+    flight's actors stalled ``STALL_MS`` or more and its outcome is one a stall causes
+    (:func:`stall_can_explain`), the machine decided it: fly once more (in ``workdir/again``) and
+    check that.  Returns the result that passed and a note (empty if the
     first one did); raises AssertionError naming both flights if the second fails too, or the one
     flight, with its stalls, if it ran in real time."""
     first = fly(workdir)
@@ -226,6 +263,9 @@ def checked_in_real_time(fly: "Callable[[Path], Result]", workdir: Path,
     except AssertionError as err_first:
         if first.stall_ms < STALL_MS:
             raise AssertionError(f"{err_first}\n(flown in real time: longest stalls {first.stall})") from None
+        if not stall_can_explain(first):
+            raise AssertionError(f"{err_first}\n(stalls {first.stall}, but a stall does not end a landing "
+                                 f"that way: {first.outcome[:80]})") from None
         again = fly(workdir / "again")
         try:
             check(again)
@@ -427,6 +467,7 @@ def _judge_clock(outcome: str, comp: procs.Proc) -> str:
 def _kill_restart(comp: procs.Proc, argv: list[str], proxy: UdpFaultProxy, workdir: Path) -> tuple[procs.Proc, str]:
     """SIGKILL the daemon mid-descent and start it again with the same command (systemd's
     Restart=on-failure, RestartSec=2 in scripts/precland.service.in)."""
+    proxy.landing_over()  # the stall watch ends with the landing: the restart's start-up is not a stall
     comp.kill(signal.SIGKILL)
     try:
         comp.p.wait(10.0)
@@ -555,6 +596,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         camera_url = f"sitl://127.0.0.1:{cam_port}"
     rec_dir = workdir / "records"
     res = Result(case.name, flavour, case.expected, "UNSAFE", False, False, what=case.what, workdir=str(workdir))
+    sitl_lines: list[int | None] | None = None
     sitl = comp = None
     try:
         sitl = procs.Proc("sitl", _with_priority(procs.sitl_argv(flavour, case.scenario, seed, sitl_ports), priority),
@@ -579,6 +621,7 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
             res.outcome = f"not run: land refused ({(r.stdout.strip().splitlines() or ['?'])[-1][:80]})"
             return res
         proxy.arm()
+        sitl_lines = [len(sitl.stderr), None]  # sitl's status lines of the landing, for its stall figure
         ended = lambda s: "msg=landing ended:" in s  # noqa: E731
         line = comp.wait_line(lambda s: "statustext precland: DESCENT" in s or ended(s), LAND_TIMEOUT_S)
         if line is not None and "DESCENT" in line and not ended(line):
@@ -591,15 +634,16 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
             elif case.action == "disk_full":
                 res.note = _disk_full(comp, rec_dir)
             elif case.action == "kill_restart":
+                sitl_lines[1] = len(sitl.stderr) + 1  # the landing ends with the kill
                 comp, res.note = _kill_restart(comp, comp_argv, proxy, workdir)
             elif case.action == "clock_step":
                 res.note = _clock_steps(comp)
         if case.action == "kill_restart" and res.triggered:
             _judge_restart(res, comp, sitl, proxy)
-            proxy.landing_over()
         else:
             line = comp.wait_line(ended, LAND_TIMEOUT_S)
             proxy.landing_over()
+            sitl_lines[1] = len(sitl.stderr) + 2  # the status line printed within the next second or two
             fuzzed_in_landing = dict(proxy.stats.fuzzed_to)
             td = procs.touchdown_of(sitl, 6.0) if line is not None else None
             if td is None:
@@ -669,8 +713,8 @@ def run_case(case: Case, flavour: str, seed: int, workdir: Path, fuzz_n: int | N
         res.wall_s = round(time.monotonic() - t0, 1)
     rec = _record_of(rec_dir) if rec_dir.exists() else None
     res.record = str(rec) if rec else None
-    parts = {"daemon setpoints": _setpoint_gap_ms(rec), "proxy": proxy.stats.max_loop_gap_ms,
-             "sitl": _sitl_behind_ms(sitl)}
+    parts = {"daemon setpoints": _setpoint_gap_ms(rec, attitude=not _cuts_streams(case)), "proxy": proxy.stats.max_loop_gap_ms,
+             "sitl": _sitl_behind_ms(sitl, *sitl_lines) if sitl_lines is not None else 0.0}
     res.stall_ms = round(max(parts.values()), 1)
     res.stall = ", ".join(f"{k} {v:.0f} ms" for k, v in parts.items())
     if not res.outcome.startswith("not run"):

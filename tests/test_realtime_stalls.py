@@ -26,9 +26,10 @@ from companion.flight_record import FlightRecorder  # noqa: E402
 from companion.mavlink_codec import MavCodec, mavlink  # noqa: E402
 
 
-def _result(outcome: str, stall_ms: float) -> faults.Result:
-    return faults.Result("signing", "px4", "landed", outcome, outcome.startswith("landed"), True,
-                         stall_ms=stall_ms, stall=f"daemon setpoints {stall_ms:.0f} ms")
+def _result(outcome: str, stall_ms: float, case: str = "signing", triggered: bool = True) -> faults.Result:
+    end = outcome.split("held: ", 1)[1].split(";")[0] if outcome.startswith("held: ") else outcome.split(" (")[0]
+    return faults.Result(case, "px4", "landed", outcome, outcome.startswith("landed"), True, end_reason=end,
+                         triggered=triggered, stall_ms=stall_ms, stall=f"daemon setpoints {stall_ms:.0f} ms")
 
 
 def _fly(results: list[faults.Result]):
@@ -77,6 +78,24 @@ def test_a_second_failure_fails_and_names_both_flights(tmp_path):
     assert "AUTO.LOITER" in text and "attitude stale" in text and "410 ms" in text and "20 ms" in text
 
 
+def test_a_stalled_flight_whose_failure_a_stall_cannot_cause_is_never_flown_again(tmp_path):
+    """A wrong count, or a pilot hand-over case ending in the hand-over it is about: not the machine's."""
+    def counted(r):
+        assert "NOT all counted" not in r.outcome, r.outcome
+
+    fly, flown = _fly([_result("landed (0.02 m); refused: unsigned 14/15 -- NOT all counted", 900.0),
+                       _result("landed (0.02 m)", 30.0)])
+    with pytest.raises(AssertionError, match="a stall does not end a landing that way"):
+        faults.checked_in_real_time(fly, tmp_path, counted)
+    assert flown == [tmp_path]
+    # the pilot's switch is the case: its "mode changed" is no failsafe of a stalled companion
+    r = _result("held: mode changed to AUTO.LOITER: pilot has control", 900.0, case="pilot_mode_switch")
+    assert not faults.stall_can_explain(r)
+    assert faults.stall_can_explain(_result("held: mode changed to AUTO.LOITER: pilot has control", 900.0))
+    assert faults.stall_can_explain(_result("held: attitude stale (0.41 s): autopilot hold", 900.0))
+    assert faults.stall_can_explain(_result("landed (0.02 m)", 900.0, triggered=False))  # ended before its fault
+
+
 def test_the_stall_limit_is_below_the_shipped_attitude_stale_limit():
     """A stall that can end a landing on "attitude stale" must count as one, or such a flight would fail
     the test though the machine decided it."""
@@ -106,6 +125,40 @@ def test_the_daemons_longest_setpoint_gap_is_read_from_its_record(tmp_path):
     gap = faults._setpoint_gap_ms(tmp_path / "landing-000001")
     assert gap == pytest.approx(1200.0, abs=1.0)
     assert faults._setpoint_gap_ms(None) == 0.0
+
+
+def test_a_stall_the_landing_ended_in_and_a_hole_in_the_attitude_stream_count_too(tmp_path):
+    """The CI failure's shape: stalled, woke, read the failsafe's heartbeat and ended, no setpoint after."""
+    rec = FlightRecorder(tmp_path / "landing-000001", t_s=100.0, auto_flush=False)
+    codec, ap = MavCodec(1, 191), MavCodec(1, 1)
+    att = ap.encode(mavlink.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    t = 100.0
+    for _ in range(20):
+        t += 0.02
+        rec.mavlink_out(t, _setpoint(codec))
+        rec.mavlink_in(t + 0.001, att)
+    rec.event(t + 1.3, "landing_end", reason="mode changed to AUTO.LOITER: pilot has control")
+    rec.close()
+    assert faults._setpoint_gap_ms(tmp_path / "landing-000001") == pytest.approx(1300.0, abs=2.0)
+    rec2 = FlightRecorder(tmp_path / "landing-000002", t_s=100.0, auto_flush=False)
+    t = 100.0
+    for k in range(40):
+        t += 0.02
+        rec2.mavlink_out(t, _setpoint(codec))
+        if not 10 <= k < 30:  # 0.42 s without attitude while the daemon kept sending
+            rec2.mavlink_in(t + 0.001, att)
+    rec2.close()
+    assert faults._setpoint_gap_ms(tmp_path / "landing-000002") == pytest.approx(420.0, abs=2.0)
+
+
+def test_sitls_figure_counts_only_if_it_grew_during_the_landing():
+    from types import SimpleNamespace
+
+    sitl = SimpleNamespace(stderr=["t= 1s max_behind=0.80s", "t= 2s max_behind=0.80s", "t= 3s max_behind=0.80s",
+                                   "t= 4s max_behind=1.30s"])
+    assert faults._sitl_behind_ms(sitl, 1, 3) == 0.0  # the start-up's 0.8 s, not the landing's
+    assert faults._sitl_behind_ms(sitl, 1, 4) == pytest.approx(1300.0)
+    assert faults._sitl_behind_ms(sitl) == pytest.approx(1300.0)
 
 
 def test_sitl_says_how_far_behind_the_wall_clock_it_once_was(tmp_path):
