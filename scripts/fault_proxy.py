@@ -31,7 +31,8 @@ import numpy as np
 
 MAVLINK2_MAGIC = 0xFD
 FIFO_PRIORITY: int | None = None  # set by scripts/faults.py: the proxies' threads run SCHED_FIFO at it
-NICE = -5  # ... or this nice without it (companion.procs.REALTIME_NICE)
+NICE = -5  # ... or this nice without it: companion.procs.REALTIME_NICE (not imported: the fuzzer
+#             processes import this module and need nothing of companion's)
 
 
 def _thread_priority() -> None:
@@ -40,9 +41,9 @@ def _thread_priority() -> None:
     if FIFO_PRIORITY is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+            return
         except OSError:
-            pass
-        return
+            pass  # not allowed here (no CAP_SYS_NICE): the nice below, as procs does for sitl and the daemon
     try:  # else the nice of sitl and the daemon (on Linux a thread id's nice is that thread's alone)
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), NICE)
     except (OSError, AttributeError):
