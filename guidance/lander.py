@@ -990,7 +990,7 @@ class Lander:
 
     def _pad_climb_rate(self, t_s: float) -> float:
         """The pad's vertical velocity the height filter carries (a heaving deck), 0 without it."""
-        if self.cfg.height_source == "height_filter" and self.height.initialised:
+        if self.height.cfg.n_states == 5 and self.cfg.height_source == "height_filter" and self.height.initialised:
             st = self.height.predict(t_s)
             if st is not None and math.isfinite(st.v_deck_mps):
                 return float(st.v_deck_mps)

@@ -254,38 +254,39 @@ def run_one(spec: RunSpec, plot_dir: str | None = None, plot_seeds: tuple[int, .
             "code_version": code_version()}
     if spec.mode == "pilot":
         base.pop("mode")  # pilot rows stay as they were before modes existed
+    pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
+    lander_tag = (split_grid_name(spec.scenario)[1] or "").replace("/", "_")
+    aside = None
+    if pd is not None and lander_tag:
+        # fly() names a plot by scenario file and seed: a "scenario@lander" row would overwrite
+        # the plain row's plot (another worker may be drawing it): draw aside, then name it
+        aside = Path(pd) / f".{lander_tag}.{os.getpid()}"  # this process's alone: removed after
+        pd = str(aside)
     try:
         from harness.fly import fly
 
-        pd = plot_dir if (plot_dir is not None and spec.seed in plot_seeds) else None
-        lander_tag = (split_grid_name(spec.scenario)[1] or "").replace("/", "_")
-        if pd is not None and lander_tag:
-            # fly() names a plot by scenario file and seed: a "scenario@lander" row would overwrite
-            # the plain row's plot (another worker may be drawing it): draw aside, then name it
-            pd = str(Path(plot_dir) / f".{lander_tag}.{os.getpid()}")  # this process's alone: removed after
         res = fly(spec.scenario_file, spec.seed, control_hz=spec.control_hz, vision=spec.vision,  # type: ignore[arg-type]
                   flavour=spec.flavour, max_sim_s=spec.max_sim_s, plot_dir=pd,  # type: ignore[arg-type]
                   lander_cfg=_lander_config(spec.lander_config), mode=spec.mode,  # type: ignore[arg-type]
                   vehicle_model=spec.vehicle_model)  # type: ignore[arg-type]
         row = res.to_dict()
-        if pd is not None and lander_tag and row.get("plot_path"):
+        if aside is not None and row.get("plot_path"):
             drawn = Path(row["plot_path"])
-            named = Path(plot_dir) / f"{drawn.stem}@{lander_tag}{drawn.suffix}"  # type: ignore[arg-type]
+            named = aside.parent / f"{drawn.stem}@{lander_tag}{drawn.suffix}"
             drawn.replace(named)
             row["plot_path"] = str(named)
             try:
-                drawn.parent.rmdir()
+                aside.rmdir()
             except OSError:
                 pass
         row.update(base)
         row["scenario"] = spec.scenario  # the grid name, even if the file names itself differently
         return row
     except Exception as err:  # noqa: BLE001 - one broken run must not end a 700-run campaign
-        if plot_dir is not None:  # a plot drawn aside and never renamed (the flight or the plot failed)
+        if aside is not None:  # a plot drawn aside and never renamed (the flight or the plot failed)
             import shutil
 
-            shutil.rmtree(Path(plot_dir) / f".{(split_grid_name(spec.scenario)[1] or '').replace('/', '_')}.{os.getpid()}",
-                          ignore_errors=True)
+            shutil.rmtree(aside, ignore_errors=True)
         return {
             **base, "success": False, "outcome": "error", "reason": f"{type(err).__name__}: {err}",
             "traceback": traceback.format_exc(limit=5), "wall_time_s": time.perf_counter() - t0,
